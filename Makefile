@@ -1,0 +1,50 @@
+# Framewright: every target sets up what it needs on a fresh Debian machine.
+SHELL := /bin/bash
+PY_BOOT ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.stamp-installed
+APT_PACKAGES := libusb-1.0-0 libsystemd-dev pkg-config chromium chromium-driver
+EXTRAS := realsense,llm,systemd,onnx,dev
+ARCH := $(shell uname -m)
+ifeq ($(ARCH),x86_64)
+# The native llama.cpp build picks AMX kernels that crash on some x86 CPUs.
+LLAMA_CMAKE := -DGGML_NATIVE=OFF -DGGML_AVX2=ON -DGGML_FMA=ON -DGGML_F16C=ON
+else
+LLAMA_CMAKE :=
+endif
+
+.PHONY: setup test run bench lint clean apt
+
+setup: $(STAMP)
+
+apt:
+	@missing=""; for p in $(APT_PACKAGES); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
+	if [ -n "$$missing" ]; then \
+	  echo "installing Debian packages:$$missing"; \
+	  if [ "$$(id -u)" = 0 ]; then SUDO=""; else SUDO="sudo"; fi; \
+	  $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq --no-install-recommends $$missing; \
+	fi
+
+$(STAMP): pyproject.toml
+	@$(MAKE) --no-print-directory apt
+	@test -x $(PY) || $(PY_BOOT) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip setuptools wheel
+	CMAKE_ARGS="$(LLAMA_CMAKE)" $(PY) -m pip install -q -e ".[$(EXTRAS)]"
+	@touch $(STAMP)
+
+test: setup
+	$(PY) -m pytest tests
+
+run: setup
+	$(VENV)/bin/framewright run $(RUN_ARGS)
+
+bench: setup
+	$(PY) -m tests.bench.run_all
+
+lint: setup
+	$(VENV)/bin/ruff check appliance drivers tests
+	$(VENV)/bin/mypy appliance drivers
+
+clean:
+	rm -rf $(VENV) build *.egg-info .pytest_cache .mypy_cache .ruff_cache

@@ -1,0 +1,1 @@
+"""Hardware drivers behind the core's interfaces, loaded lazily by name."""
