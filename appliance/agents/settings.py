@@ -1,11 +1,62 @@
-"""Agent back-ends, tried in order."""
+"""Agent back-end settings: a chain tried in order, one discriminated union per back-end kind."""
 
 from __future__ import annotations
 
-from pydantic import BaseModel, ConfigDict
+from pathlib import Path
+from typing import Annotated, Literal, Union
+
+from pydantic import BaseModel, ConfigDict, Field
+
+
+class _Backend(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class GeometricSettings(_Backend):
+    """Deterministic, offline geometric agent."""
+
+    type: Literal["geometric"] = "geometric"
+
+
+class LlamaCppSettings(_Backend):
+    """A local quantised model run in-process by llama-cpp-python."""
+
+    type: Literal["llama_cpp"] = "llama_cpp"
+    model: str = Field(..., description="model name in models/manifest.yaml, or a .gguf path")
+    mmproj: str | None = Field(None, description="vision projector (name or path), if any")
+    n_ctx: int = Field(8192, ge=512, le=131072)
+    n_threads: int | None = Field(None, ge=1, le=64)
+    max_tokens: int = Field(4096, ge=16, le=32768)
+    temperature: float = Field(0.0, ge=0, le=2)
+
+
+class OpenAISettings(_Backend):
+    """Any OpenAI-compatible chat-completions server (cloud VLM or llama.cpp's server)."""
+
+    type: Literal["openai"] = "openai"
+    base_url: str = Field(..., description="e.g. http://127.0.0.1:8080/v1")
+    model: str = Field(..., min_length=1)
+    api_key_file: Path | None = Field(None, description="file holding the API key (never inline)")
+    timeout_s: float = Field(30.0, gt=0, le=600)
+    retries: int = Field(2, ge=0, le=10)
+    backoff_s: float = Field(0.5, ge=0, le=60)
+    breaker_failures: int = Field(3, ge=1, le=100, description="failures that open the breaker")
+    breaker_reset_s: float = Field(60.0, gt=0, le=3600, description="open time before a retry")
+    max_tokens: int = Field(4096, ge=16, le=32768)
+
+
+BackendSettings = Annotated[
+    Union[GeometricSettings, LlamaCppSettings, OpenAISettings], Field(discriminator="type")
+]
 
 
 class AgentsSettings(BaseModel):
-    """Agent back-ends, tried in order."""
+    """Agent back-ends, tried in the configured order; the last one should be `geometric`."""
 
     model_config = ConfigDict(extra="forbid")
+
+    chain: list[BackendSettings] = Field(
+        default_factory=lambda: [GeometricSettings()], min_length=1, max_length=8
+    )
+    use_filter: bool = Field(True, description="run the Filter agent (M+F) before matching")
+    invalid_retries: int = Field(1, ge=0, le=5, description="retries of an invalid reply")
