@@ -1,0 +1,52 @@
+"""`make bench`: run every tests/bench/bench_*.py on one core and print their figures.
+
+Each benchmark module defines `main() -> None` that prints `name: value unit (target ...)`
+lines. Pinning to one core and one thread mirrors the targets ("on one core").
+"""
+
+from __future__ import annotations
+
+import importlib
+import os
+import sys
+import time
+import traceback
+from pathlib import Path
+
+
+def pin_one_core() -> None:
+    """Run on a single CPU with single-threaded numeric libraries."""
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ[var] = "1"
+    if hasattr(os, "sched_setaffinity"):
+        cpus = sorted(os.sched_getaffinity(0))
+        os.sched_setaffinity(0, {cpus[-1]})
+    try:
+        import cv2
+
+        cv2.setNumThreads(1)
+    except ImportError:
+        pass
+
+
+def main(argv: list[str]) -> int:
+    pin_one_core()
+    here = Path(__file__).resolve().parent
+    names = sorted(p.stem for p in here.glob("bench_*.py"))
+    if argv:
+        names = [n for n in names if any(a in n for a in argv)]
+    failed = 0
+    for name in names:
+        print(f"== {name}", flush=True)
+        start = time.perf_counter()
+        try:
+            importlib.import_module(f"tests.bench.{name}").main()
+        except Exception:  # a broken benchmark must not hide the others' figures
+            traceback.print_exc()
+            failed += 1
+        print(f"   ({time.perf_counter() - start:.1f} s)", flush=True)
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
