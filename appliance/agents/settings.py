@@ -43,10 +43,21 @@ class OpenAISettings(_Backend):
     breaker_failures: int = Field(3, ge=1, le=100, description="failures that open the breaker")
     breaker_reset_s: float = Field(60.0, gt=0, le=3600, description="open time before a retry")
     max_tokens: int = Field(4096, ge=16, le=32768)
+    vision: bool = Field(True, description="send images (a VLM); false: SCM and rectangles as text")
+
+
+class ScriptedSettings(_Backend):
+    """The scripted VLM that ships in the package (simulator, tests, field service)."""
+
+    type: Literal["scripted"] = "scripted"
+    behaviour: Literal[
+        "good", "oracle", "malformed_json", "wrong_ids", "schema_violation", "unavailable"
+    ] = Field("good", description="good = footprint overlap; oracle = the frame's truth.json")
 
 
 BackendSettings = Annotated[
-    Union[GeometricSettings, LlamaCppSettings, OpenAISettings], Field(discriminator="type")
+    Union[GeometricSettings, LlamaCppSettings, OpenAISettings, ScriptedSettings],
+    Field(discriminator="type"),
 ]
 
 
