@@ -1,0 +1,180 @@
+"""Plan update P_t (eq. 2): minimal-change reassignment (eq. 3) and the full-replanning baseline."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+from appliance.design.model import Design
+from appliance.planning.capability import Capability, Coalition, Region
+from appliance.planning.frontier import Frontier, critical_path_lengths, prerequisites_of
+from appliance.planning.settings import TeamSettings
+from appliance.state.events import DetectEvent
+
+Method = Literal["minimal_change", "full_replanning"]
+METHODS: tuple[str, ...] = ("minimal_change", "full_replanning")
+
+
+@dataclass(frozen=True)
+class Plan:
+    """P_t: a coalition Gamma_i for every feasible task of T_t, and why the others are not."""
+
+    t: int
+    assignments: Mapping[str, Coalition]
+    order: Mapping[str, int]
+    frontier: frozenset[str]
+    infeasible: Mapping[str, str] = field(default_factory=dict)
+    replanned: bool = False
+    edit_distance: int = 0
+
+    def workload(self, robots: Iterable[str]) -> dict[str, int]:
+        """n_j^t: how many tasks of this plan each robot takes part in."""
+        load = {r: 0 for r in robots}
+        for coalition in self.assignments.values():
+            for r in coalition:
+                load[r] = load.get(r, 0) + 1
+        return load
+
+    def tasks_of(self, robot: str) -> list[str]:
+        """The robot's tasks in execution order."""
+        mine = [cid for cid, co in self.assignments.items() if robot in co]
+        return sorted(mine, key=self.order.__getitem__)
+
+    def to_json(self) -> dict[str, Any]:
+        """A JSON-ready form (tasks in execution order)."""
+        tasks = sorted(self.assignments, key=self.order.__getitem__)
+        return {
+            "t": self.t,
+            "replanned": self.replanned,
+            "edit_distance": self.edit_distance,
+            "frontier": sorted(self.frontier),
+            "assignments": [
+                {"component_id": c, "robots": sorted(self.assignments[c]), "order": self.order[c]}
+                for c in tasks
+            ],
+            "infeasible": [{"component_id": c, "reason": r} for c, r in sorted(self.infeasible.items())],
+        }
+
+
+EMPTY_PLAN = Plan(t=-1, assignments={}, order={}, frontier=frozenset())
+
+
+def edit_distance(new: Plan, old: Plan) -> int:
+    """d(P_t, P_{t-1}) (eq. 3): tasks admissible in both whose coalition changed."""
+    common = new.frontier & old.frontier
+    empty: Coalition = frozenset()
+    return sum(
+        1 for cid in common if new.assignments.get(cid, empty) != old.assignments.get(cid, empty)
+    )
+
+
+def workload_deviation(plan: Plan, robots: Iterable[str]) -> float:
+    """sigma_n^t (eq. 5): population standard deviation of the robots' task counts."""
+    counts = list(plan.workload(robots).values())
+    if not counts:
+        return 0.0
+    mean = sum(counts) / len(counts)
+    return (sum((n - mean) ** 2 for n in counts) / len(counts)) ** 0.5
+
+
+class Planner:
+    """Keeps T_t and P_t across iterations of Algorithm 1."""
+
+    def __init__(self, design: Design, team: TeamSettings, method: str = "minimal_change") -> None:
+        if method not in METHODS:
+            raise ValueError(f"unknown planning method {method!r}; use one of {METHODS}")
+        self.method = method
+        self.team = team
+        self.robots = tuple(r.name for r in team.robots)
+        self.capability = Capability(design, team)
+        prereq = prerequisites_of(design)
+        self.frontier = Frontier(prereq)
+        depth = critical_path_lengths(prereq)
+        index = {cid: i for i, cid in enumerate(prereq)}
+        # Tasks that open the longest chains go first; heavier (cooperative) ones next.
+        self.priority = {
+            cid: (-depth[cid], -self.capability.mass[cid], index[cid]) for cid in prereq
+        }
+        self.plan: Plan = EMPTY_PLAN
+        self.t = -1
+        self._seq = 0
+        self._blocked: frozenset[str] = frozenset()
+        self._available = frozenset(self.robots)
+
+    def update(
+        self,
+        installed: Iterable[str],
+        event: DetectEvent | None = None,
+        *,
+        occupancy: Iterable[str | Region] = (),
+        unavailable: Iterable[str] = (),
+    ) -> Plan:
+        """P_t from I_t and E_t; people (zone names or regions) and robots out of service."""
+        self.t += 1
+        delta = self.frontier.update(installed)
+        blocked = self.capability.blocked(self.capability.zone_regions(occupancy))
+        available = frozenset(self.robots) - frozenset(unavailable)
+        prev = self.plan
+        if (
+            prev is not EMPTY_PLAN
+            and not delta
+            and event is None
+            and blocked == self._blocked
+            and available == self._available
+        ):
+            return prev  # eq. 2, E_t = None: P_t = P_{t-1}
+        self._blocked, self._available = blocked, available
+        frontier = self.frontier.snapshot()
+        replan = event is not None
+        kept: dict[str, Coalition] = {}
+        if not (replan and self.method == "full_replanning"):
+            cap = self.capability
+            for cid, coalition in prev.assignments.items():
+                if cid in frontier and cid not in blocked and cap.feasible(cid, coalition, available):
+                    kept[cid] = coalition
+        assignments, infeasible = self._assign(frontier, kept, blocked, available)
+        order: dict[str, int] = {}
+        for cid in sorted(assignments, key=lambda c: (prev.order.get(c, 1 << 60), self.priority[c])):
+            if prev.assignments.get(cid) == assignments[cid]:
+                order[cid] = prev.order[cid]
+            else:
+                self._seq += 1
+                order[cid] = self._seq
+        plan = Plan(self.t, assignments, order, frontier, infeasible, replan)
+        plan = Plan(
+            self.t, assignments, order, frontier, infeasible, replan, edit_distance(plan, prev)
+        )
+        self.plan = plan
+        return plan
+
+    def _assign(
+        self,
+        frontier: frozenset[str],
+        kept: dict[str, Coalition],
+        blocked: frozenset[str],
+        available: frozenset[str],
+    ) -> tuple[dict[str, Coalition], dict[str, str]]:
+        """Keep `kept`; give every other task the smallest coalition with the lowest workload."""
+        load = dict.fromkeys(self.robots, 0)
+        for coalition in kept.values():
+            for r in coalition:
+                load[r] += 1
+        assignments = dict(kept)
+        infeasible: dict[str, str] = {}
+        cap = self.capability
+        for cid in sorted((c for c in frontier if c not in kept), key=self.priority.__getitem__):
+            options = () if cid in blocked else cap.smallest_coalitions(cid, available)
+            if not options:
+                infeasible[cid] = cap.why_infeasible(cid, available, blocked)
+                continue
+            best = min(options, key=lambda co: _balance_key(co, load))
+            assignments[cid] = best
+            for r in best:
+                load[r] += 1
+        return assignments, infeasible
+
+
+def _balance_key(coalition: Coalition, load: Mapping[str, int]) -> tuple[int, int, tuple[str, ...]]:
+    loads = [load[r] for r in coalition]
+    return (max(loads), sum(loads), tuple(sorted(coalition)))
