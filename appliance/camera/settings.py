@@ -12,6 +12,15 @@ class _Cam(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
 
+class RetrySettings(_Cam):
+    """Exponential back-off between attempts to (re)connect a live device."""
+
+    attempts: int = Field(5, ge=1, le=1000, description="Connection attempts per open() call")
+    initial_delay_s: float = Field(0.5, ge=0.0, le=60.0, description="Wait after the first failure")
+    factor: float = Field(2.0, ge=1.0, le=10.0, description="Each wait is this many times the last")
+    max_delay_s: float = Field(10.0, ge=0.0, le=600.0, description="Longest wait between attempts")
+
+
 class SimCamera(_Cam):
     """The synthetic workcell renders what has been built so far."""
 
@@ -36,6 +45,12 @@ class RecordingCamera(_Cam):
     type: Literal["recording"] = "recording"
     path: Path
     loop: bool = False
+    real_time: bool = Field(
+        False, description="Pace playback at the recorded rate (false: as fast as it is read)"
+    )
+    camera_json: Path | None = Field(
+        None, description="camera.json whose T_camera_design applies when the recording has no sidecar"
+    )
 
 
 class RealSenseCamera(_Cam):
@@ -49,6 +64,12 @@ class RealSenseCamera(_Cam):
     filters: list[Literal["decimation", "spatial", "temporal", "hole_filling"]] = Field(
         default_factory=lambda: ["spatial", "temporal"]
     )
+    align: bool = Field(True, description="Align depth to colour with librealsense's rs.align")
+    camera_json: Path | None = Field(
+        None, description="camera.json holding the calibrated T_camera_design for this mounting"
+    )
+    open_timeout_s: float = Field(10.0, gt=0, le=300, description="Time allowed for open()")
+    retry: RetrySettings = Field(default_factory=RetrySettings)
 
 
 CameraSettings = Annotated[
