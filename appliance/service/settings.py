@@ -1,11 +1,98 @@
-"""The daemon: loop rate, HTTP, store, LED."""
+"""The daemon: loop rate, HTTP, authentication, durable store, status LED, USB design updates."""
 
 from __future__ import annotations
 
-from pydantic import BaseModel, ConfigDict
+from pathlib import Path
+from typing import Annotated, Literal
+
+from pydantic import BaseModel, ConfigDict, Field
 
 
-class ServiceSettings(BaseModel):
-    """The daemon: loop rate, HTTP, store, LED."""
-
+class _S(BaseModel):
     model_config = ConfigDict(extra="forbid")
+
+
+class HttpSettings(_S):
+    """Where the crew's HTTP interface listens and who may read it."""
+
+    host: str = Field("127.0.0.1", description="bind address; 0.0.0.0 to serve the LAN")
+    port: int = Field(8080, ge=0, le=65535, description="TCP port (0 = pick a free one)")
+    lan_read_only: bool = Field(
+        False,
+        description="read-only endpoints (/, /status, /state.png, ...) need no token; "
+        "writes always do",
+    )
+    event_history: int = Field(200, ge=10, le=10000, description="recent events kept for SSE")
+
+
+class AuthSettings(_S):
+    """Where the site token and the crew PIN come from (never from the repository)."""
+
+    token_credential: str = Field(
+        "framewright-token",
+        description="name of the systemd credential ($CREDENTIALS_DIRECTORY/<name>)",
+        pattern=r"^[A-Za-z0-9_.-]+$",
+    )
+    token_file: Path | None = Field(
+        None, description="root-only file holding the site token (refused if group/world readable)"
+    )
+    pin_credential: str = Field("framewright-pin", pattern=r"^[A-Za-z0-9_.-]+$",
+                                description="systemd credential holding the crew PIN")
+    pin_file: Path | None = Field(None, description="root-only file holding the crew PIN")
+    max_failures: int = Field(5, ge=1, le=100, description="failed attempts per client per window")
+    failure_window_s: float = Field(60.0, gt=0, le=3600, description="rate-limit window")
+    lockout_s: float = Field(60.0, gt=0, le=86400, description="lock-out after too many failures")
+
+
+class VirtualLedSettings(_S):
+    """A status LED that lives only in memory (shown on /health and the status page)."""
+
+    type: Literal["virtual"] = "virtual"
+
+
+class SysfsLedSettings(_S):
+    """A Linux LED class device: /sys/class/leds/<name>/{brightness,trigger}."""
+
+    type: Literal["sysfs"] = "sysfs"
+    name: str = Field(..., min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_:.+-]+$")
+    root: Path = Field(Path("/sys/class/leds"), description="LED class folder (tests point elsewhere)")
+
+
+LedSettings = Annotated[VirtualLedSettings | SysfsLedSettings, Field(discriminator="type")]
+
+
+class UsbSettings(_S):
+    """USB design updates: a DXF dropped on a stick becomes a new design version."""
+
+    enabled: bool = Field(True, description="watch the mount folder for new DXF files")
+    mount_dir: Path = Field(Path("/media/framewright"), description="where the udev rule mounts sticks")
+    poll_s: float = Field(2.0, gt=0, le=600, description="how often the folder is looked at")
+
+
+class SimCrewSettings(_S):
+    """The simulated crew of the embedded default: installs members and sometimes says so."""
+
+    enabled: bool = Field(True, description="only used with the sim camera")
+    install_every: int = Field(4, ge=1, le=10000, description="cycles between crew installs")
+    confirm_share: float = Field(0.5, ge=0, le=1, description="share of installs confirmed")
+    seed: int = Field(0, ge=0)
+
+
+class ServiceSettings(_S):
+    """The daemon: loop rate, HTTP, authentication, store, LED, USB design updates."""
+
+    loop_hz: float = Field(2.0, gt=0, le=60, description="closed-loop cycles per second (at most)")
+    store: Path = Field(Path("/var/lib/framewright/framewright.db"),
+                        description="the durable SQLite store (relative to the config file)")
+    http: HttpSettings = Field(default_factory=HttpSettings)
+    auth: AuthSettings = Field(default_factory=AuthSettings)
+    led: LedSettings = Field(default_factory=VirtualLedSettings)
+    usb: UsbSettings = Field(default_factory=UsbSettings)
+    sim_crew: SimCrewSettings = Field(default_factory=SimCrewSettings)
+    contradict_cycles: int = Field(
+        5, ge=1, le=1000,
+        description="consecutive cycles perception must contradict a confirmation before it "
+        "raises an attention event and perception wins",
+    )
+    fault_after: int = Field(3, ge=1, le=1000, description="consecutive failures before degraded")
+    watchdog_s: float = Field(30.0, gt=0, le=3600, description="matches WatchdogSec= in the unit")

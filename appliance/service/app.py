@@ -1,0 +1,263 @@
+"""The crew's HTTP interface: read endpoints, SSE, images, metrics, authenticated writes."""
+
+from __future__ import annotations
+
+import asyncio
+import ipaddress
+from collections.abc import AsyncIterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+from fastapi import Depends, FastAPI, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import (
+    FileResponse,
+    JSONResponse,
+    PlainTextResponse,
+    Response,
+    StreamingResponse,
+)
+from pydantic import BaseModel, ConfigDict, Field
+
+from appliance import __version__
+from appliance.errors import BadInputError
+from appliance.service.auth import Authenticator
+from appliance.service.hub import sse_format
+from appliance.service.images import png_bytes, render_state
+from appliance.service.loop import ServiceLoop
+from appliance.service.metrics import prometheus_text
+from appliance.state.store import ReplayError, StoreError
+
+STATIC = Path(__file__).resolve().parent / "static"
+STATIC_FILES = {"app.js": "text/javascript", "style.css": "text/css"}
+SESSION_COOKIE = "fw_session"
+
+
+@dataclass
+class AppServices:
+    """What the HTTP interface serves: the running loop and the authenticator."""
+
+    loop: ServiceLoop
+    auth: Authenticator
+
+
+class HttpError(Exception):
+    """An HTTP error with a clear one-line message."""
+
+    def __init__(self, status: int, message: str, headers: dict[str, str] | None = None) -> None:
+        super().__init__(message)
+        self.status, self.message, self.headers = status, message, headers or {}
+
+
+class ConfirmRequest(BaseModel):
+    """A crew member says a component is installed or removed."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    component_id: str = Field(..., min_length=1, max_length=120)
+    action: Literal["installed", "removed"]
+    request_id: str = Field(..., pattern=r"^[A-Za-z0-9_.:-]{8,80}$",
+                            description="unique per tap (a replayed id is refused)")
+
+
+class LoginRequest(BaseModel):
+    """A phone logs in with the crew PIN and gets a session cookie."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    pin: str = Field(..., min_length=1, max_length=32)
+
+
+def _client(request: Request) -> str:
+    return request.client.host if request.client else "unknown"
+
+
+def _is_loopback(host: str) -> bool:
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return host in ("localhost", "testclient")
+
+
+def create_app(config: Any, services: AppServices) -> FastAPI:
+    """The FastAPI application for one running service (OpenAPI at /docs and /openapi.json)."""
+    loop, auth = services.loop, services.auth
+    http = loop.settings.http
+    app = FastAPI(title="Framewright appliance", version=__version__,
+                  description="Watches the assembly table, plans and drives the cobots.")
+    image_cache: dict[str, tuple[Any, bytes]] = {}
+
+    @app.exception_handler(HttpError)
+    async def _http_error(request: Request, exc: HttpError) -> JSONResponse:
+        return JSONResponse({"error": exc.message}, status_code=exc.status, headers=exc.headers)
+
+    @app.exception_handler(RequestValidationError)
+    async def _invalid(request: Request, exc: RequestValidationError) -> JSONResponse:
+        errors = exc.errors()
+        first = errors[0] if errors else {"loc": (), "msg": "invalid request"}
+        where = ".".join(str(p) for p in first.get("loc", ()) if p != "body") or "body"
+        return JSONResponse({"error": f"malformed request: {where}: {first.get('msg')}"},
+                            status_code=422)
+
+    def credentials(request: Request) -> tuple[str | None, str | None, str | None]:
+        header = request.headers.get("authorization", "")
+        token = header[7:].strip() if header.lower().startswith("bearer ") else None
+        pin = request.headers.get("x-crew-pin")
+        return token, pin, request.cookies.get(SESSION_COOKIE)
+
+    def require_write(request: Request) -> str:
+        if not auth.configured:
+            raise HttpError(403, "writes are disabled: no site token or crew PIN is configured")
+        token, pin, session = credentials(request)
+        result = auth.check(_client(request), token=token, pin=pin, session=session)
+        if result.ok:
+            return result.who
+        if result.retry_after_s > 0:
+            raise HttpError(429, result.problem,
+                            {"Retry-After": str(int(result.retry_after_s) + 1)})
+        raise HttpError(401, result.problem, {"WWW-Authenticate": "Bearer"})
+
+    def require_read(request: Request) -> None:
+        if http.lan_read_only or _is_loopback(_client(request)):
+            return
+        require_write(request)
+
+    read = [Depends(require_read)]
+
+    @app.get("/", include_in_schema=False, dependencies=read)
+    def index() -> FileResponse:
+        return FileResponse(STATIC / "index.html", media_type="text/html")
+
+    @app.get("/static/{name}", include_in_schema=False, dependencies=read)
+    def static(name: str) -> FileResponse:
+        if name not in STATIC_FILES:
+            raise HttpError(404, f"no static file {name!r}")
+        return FileResponse(STATIC / name, media_type=STATIC_FILES[name])
+
+    @app.get("/health", summary="Liveness and what is degraded")
+    def health() -> dict[str, Any]:
+        out = loop.health.as_dict()
+        out.update(led=loop.led.pattern, cycle=loop.cycle_no, version=__version__)
+        return out
+
+    @app.get("/status", dependencies=read, summary="What the appliance is doing")
+    def status() -> dict[str, Any]:
+        return loop.status()
+
+    @app.get("/state", dependencies=read, summary="state.json (contracts.md)")
+    def state() -> dict[str, Any]:
+        with loop.lock:
+            current = loop.state
+        if current is None:
+            raise HttpError(503, "no state yet: the first cycle has not finished")
+        return current
+
+    @app.get("/plan", dependencies=read, summary="The plan in force")
+    def plan() -> dict[str, Any]:
+        with loop.lock:
+            return {"cycle": loop.cycle_no, "plan": loop.plan_json, "frontier": loop.frontier,
+                    "robots": loop.robots}
+
+    @app.get("/confirmations", dependencies=read, summary="Stored crew confirmations")
+    def confirmations(limit: int = 100) -> list[dict[str, Any]]:
+        return [c.as_dict() for c in loop.store.confirmations(limit=max(1, min(limit, 1000)))]
+
+    @app.get("/events", dependencies=read, summary="Live updates (server-sent events)")
+    async def events(request: Request, after: int = 0, once: bool = False) -> Response:
+        last = request.headers.get("last-event-id", "")
+        start = int(last) if last.isdigit() else after
+        queue = loop.hub.subscribe()
+        backlog = loop.hub.recent(after_id=start)
+        if once:
+            loop.hub.unsubscribe(queue)
+            return Response("".join(sse_format(e) for e in backlog),
+                            media_type="text/event-stream")
+
+        async def stream() -> AsyncIterator[str]:
+            try:
+                yield "retry: 2000\n\n"
+                sent = start
+                for e in backlog:
+                    sent = e["id"]
+                    yield sse_format(e)
+                while not loop.stopping.is_set():
+                    try:
+                        e = await asyncio.wait_for(queue.get(), timeout=1.0)
+                    except asyncio.TimeoutError:
+                        if await request.is_disconnected():
+                            break
+                        yield ": keep-alive\n\n"
+                        continue
+                    if e["id"] > sent:
+                        sent = e["id"]
+                        yield sse_format(e)
+            finally:
+                loop.hub.unsubscribe(queue)
+
+        return StreamingResponse(stream(), media_type="text/event-stream",
+                                 headers={"Cache-Control": "no-cache"})
+
+    def _png(kind: str) -> Response:
+        with loop.lock:
+            key = (kind, frozenset(loop.installed), tuple(loop.frontier),
+                   tuple(sorted(loop.assignments().items())),
+                   tuple(sorted((c, v.action) for c, v in loop.overlay.active.items())),
+                   loop.design_version)
+            cached = image_cache.get(kind)
+            if cached is None or cached[0] != key:
+                design = loop.services.design
+                if kind == "design":
+                    rgb = render_state(design)
+                else:
+                    rgb = render_state(design, set(loop.installed), set(loop.frontier),
+                                       loop.assignments(),
+                                       {c: v.action for c, v in loop.overlay.active.items()})
+                cached = (key, png_bytes(rgb))
+                image_cache[kind] = cached
+        return Response(cached[1], media_type="image/png", headers={"Cache-Control": "no-store"})
+
+    @app.get("/design.png", dependencies=read, summary="The design image")
+    def design_png() -> Response:
+        return _png("design")
+
+    @app.get("/state.png", dependencies=read, summary="The design coloured by status")
+    def state_png() -> Response:
+        return _png("state")
+
+    @app.get("/metrics", dependencies=read, summary="Prometheus metrics")
+    def metrics() -> PlainTextResponse:
+        return PlainTextResponse(prometheus_text(loop), media_type="text/plain; version=0.0.4")
+
+    @app.post("/login", summary="Crew PIN -> session cookie for the status page")
+    def login(body: LoginRequest, request: Request) -> JSONResponse:
+        if not auth.pin:
+            raise HttpError(403, "no crew PIN is configured")
+        result = auth.check(_client(request), pin=body.pin)
+        if not result.ok:
+            status_code = 429 if result.retry_after_s > 0 else 401
+            raise HttpError(status_code, result.problem)
+        response = JSONResponse({"ok": True})
+        response.set_cookie(SESSION_COOKIE, auth.new_session(), httponly=True, samesite="strict",
+                            max_age=12 * 3600)
+        return response
+
+    @app.post("/confirm", summary="Confirm a component installed or removed (stored first)")
+    def confirm(body: ConfirmRequest, who: str = Depends(require_write)) -> dict[str, Any]:
+        try:
+            conf = loop.confirm(body.component_id, body.action, body.request_id, who)
+        except ReplayError as exc:
+            raise HttpError(409, f"replay refused: {exc}") from None
+        except BadInputError as exc:
+            raise HttpError(404, exc.problem) from None
+        except StoreError as exc:
+            raise HttpError(503, f"not stored, try again: {exc}") from None
+        return {"stored": True, "confirmation": conf.as_dict()}
+
+    @app.post("/calibrate", status_code=202, summary="Recalibrate from the markers on the next frame")
+    def calibrate(who: str = Depends(require_write)) -> dict[str, Any]:
+        loop.request_calibration()
+        loop.event("calibration", "info", f"calibration requested by {who}", durable=True)
+        return {"queued": True, "calibration": loop.store.calibration()}
+
+    return app

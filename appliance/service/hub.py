@@ -1,0 +1,63 @@
+"""Live updates for /events: a ring of recent events fanned out to server-sent-event clients."""
+
+from __future__ import annotations
+
+import asyncio
+import itertools
+import json
+import threading
+import time
+from collections import deque
+from typing import Any
+
+
+class EventHub:
+    """Thread-safe publish from the loop; each SSE client reads from its own asyncio queue."""
+
+    def __init__(self, history: int = 200) -> None:
+        self._recent: deque[dict[str, Any]] = deque(maxlen=history)
+        self._subscribers: list[tuple[asyncio.AbstractEventLoop, asyncio.Queue[dict[str, Any]]]] = []
+        self._lock = threading.Lock()
+        self._ids = itertools.count(1)
+
+    def publish(self, kind: str, data: dict[str, Any]) -> dict[str, Any]:
+        """Send an event to every client and keep it for late-comers."""
+        with self._lock:
+            event = {"id": next(self._ids), "kind": kind, "time": time.time(), "data": data}
+            self._recent.append(event)
+            subscribers = list(self._subscribers)
+        for loop, queue in subscribers:
+            try:
+                loop.call_soon_threadsafe(queue.put_nowait, event)
+            except RuntimeError:  # the client's event loop has closed
+                self.unsubscribe(queue)
+        return event
+
+    def recent(self, after_id: int = 0, kinds: set[str] | None = None) -> list[dict[str, Any]]:
+        """Kept events newer than `after_id`."""
+        with self._lock:
+            return [e for e in self._recent
+                    if e["id"] > after_id and (kinds is None or e["kind"] in kinds)]
+
+    def subscribe(self) -> asyncio.Queue[dict[str, Any]]:
+        """A queue that receives every event published from now on (call inside a coroutine)."""
+        queue: asyncio.Queue[dict[str, Any]] = asyncio.Queue(maxsize=1000)
+        with self._lock:
+            self._subscribers.append((asyncio.get_running_loop(), queue))
+        return queue
+
+    def unsubscribe(self, queue: asyncio.Queue[dict[str, Any]]) -> None:
+        """Stop delivering to a queue."""
+        with self._lock:
+            self._subscribers = [(lp, q) for lp, q in self._subscribers if q is not queue]
+
+    @property
+    def clients(self) -> int:
+        """Connected SSE clients."""
+        with self._lock:
+            return len(self._subscribers)
+
+
+def sse_format(event: dict[str, Any]) -> str:
+    """One server-sent event: id, event name and JSON data."""
+    return f"id: {event['id']}\nevent: {event['kind']}\ndata: {json.dumps(event)}\n\n"

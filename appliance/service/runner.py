@@ -1,0 +1,197 @@
+"""`framewright run`: store, design in force, stages, HTTP server thread, signals, shutdown."""
+
+from __future__ import annotations
+
+import logging
+import secrets
+import signal
+import sys
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from appliance.design.model import Design, parse_design
+from appliance.errors import BadInputError, FramewrightError
+from appliance.service.app import AppServices, create_app
+from appliance.service.auth import Authenticator, load_secret
+from appliance.service.led import StatusLed, VirtualLed, create_led
+from appliance.service.loop import ServiceLoop
+from appliance.service.notify import Notifier
+from appliance.service.ports import Services
+from appliance.state.store import Store
+
+log = logging.getLogger(__name__)
+
+BuildServices = Callable[[Any, Design, Path], Services]
+
+
+def read_design_file(path: Path) -> Design:
+    """A design from a DXF (imported) or a components.json; bad files raise BadInputError."""
+    if path.suffix.lower() == ".json":
+        from appliance.design.model import load_design
+
+        return load_design(path)
+    from appliance.design.importer import import_design
+
+    return import_design(path)
+
+
+def open_led(settings: Any) -> StatusLed:
+    """The configured LED; a missing device is logged and replaced by a virtual LED."""
+    try:
+        return create_led(settings)
+    except (FramewrightError, OSError, ImportError) as exc:
+        log.error("status LED unavailable (%s); using a virtual LED", exc)
+        return VirtualLed()
+
+
+def design_in_force(store: Store, config: Any) -> tuple[int, Design]:
+    """The latest stored design version; the configured design only when the store has none."""
+    found = store.design()
+    if found is not None:
+        version, data = found
+        return version, parse_design(data, f"{store.path} (design version {version})")
+    design = read_design_file(Path(config.design))
+    version = store.add_design(design.model_dump(mode="json"), str(config.design))
+    store.add_event("design", "info", f"design {design.frame_id} stored as version {version}",
+                    {"version": version, "source": str(config.design)})
+    return version, design
+
+
+def make_authenticator(settings: Any, say: Callable[[str], None]) -> Authenticator:
+    """Token and PIN from systemd credentials or root-only files; else a PIN for this run."""
+    token = load_secret(settings.token_credential, settings.token_file, "site token")
+    pin = load_secret(settings.pin_credential, settings.pin_file, "crew PIN")
+    if not token and not pin:
+        pin = f"{secrets.randbelow(10**6):06d}"
+        say(f"no site token or crew PIN configured: crew PIN for this run is {pin}")
+    return Authenticator(token, pin, settings.max_failures, settings.failure_window_s,
+                         settings.lockout_s)
+
+
+@dataclass
+class HttpServer:
+    """uvicorn in a background thread, so the loop owns the main thread and the signals."""
+
+    server: Any
+    thread: threading.Thread
+
+    @property
+    def url(self) -> str:
+        """Where it listens."""
+        sock = self.server.servers[0].sockets[0]
+        host, port = sock.getsockname()[:2]
+        return f"http://{host}:{port}/"
+
+    def stop(self) -> None:
+        """Ask uvicorn to exit and wait for it."""
+        self.server.should_exit = True
+        self.thread.join(timeout=10)
+
+
+def start_http(app: Any, host: str, port: int) -> HttpServer:
+    """Start uvicorn on host:port in a thread and wait until it accepts connections."""
+    import uvicorn
+
+    config = uvicorn.Config(app, host=host, port=port, log_level="warning", access_log=False,
+                            timeout_graceful_shutdown=2, lifespan="off")
+    server = uvicorn.Server(config)
+    thread = threading.Thread(target=server.run, name="http", daemon=True)
+    thread.start()
+    deadline = time.monotonic() + 20
+    while not server.started:
+        if not thread.is_alive() or time.monotonic() > deadline:
+            raise FramewrightError(f"the HTTP server could not listen on {host}:{port}")
+        time.sleep(0.02)
+    return HttpServer(server, thread)
+
+
+class Progress:
+    """Terminal progress: one line whenever the installed count, plan or health changes."""
+
+    def __init__(self, loop: ServiceLoop, out: Any = None) -> None:
+        self.loop, self.out = loop, out or sys.stdout
+        self.last: tuple[Any, ...] = ()
+
+    def __call__(self) -> None:
+        loop = self.loop
+        total = len(loop.services.design.ids())
+        busy = ", ".join(f"{c}<-{r}" for c, r in sorted(loop.assignments().items())[:4])
+        key = (len(loop.installed), busy, loop.health.overall(), loop.done)
+        if key == self.last:
+            return
+        self.last = key
+        bar = "#" * int(20 * len(loop.installed) / max(1, total))
+        print(f"cycle {loop.cycle_no:5d} [{bar:<20}] {len(loop.installed):3d}/{total} installed"
+              f"  {loop.health.overall():9s} {busy}", file=self.out, flush=True)
+
+
+def usb_watcher(config: Any, base: Path, build: BuildServices,
+                loop: ServiceLoop) -> Callable[[], None] | None:
+    """The USB design-update check run between cycles (None when disabled)."""
+    usb = config.service.usb
+    if not usb.enabled:
+        return None
+    from appliance.service.usb import DesignWatcher
+
+    def switch(design: Design, version: int) -> None:
+        loop.switch_design(build(config, design, base), version)
+
+    watcher = DesignWatcher(usb.mount_dir, usb.poll_s, loop.store, read_design_file, switch,
+                            loop.event)
+    return watcher.poll
+
+
+def run_service(config: Any, base: Path, build: BuildServices, *, max_cycles: int | None = None,
+                until_done: bool = False, host: str | None = None, port: int | None = None,
+                quiet: bool = False) -> int:
+    """Run the appliance until SIGTERM/SIGINT, `max_cycles` or (with `until_done`) completion."""
+    settings = config.service
+
+    def say(text: str) -> None:
+        if not quiet:
+            print(text, flush=True)
+
+    notifier = Notifier()
+    led = open_led(settings.led)
+    led.show("booting")
+    store_path = settings.store if settings.store.is_absolute() else base / settings.store
+    store = Store(store_path)
+    try:
+        version, design = design_in_force(store, config)
+        services = build(config, design, base)
+    except BadInputError as exc:
+        led.show("fault")
+        store.add_event("fault", "fault", f"cannot start: {exc.one_line()}")
+        store.close()
+        raise
+    loop = ServiceLoop(settings, store, services, version, led, notifier)
+    loop.settings_site = config.site_name
+    loop.resume()
+    auth = make_authenticator(settings.auth, say)
+    app = create_app(config, AppServices(loop, auth))
+    http = start_http(app, host or settings.http.host, settings.http.port if port is None else port)
+    say(f"status page: {http.url}")
+    stop = threading.Event()
+
+    def on_signal(signum: int, _frame: Any) -> None:
+        log.info("signal %d: stopping", signum)
+        stop.set()
+
+    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGTERM, signal.SIGINT)}
+    progress = Progress(loop) if not quiet else None
+    try:
+        loop.run(stop, max_cycles=max_cycles, until_done=until_done, after_cycle=progress,
+                 between=usb_watcher(config, base, build, loop))
+    finally:
+        loop.stopping.set()
+        http.stop()
+        loop.shutdown()
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+    say(f"stopped after cycle {loop.cycle_no}: {len(loop.installed)}/"
+        f"{len(services.design.ids())} installed")
+    return 0
