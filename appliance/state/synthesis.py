@@ -1,0 +1,106 @@
+"""State synthesis: Filter agent, Match agent, then the reconciliation operator Gamma_rules.
+
+The result gives every design component a status (installed or uninstalled), the paper's
+match vocabulary, and the audit of every change reconciliation made.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+
+from appliance.agents.base import AgentChain, AgentInputs
+from appliance.camera.frame import Frame
+from appliance.design.model import Design
+from appliance.perception.model import Perception
+from appliance.state.model import ComponentState, StateResult
+from appliance.state.reconcile import LayoutFacts, observe, reconcile
+from appliance.state.rules import RuleSet, build_rules
+from appliance.state.settings import ReconcileSettings
+
+Mode = Literal["design_aligned", "base"]
+
+
+def _outside(design: Design, perception: Perception, matched: dict[str, str | None],
+             tolerance: float) -> set[str]:
+    """Members whose matched rectangle's centre lies outside their footprint (+ tolerance)."""
+    centers = {r.id: r.center for r in perception.rectangles}
+    out = set()
+    for c in design.components:
+        rid = matched.get(c.component_id)
+        if rid is None or rid not in centers:
+            continue
+        x, y = centers[rid]
+        x0, y0, x1, y1 = c.geometry.bounding_box
+        if not (x0 - tolerance <= x <= x1 + tolerance and y0 - tolerance <= y <= y1 + tolerance):
+            out.add(c.component_id)
+    return out
+
+
+def synthesize(design: Design, frame: Frame | None, perception: Perception, chain: AgentChain,
+               use_filter: bool = True, mode: Mode = "design_aligned",
+               settings: ReconcileSettings | None = None, rules: RuleSet | None = None,
+               design_image: np.ndarray | None = None,
+               perception_image: np.ndarray | None = None) -> StateResult:
+    """The verified state of one frame (paper Sec. III-C: agents, then Gamma_rules)."""
+    settings = settings or ReconcileSettings()
+    rules = rules or build_rules(design)
+    if mode == "base":  # the raw frame instead of the design-aligned representation
+        perception_image = frame.color if frame is not None else perception_image
+        perception = perception.model_copy(update={"rectangles": [], "evidence": []})
+    inputs = AgentInputs(design=design, perception=perception, frame=frame,
+                         design_image=design_image, perception_image=perception_image, mode=mode)
+    retained: set[str] | None = None
+    filter_backend = None
+    if use_filter and mode == "design_aligned":
+        freply, filter_backend = chain.filter(inputs)
+        retained = set(freply.filtered_rectangles)
+        kept = [r for r in perception.rectangles if r.id in retained]
+        inputs = AgentInputs(design=design, perception=perception.model_copy(
+            update={"rectangles": kept}), frame=frame, design_image=design_image,
+            perception_image=perception_image, mode=mode)
+    reply, backend = chain.match(inputs)
+    decisions = {m.component_id: m for m in reply.component_matches}
+    evidence = {e.component_id: e for e in perception.evidence}
+    obs = {cid: observe(decisions[cid], evidence.get(cid), settings.evidence)
+           for cid in rules.ids}
+    matched = {cid: m.matched_to for cid, m in decisions.items()}
+    facts = LayoutFacts(matched_to=matched, retained=retained,
+                        outside_footprint=_outside(design, perception, matched,
+                                                   settings.layout_tolerance_in))
+    claimed = {cid for cid, o in obs.items() if o.present}
+    rec = reconcile(rules, claimed, obs, facts, prune_isolated=settings.prune_isolated,
+                    sibling_completion=settings.sibling_completion)
+    components = []
+    for c in design.components:
+        cid = c.component_id
+        m = decisions[cid]
+        installed = cid in rec.installed
+        status, inference, reason = m.match_status, m.inference_type, m.reason
+        if installed and cid not in claimed:
+            status, inference = "inferred_installed", rec.inferred.get(cid)
+            reason = rec.reasons.get(cid, reason)
+        elif not installed and cid in claimed:
+            status, inference = "not_matched", None
+            reason = f"removed by reconciliation: {rec.reasons.get(cid, '')}"
+        elif not installed and status == "inferred_installed":
+            status, inference = "not_matched", None
+        components.append(ComponentState(
+            component_id=cid, type=c.type, bounding_box=list(c.geometry.bounding_box),
+            status="installed" if installed else "uninstalled", match_status=status,
+            matched_to=m.matched_to if installed else None, inference_type=inference,
+            reason=reason[:400]))
+    result = StateResult(
+        design=design.frame_id,
+        installed=[c.component_id for c in components if c.status == "installed"],
+        uninstalled=[c.component_id for c in components if c.status == "uninstalled"],
+        components=components, audit=rec.audit, backend=backend)
+    extra = {"mode": mode, "use_filter": bool(use_filter and mode == "design_aligned"),
+             "filter_backend": filter_backend, "conflicts": rec.conflicts,
+             "filtered_rectangles": sorted(set(reply.filtered_rectangles)
+                                           | ({r.id for r in perception.rectangles} - retained
+                                              if retained is not None else set()))}
+    for key, value in extra.items():
+        setattr(result, key, value)
+    return result
