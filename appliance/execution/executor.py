@@ -1,0 +1,168 @@
+"""Ticks one behaviour tree per robot; keeps unchanged subtrees across plan updates."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import py_trees
+from py_trees.common import Status
+
+from appliance.design.model import Design
+from appliance.execution.behaviours import RobotQueue, TaskContext
+from appliance.execution.driver import CobotDriver
+from appliance.execution.trees import build_branch
+from appliance.planning.planner import Plan
+from appliance.state.events import RobotFailure
+
+
+@dataclass(frozen=True)
+class Completed:
+    """A member the robots report installed."""
+
+    component_id: str
+    robots: tuple[str, ...]
+    tick: int
+
+
+@dataclass
+class TickReport:
+    """What one tick of every tree finished: installs and failures."""
+
+    tick: int
+    completed: list[Completed] = field(default_factory=list)
+    failures: list[RobotFailure] = field(default_factory=list)
+
+
+@dataclass
+class UpdateReport:
+    """What a plan update did to the trees."""
+
+    kept: list[str] = field(default_factory=list)
+    built: list[str] = field(default_factory=list)
+    cancelled: list[str] = field(default_factory=list)
+    retried: list[str] = field(default_factory=list)
+
+
+@dataclass
+class _Task:
+    ctx: TaskContext
+    order: int
+    branches: dict[str, py_trees.composites.Sequence]
+
+
+class Executor:
+    """B_t^k for every robot k: update from P_t, tick, report, show."""
+
+    def __init__(self, drivers: Mapping[str, CobotDriver], design: Design | None = None) -> None:
+        self.drivers = dict(drivers)
+        self.queues = {robot: RobotQueue(robot) for robot in self.drivers}
+        self.tasks: dict[str, _Task] = {}
+        self.awaiting: set[tuple[str, frozenset[str]]] = set()  # done, not yet perceived
+        self.targets: dict[str, tuple[float, float]] = {}
+        if design is not None:
+            for comp in design.components:
+                cx, cy = comp.geometry.center
+                self.targets[comp.component_id] = (float(cx), float(cy))
+        self.tick_count = 0
+
+    def update(self, plan: Plan) -> UpdateReport:
+        """BT_Update: halt removed or reassigned tasks, retry failed ones, build only new ones."""
+        report = UpdateReport()
+        for cid in list(self.tasks):
+            task = self.tasks[cid]
+            coalition = plan.assignments.get(cid)
+            if coalition != task.ctx.coalition:
+                self._drop(cid)
+                report.cancelled.append(cid)
+            elif task.ctx.reported and task.ctx.failure is not None:
+                for branch in task.branches.values():
+                    branch.stop(Status.INVALID)
+                task.ctx.reset()
+                report.retried.append(cid)
+        self.awaiting = {k for k in self.awaiting if plan.assignments.get(k[0]) == k[1]}
+        for cid, coalition in plan.assignments.items():
+            order = plan.order[cid]
+            task = self.tasks.get(cid)
+            if task is not None:
+                if task.order != order:
+                    task.order = order
+                    for robot, branch in task.branches.items():
+                        self.queues[robot].set_order(branch, order)
+                report.kept.append(cid)
+                continue
+            if (cid, coalition) in self.awaiting and not plan.replanned:
+                continue  # installed by the robots; the state has not caught up yet
+            self.awaiting.discard((cid, coalition))
+            self._build(cid, coalition, order)
+            report.built.append(cid)
+        return report
+
+    def _build(self, cid: str, coalition: frozenset[str], order: int) -> None:
+        unknown = sorted(coalition - set(self.drivers))
+        if unknown:
+            raise KeyError(f"plan assigns {cid} to robots without a driver: {unknown}")
+        ctx = TaskContext(cid, coalition, self.targets.get(cid, (0.0, 0.0)))
+        branches = {}
+        for robot in sorted(coalition):
+            branch = build_branch(robot, self.drivers[robot], ctx)
+            self.queues[robot].add_child(branch)
+            self.queues[robot].set_order(branch, order)
+            branches[robot] = branch
+        self.tasks[cid] = _Task(ctx, order, branches)
+
+    def _drop(self, cid: str) -> None:
+        task = self.tasks.pop(cid)
+        for robot, branch in task.branches.items():
+            self.queues[robot].detach(branch)
+
+    def tick(self) -> TickReport:
+        """Tick every robot's tree once, open barriers, and report finished tasks."""
+        self.tick_count += 1
+        report = TickReport(self.tick_count)
+        for queue in self.queues.values():
+            queue.tick_once()
+        for cid in list(self.tasks):
+            task = self.tasks[cid]
+            task.ctx.commit()
+            statuses = [b.status for b in task.branches.values()]
+            robots = tuple(sorted(task.ctx.coalition))
+            if all(s is Status.SUCCESS for s in statuses):
+                report.completed.append(Completed(cid, robots, self.tick_count))
+                self._drop(cid)
+                self.awaiting.add((cid, task.ctx.coalition))
+            elif task.ctx.failure is not None and not task.ctx.reported:
+                if Status.RUNNING not in statuses:
+                    task.ctx.reported = True
+                    robot, action, reason = task.ctx.failure
+                    report.failures.append(RobotFailure(cid, robots, f"{robot} {action}: {reason}"))
+        return report
+
+    def busy(self) -> dict[str, str | None]:
+        """The component each robot is working on (None when idle)."""
+        out: dict[str, str | None] = {}
+        for robot, queue in self.queues.items():
+            child = queue.current_child
+            running = child is not None and child.status is Status.RUNNING
+            out[robot] = _component_of(self, robot, child) if running else None
+        return out
+
+    def snapshot(self) -> dict[str, Any]:
+        """The trees as JSON (schema 'framewright.execution/1', see show.py)."""
+        from appliance.execution.show import snapshot
+
+        return snapshot(self)
+
+    def ascii(self) -> str:
+        """The trees as text for logs."""
+        from appliance.execution.show import ascii_trees
+
+        return ascii_trees(self)
+
+
+def _component_of(executor: Executor, robot: str, branch: object) -> str | None:
+    for cid, task in executor.tasks.items():
+        if task.branches.get(robot) is branch:
+            return cid
+    return None

@@ -1,0 +1,82 @@
+"""Show the behaviour trees: ASCII for logs, a JSON snapshot for the status page.
+
+JSON snapshot, schema ``framewright.execution/1``::
+
+    {"schema": "framewright.execution/1",
+     "tick": 12,                                 # executor ticks so far
+     "robots": [{
+        "robot": "cobot_1",
+        "state": "busy" | "waiting" | "idle",    # waiting = at a sync point for partners
+        "current": {"component_id": "stud_3", "action": "Pick"} | null,
+        "driver": {...},                         # CobotDriver.health()
+        "tasks": [{                              # this robot's queue, in execution order
+            "component_id": "stud_3", "robots": ["cobot_1"], "cooperative": false,
+            "order": 7, "status": "RUNNING" | "SUCCESS" | "FAILURE" | "INVALID",
+            "actions": [{"name": "Move", "status": "SUCCESS"}, ...]}]}]}
+
+``INVALID`` means not started yet (py_trees' name for it).
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+import py_trees
+from py_trees.common import Status
+
+from appliance.execution.behaviours import SyncPoint
+
+if TYPE_CHECKING:
+    from appliance.execution.executor import Executor
+
+SCHEMA = "framewright.execution/1"
+
+
+def snapshot(executor: Executor) -> dict[str, Any]:
+    """Every robot's tree as plain JSON data (schema above)."""
+    by_branch = {
+        id(branch): (cid, task)
+        for cid, task in executor.tasks.items()
+        for branch in task.branches.values()
+    }
+    robots = []
+    for robot, queue in executor.queues.items():
+        tasks = []
+        current = None
+        state = "idle"
+        for branch in queue.children:
+            cid, task = by_branch[id(branch)]
+            actions = [{"name": a.name, "status": a.status.name} for a in branch.children]
+            tasks.append(
+                {
+                    "component_id": cid,
+                    "robots": sorted(task.ctx.coalition),
+                    "cooperative": task.ctx.cooperative,
+                    "order": task.order,
+                    "status": branch.status.name,
+                    "actions": actions,
+                }
+            )
+            if branch.status is Status.RUNNING and current is None:
+                running = next((a for a in branch.children if a.status is Status.RUNNING), None)
+                current = {"component_id": cid, "action": running.name if running else None}
+                state = "waiting" if isinstance(running, SyncPoint) else "busy"
+        robots.append(
+            {
+                "robot": robot,
+                "state": state,
+                "current": current,
+                "driver": executor.drivers[robot].health(),
+                "tasks": tasks,
+            }
+        )
+    return {"schema": SCHEMA, "tick": executor.tick_count, "robots": robots}
+
+
+def ascii_trees(executor: Executor) -> str:
+    """Every robot's tree with statuses, as py_trees draws it in ASCII."""
+    parts = [
+        py_trees.display.ascii_tree(queue, show_status=True).rstrip()
+        for queue in executor.queues.values()
+    ]
+    return "\n".join(parts) + "\n"
