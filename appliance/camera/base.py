@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from types import TracebackType
 from typing import Literal
 
-from appliance.camera.errors import CameraError, CameraUnavailableError
+from appliance.camera.errors import CameraError
 from appliance.camera.frame import Frame
 
 HealthStatus = Literal["ok", "down", "closed"]
@@ -72,9 +72,12 @@ class Camera(ABC):
         self._down_reason = ""
 
     def read(self, timeout_s: float = 2.0) -> Frame:
-        """The next new frame; raises a CameraError subclass when none can be had."""
+        """The next new frame; raises a CameraError subclass when none can be had.
+
+        A camera that was never opened (or was closed) is opened first within `timeout_s`.
+        """
         if not self._is_open:
-            raise CameraUnavailableError("not open (call open() first)", source=self.name)
+            self.open(timeout_s)
         try:
             frame = self._read(timeout_s)
         except CameraError as exc:

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, Literal, Union
+from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -73,7 +73,7 @@ class RealSenseCamera(_Cam):
 
 
 CameraSettings = Annotated[
-    Union[SimCamera, FolderCamera, RecordingCamera, RealSenseCamera], Field(discriminator="type")
+    SimCamera | FolderCamera | RecordingCamera | RealSenseCamera, Field(discriminator="type")
 ]
 
 

@@ -1,0 +1,67 @@
+"""The simulator as a camera: renders the design with whatever `installed_source()` says is built."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterable
+from typing import Any
+
+from appliance.camera.base import Camera
+from appliance.camera.errors import CameraUnavailableError
+from appliance.camera.frame import Frame
+from appliance.camera.settings import SimCamera
+
+InstalledSource = Callable[[], Iterable[str]]
+
+
+class SimulatedCamera(Camera):
+    """Each read() renders one frame of the synthetic workcell (appliance.sim.render)."""
+
+    def __init__(
+        self,
+        settings: SimCamera,
+        *,
+        design: Any = None,
+        installed_source: InstalledSource | None = None,
+        workcell: Any = None,
+    ) -> None:
+        super().__init__()
+        self.settings = settings
+        self.name = f"sim {settings.setting}"
+        self.design = design
+        self.installed_source: InstalledSource = installed_source or (lambda: ())
+        self.workcell = workcell
+        self._render: Callable[..., Frame] | None = None
+        self._scene: Any = None
+        self._count = 0
+
+    def _open(self, timeout_s: float) -> None:
+        if self.design is None:
+            raise CameraUnavailableError("the simulated camera needs a design", source=self.name)
+        from appliance.sim.render import render_frame
+        from appliance.sim.scene import SceneSpec
+
+        s = self.settings
+        # One fixed scene (table, light, camera pose) for the whole stream, as on a real site.
+        self._scene = SceneSpec(
+            setting=s.setting, clutter=s.clutter, people=1 if s.people else 0, seed=s.seed
+        )
+        if self.workcell is None:
+            from appliance.workcell import load_workcell
+
+            self.workcell = load_workcell()
+        self._render = render_frame
+        self._count = 0
+
+    def _read(self, timeout_s: float) -> Frame:
+        assert self._render is not None
+        installed = sorted(set(self.installed_source()))
+        frame = self._render(self.design, installed, self._scene, self.workcell)
+        frame.index = self._count
+        frame.timestamp = time.time()
+        frame.meta.update(frame_number=self._count, installed=installed)
+        self._count += 1
+        return frame
+
+    def _close(self) -> None:
+        self._render = None
