@@ -2,10 +2,69 @@
 
 from __future__ import annotations
 
-from pydantic import BaseModel, ConfigDict
+from pydantic import BaseModel, ConfigDict, Field
 
 
-class PerceptionSettings(BaseModel):
+class _S(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class ProfileWeights(_S):
+    """Weights of the 6-D segmentation feature [L, a, b, wx*x, wy*y, wz*z] for one setting."""
+
+    wx: float = Field(10.0, ge=0, le=200, description="weight of the normalised image x")
+    wy: float = Field(10.0, ge=0, le=200, description="weight of the normalised image y")
+    wz: float = Field(40.0, ge=0, le=400, description="weight of the normalised height above table")
+    color_weight: float = Field(1.0, ge=0, le=10, description="weight of Lab in the features")
+    score_color: float = Field(0.3, ge=0, le=1, description="cluster score: lumber-colour share")
+    score_depth: float = Field(0.5, ge=0, le=1, description="cluster score: member-height share")
+    score_position: float = Field(0.2, ge=0, le=1, description="cluster score: in-footprint share")
+    mask_inconsistent_depth: bool = Field(
+        False, description="drop pixels whose depth is missing or off every member height"
+    )
+
+
+def _indoor() -> ProfileWeights:
+    return ProfileWeights()
+
+
+def _outdoor() -> ProfileWeights:
+    return ProfileWeights(wz=80.0, color_weight=0.6, score_color=0.15, score_depth=0.65,
+                          score_position=0.2, mask_inconsistent_depth=True)
+
+
+class CalibrationSettings(_S):
+    """Limits for accepting a marker calibration."""
+
+    min_markers: int = Field(3, ge=2, le=50, description="fewest markers a calibration may use")
+    max_error_px: float = Field(2.0, gt=0, le=50, description="largest RMS reprojection error, px")
+    max_error_in: float = Field(0.25, gt=0, le=10, description="largest RMS error on the table, in")
+    moved_px: float = Field(3.0, gt=0, le=100, description="marker shift that means 'moved', px")
+
+
+class PerceptionSettings(_S):
     """Perception tuning (segmentation weights per profile, refinement tolerances)."""
 
-    model_config = ConfigDict(extra="forbid")
+    px_per_inch: float = Field(4.0, ge=1.0, le=10.0, description="design-plane raster resolution")
+    margin_in: float = Field(12.0, ge=0, le=120, description="table region beyond the design extent")
+    clusters: int = Field(6, ge=2, le=16, description="K of the K-means segmentation")
+    kmeans_samples: int = Field(6000, ge=500, le=2_000_000, description="pixels K-means is fit on")
+    reuse_clusters: bool = Field(True, description="start K-means from the previous frame's centres")
+    fast: bool = Field(True, description="table-region raster + subsampled K-means (False: paper)")
+    indoor: ProfileWeights = Field(default_factory=_indoor)
+    outdoor: ProfileWeights = Field(default_factory=_outdoor)
+    height_tol_in: float = Field(1.6, gt=0, le=6, description="|height - member top| counted 'at top'")
+    table_tol_in: float = Field(1.0, gt=0, le=6, description="height below this is 'at table'")
+    occluder_margin_in: float = Field(2.5, gt=0, le=24, description="above top by this: occluded")
+    min_member_in: float = Field(6.0, gt=0, le=120, description="shortest rectangle kept, inches")
+    width_tol_in: float = Field(1.0, gt=0, le=12, description="width slack vs. design members")
+    merge_gap_in: float = Field(8.0, ge=0, le=48, description="largest gap bridged between fragments")
+    split_min_coverage: float = Field(0.6, gt=0, le=1, description="mask share a split piece needs")
+    track_iou: float = Field(0.3, gt=0, le=1, description="IoU that links a rectangle to a track")
+    track_keep_frames: int = Field(3, ge=0, le=100, description="frames an occluded track survives")
+    track_smoothing: float = Field(0.5, ge=0, le=1, description="weight of the new corners (EMA)")
+    calibration: CalibrationSettings = Field(default_factory=CalibrationSettings)
+
+    def weights(self, profile: str) -> ProfileWeights:
+        """The segmentation weights of one profile ('indoor' or 'outdoor')."""
+        return self.outdoor if profile == "outdoor" else self.indoor

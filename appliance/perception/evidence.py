@@ -1,0 +1,128 @@
+"""Design-driven evidence: what depth and colour say inside each component's own footprint.
+
+Because camera and design are registered, every design component has a footprint in the
+design raster. Its *exclusive* part (where no other, differently shaped member lies) is
+measured: the share of pixels at the component's expected top height, at table height,
+occluded (nearer the camera than its top), without depth, and lumber-coloured.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from appliance.design.model import Design
+from appliance.perception.geometry import INCH, DesignRaster
+from appliance.perception.model import ComponentEvidence
+from appliance.perception.segmentation import level_tolerances, lumber_like
+from appliance.perception.settings import PerceptionSettings
+
+_INDEX_CACHE: dict[tuple, dict[str, np.ndarray]] = {}
+
+
+def _fill(poly_px: np.ndarray, raster: DesignRaster, erode_px: int = 0) -> np.ndarray:
+    import cv2
+
+    m = np.zeros((raster.height, raster.width), np.uint8)
+    cv2.fillPoly(m, [np.round(poly_px).astype(np.int32)], 1)
+    if erode_px > 0:
+        eroded = cv2.erode(m, np.ones((2 * erode_px + 1, 2 * erode_px + 1), np.uint8))
+        if eroded.sum() >= 0.3 * m.sum():
+            m = eroded
+    return m.astype(bool)
+
+
+def footprint_pixels(design: Design, raster: DesignRaster) -> dict[str, np.ndarray]:
+    """Flat raster indices of each component's exclusive footprint (cached per design/raster)."""
+    key = (id(design), tuple(design.ids()), raster)
+    hit = _INDEX_CACHE.get(key)
+    if hit is not None:
+        return hit
+    erode = max(int(round(0.2 * raster.px_per_inch)), 0)
+    masks = {c.component_id: _fill(raster.to_px(np.asarray(c.geometry.corners)), raster, erode)
+             for c in design.components}
+    out: dict[str, np.ndarray] = {}
+    for cid, m in masks.items():
+        others = np.zeros_like(m)
+        area = m.sum()
+        for oid, om in masks.items():
+            if oid == cid:
+                continue
+            inter = (m & om).sum()
+            if inter and inter < 0.9 * max(area, om.sum()):  # a different member crosses it
+                others |= om
+        exclusive = m & ~others
+        out[cid] = np.flatnonzero(exclusive if exclusive.sum() >= 0.2 * area else m)
+    if len(_INDEX_CACHE) > 8:
+        _INDEX_CACHE.clear()
+    _INDEX_CACHE[key] = out
+    return out
+
+
+def lumber_model(lab: np.ndarray, sample: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """Robust centre and spread of the a/b colour of observed member tops (None: too few)."""
+    ab = lab.reshape(-1, 3)[sample][:, 1:]
+    if len(ab) < 500:
+        return None
+    med = np.median(ab, axis=0)
+    mad = np.median(np.abs(ab - med), axis=0) * 1.4826
+    return med, np.maximum(mad, 2.0)
+
+
+def lumber_pixels(lab: np.ndarray, model: tuple[np.ndarray, np.ndarray] | None) -> np.ndarray:
+    """Flat bool: pixels whose colour looks like lumber (the frame's own boards if known)."""
+    flat = lab.reshape(-1, 3)
+    prior = lumber_like(flat)
+    if model is None:
+        return prior
+    med, spread = model
+    z = np.abs(flat[:, 1:] - med) / spread
+    return (z.max(axis=1) <= 3.5) & (flat[:, 0] > 20)
+
+
+def component_evidence(design: Design, raster: DesignRaster, height_m: np.ndarray,
+                       lab: np.ndarray, settings: PerceptionSettings) -> list[ComponentEvidence]:
+    """Per-component shares at top / table / occluded / no depth / lumber-coloured."""
+    pix = footprint_pixels(design, raster)
+    h = height_m.ravel()
+    valid = np.isfinite(h)
+    tops = [c.geometry.z_range[1] * INCH for c in design.components]
+    tols = dict(zip([c.component_id for c in design.components],
+                    level_tolerances(tops, settings.height_tol_in * INCH)))
+    # Learn the lumber colour from footprint pixels that stand at a member's top height.
+    sample_parts = []
+    for c in design.components:
+        idx = pix[c.component_id]
+        top = c.geometry.z_range[1] * INCH
+        hv = h[idx]
+        sample_parts.append(idx[np.isfinite(hv) & (np.abs(np.nan_to_num(hv, nan=-9) - top)
+                                                   <= tols[c.component_id])])
+    sample = np.unique(np.concatenate(sample_parts)) if sample_parts else np.zeros(0, int)
+    lumber = lumber_pixels(lab, lumber_model(lab, sample))
+    table_tol = settings.table_tol_in * INCH
+    out = []
+    for c in design.components:
+        idx = pix[c.component_id]
+        n = int(idx.size)
+        if n == 0:
+            out.append(ComponentEvidence(component_id=c.component_id))
+            continue
+        top = c.geometry.z_range[1] * INCH
+        hv = h[idx]
+        ok = valid[idx]
+        hv0 = np.where(ok, hv, np.nan)
+        tol = tols[c.component_id]
+        with np.errstate(invalid="ignore"):
+            at_top = np.abs(hv0 - top) <= tol
+            at_table = hv0 <= min(table_tol, 0.5 * top)
+            occluded = hv0 > top + max(tol, settings.occluder_margin_in * INCH)
+        med = float(np.nanmedian(hv0)) / INCH if ok.any() else None
+        out.append(ComponentEvidence(
+            component_id=c.component_id, pixels=n,
+            at_top=round(float(at_top.sum()) / n, 4),
+            at_table=round(float(at_table.sum()) / n, 4),
+            occluded=round(float(occluded.sum()) / n, 4),
+            no_depth=round(float((~ok).sum()) / n, 4),
+            lumber_color=round(float(lumber[idx].sum()) / n, 4),
+            height_in=None if med is None else round(med, 2),
+        ))
+    return out

@@ -1,0 +1,228 @@
+"""The perception stage: RGB-D frame -> design-aligned rectangles + per-component evidence.
+
+Stages (each a pure function in its own module): geometry (pixels -> design raster with
+heights), segmentation (6-D K-means + cluster scoring), primitives (gradient, Canny, Hough,
+merging, minimum-area rectangles), refinement (topology-aware), tracking, evidence.
+
+``settings.fast`` (default) segments the table region of the design raster with a
+subsampled K-means warm-started from the previous frame; ``fast=False`` is the paper's
+variant: K-means over every pixel of the full camera image, mapped to the raster afterwards.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from appliance.camera.frame import Frame
+from appliance.design.model import Design
+from appliance.perception import geometry as geo
+from appliance.perception import primitives as prim
+from appliance.perception.evidence import component_evidence
+from appliance.perception.model import Perception, Rectangle
+from appliance.perception.profile import detect_profile
+from appliance.perception.refinement import refine, shape_of
+from appliance.perception.segmentation import fill_holes, lab_image, segment
+from appliance.perception.settings import PerceptionSettings
+from appliance.perception.tracking import Tracker
+
+INCH = geo.INCH
+
+
+@dataclass
+class Observation:
+    """A frame resampled onto the design raster: colour, Lab, height (m, NaN = no depth)."""
+
+    raster: geo.DesignRaster
+    rgb: np.ndarray
+    lab: np.ndarray
+    height: np.ndarray
+    region: np.ndarray
+    on_design: np.ndarray
+    extras: dict = field(default_factory=dict)
+
+
+def design_mask(design: Design, raster: geo.DesignRaster, grow_in: float = 1.0) -> np.ndarray:
+    """Union of the design footprints on the raster, grown by ``grow_in`` inches."""
+    import cv2
+
+    m = np.zeros((raster.height, raster.width), np.uint8)
+    for c in design.components:
+        cv2.fillPoly(m, [np.round(raster.to_px(np.asarray(c.geometry.corners))).astype(np.int32)], 1)
+    k = max(int(round(grow_in * raster.px_per_inch)), 0) * 2 + 1
+    return cv2.dilate(m, np.ones((k, k), np.uint8)).astype(bool)
+
+
+def member_tops_m(design: Design) -> list[float]:
+    """The distinct top heights of the design's members, metres above the table."""
+    return sorted({round(c.geometry.z_range[1] * INCH, 5) for c in design.components})
+
+
+def observe(frame: Frame, design: Design, settings: PerceptionSettings) -> Observation:
+    """Resample colour and height above the table onto the design raster (member-top plane)."""
+    import cv2
+
+    K, T = frame.camera.K(), frame.camera.T()
+    raster = geo.DesignRaster.around(design.extent(), settings.margin_in, settings.px_per_inch)
+    top = max(member_tops_m(design))
+    maps = geo.raster_maps(raster, K, T, top)
+    height_cam = geo.height_above_table(frame.depth_m(), K, T)
+    rgb = geo.to_raster(frame.color, maps)
+    height = geo.to_raster(height_cam, maps, nearest=True, fill=np.nan)
+    valid = np.isfinite(height)
+    smooth = cv2.medianBlur(np.nan_to_num(fill_holes(height, 5), nan=0.0).astype(np.float32), 5)
+    height = np.where(valid, smooth, np.nan).astype(np.float32)
+    h, w = frame.depth.shape
+    region = (maps[0] >= 0) & (maps[0] <= w - 1) & (maps[1] >= 0) & (maps[1] <= h - 1)
+    return Observation(raster, rgb, lab_image(rgb), height, region, design_mask(design, raster),
+                       {"maps": maps, "height_cam": height_cam})
+
+
+def _paper_mask(frame: Frame, design: Design, obs: Observation, settings: PerceptionSettings,
+                profile: str) -> tuple[np.ndarray, object]:
+    """The paper's variant: K-means over every camera pixel, then the mask onto the raster."""
+    import cv2
+
+    K, T = frame.camera.K(), frame.camera.T()
+    top = max(member_tops_m(design))
+    on_design = np.zeros(frame.depth.shape, np.uint8)
+    for c in design.components:
+        pts = np.c_[np.asarray(c.geometry.corners) * INCH, np.full(4, c.geometry.z_range[1] * INCH)]
+        cv2.fillPoly(on_design, [np.round(geo.project(pts, K, T)).astype(np.int32)], 1)
+    seg = segment(frame.color, obs.extras["height_cam"], np.ones(frame.depth.shape, bool),
+                  on_design.astype(bool), member_tops_m(design), settings.weights(profile),
+                  clusters=settings.clusters, samples=None, tol_m=settings.height_tol_in * INCH)
+    del top
+    mask = geo.to_raster(seg.mask.astype(np.uint8), obs.extras["maps"], nearest=True) > 0
+    return mask, seg
+
+
+class _Coverage:
+    """Mask share inside a design-inch polygon (the refinement's view of the raster)."""
+
+    def __init__(self, mask: np.ndarray, raster: geo.DesignRaster) -> None:
+        self.mask, self.raster = mask, raster
+
+    def __call__(self, corners_in: np.ndarray) -> float:
+        return prim.polygon_coverage(self.mask, self.raster.to_px(corners_in))
+
+
+def rectangles_from_mask(mask: np.ndarray, design: Design, raster: geo.DesignRaster,
+                         settings: PerceptionSettings) -> list[np.ndarray]:
+    """Primitives + refinement: the lumber mask to design-inch rectangles (4, 2)."""
+    ppi = raster.px_per_inch
+    widths = [shape_of(np.asarray(c.geometry.corners)).width for c in design.components]
+    edges = prim.edge_map(mask)
+    segs = prim.hough_segments(edges, min_length_px=3.0 * ppi, max_gap_px=2.5 * ppi,
+                               threshold=int(max(10, 2 * ppi)))
+    lines = prim.merge_collinear(segs, angle_tol_deg=3.0, offset_px=0.75 * ppi,
+                                 gap_px=settings.merge_gap_in * ppi)
+    rects_px = prim.pair_rectangles(
+        lines, mask, min_width_px=0.6 * min(widths) * ppi,
+        max_width_px=(max(widths) + settings.width_tol_in) * ppi,
+        min_length_px=0.5 * settings.min_member_in * ppi, min_coverage=0.7)
+    rects = [raster.to_design(r) for r in rects_px]
+    return refine(rects, design, _Coverage(mask, raster), _Coverage(
+        design_mask(design, raster, 0.5), raster), width_tol=settings.width_tol_in,
+        min_length=settings.min_member_in, max_gap=settings.merge_gap_in,
+        split_min_coverage=settings.split_min_coverage)
+
+
+def _rect_stats(corners: np.ndarray, obs: Observation) -> dict:
+    """Height, depth coverage and Lab colour statistics inside one rectangle."""
+    import cv2
+
+    px = obs.raster.to_px(corners)
+    x0, y0 = np.maximum(np.floor(px.min(axis=0)).astype(int), 0)
+    x1 = min(int(np.ceil(px[:, 0].max())) + 1, obs.raster.width)
+    y1 = min(int(np.ceil(px[:, 1].max())) + 1, obs.raster.height)
+    if x1 <= x0 or y1 <= y0:
+        return {"height_in": None, "depth_coverage": 0.0, "color": {}}
+    roi = np.zeros((y1 - y0, x1 - x0), np.uint8)
+    cv2.fillPoly(roi, [np.round(px - [x0, y0]).astype(np.int32)], 1)
+    sel = roi.astype(bool)
+    hv = obs.height[y0:y1, x0:x1][sel]
+    lab = obs.lab[y0:y1, x0:x1][sel]
+    ok = np.isfinite(hv)
+    stats = {"height_in": round(float(np.median(hv[ok])) / INCH, 2) if ok.any() else None,
+             "depth_coverage": round(float(ok.mean()) if hv.size else 0.0, 4), "color": {}}
+    if lab.size:
+        m, s = lab.mean(axis=0), lab.std(axis=0)
+        stats["color"] = {"L": round(float(m[0]), 2), "a": round(float(m[1]), 2),
+                          "b": round(float(m[2]), 2), "L_std": round(float(s[0]), 2)}
+    return stats
+
+
+def _occluded_share(corners: np.ndarray, obs: Observation, top_m: float) -> float:
+    """Share of a polygon whose height is well above the member tops (a person, an arm)."""
+    high = np.nan_to_num(obs.height, nan=0.0) > top_m + 0.1
+    return prim.polygon_coverage(high, obs.raster.to_px(corners))
+
+
+def _to_rectangle(number: int, corners: np.ndarray, obs: Observation, held: bool) -> Rectangle:
+    s = shape_of(corners)
+    stats = _rect_stats(corners, obs)
+    return Rectangle(
+        id=f"P{number}", corners=[[round(float(x), 3), round(float(y), 3)] for x, y in corners],
+        center=[round(s.center[0], 3), round(s.center[1], 3)],
+        size=[round(s.length, 3), round(s.width, 3)], orientation_deg=round(s.angle, 2),
+        height_in=stats["height_in"], depth_coverage=stats["depth_coverage"],
+        color=stats["color"], held=held)
+
+
+def perceive(frame: Frame, design: Design, settings: PerceptionSettings | None = None,
+             tracker: Tracker | None = None, profile: str = "auto",
+             state: dict | None = None) -> Perception:
+    """The whole perception stage for one frame; ``tracker`` keeps ids stable over frames.
+
+    ``state`` (default: the tracker's memory) carries the previous frame's K-means centres so
+    the next frame's clustering starts from them.
+    """
+    settings = settings or PerceptionSettings()
+    if state is None and tracker is not None:
+        state = tracker.memory
+    times: dict[str, float] = {}
+    t0 = time.perf_counter()
+    obs = observe(frame, design, settings)
+    times["observe"] = (time.perf_counter() - t0) * 1000
+    if profile == "auto":
+        profile = detect_profile(obs.lab, obs.height, obs.region & ~obs.on_design)
+    if profile not in ("indoor", "outdoor"):
+        from appliance.errors import BadInputError
+
+        raise BadInputError(None, f"unknown perception profile {profile!r} (auto|indoor|outdoor)")
+    t = time.perf_counter()
+    tops = member_tops_m(design)
+    if settings.fast:
+        init = None
+        if state is not None and settings.reuse_clusters:
+            init = state.get(f"centres_{profile}")
+        seg = segment(obs.rgb, obs.height, obs.region, obs.on_design, tops,
+                      settings.weights(profile), clusters=settings.clusters,
+                      samples=settings.kmeans_samples, tol_m=settings.height_tol_in * INCH,
+                      init=init, seed=frame.index)
+        mask = seg.mask
+        if state is not None:
+            state[f"centres_{profile}"] = seg.centres
+    else:
+        mask, _ = _paper_mask(frame, design, obs, settings, profile)
+    times["segmentation"] = (time.perf_counter() - t) * 1000
+    t = time.perf_counter()
+    rects = rectangles_from_mask(mask, design, obs.raster, settings)
+    times["primitives_refinement"] = (time.perf_counter() - t) * 1000
+    t = time.perf_counter()
+    if tracker is not None:
+        occl = [_occluded_share(tr.corners, obs, max(tops)) > 0.3 for tr in tracker.tracks]
+        tracked = tracker.update(rects, occl)
+    else:
+        order = sorted(rects, key=lambda r: (round(r[:, 0].mean()), r[:, 1].mean()))
+        tracked = [(i, r, False) for i, r in enumerate(order)]
+    rectangles = [_to_rectangle(n, r, obs, held) for n, r, held in tracked]
+    evidence = component_evidence(design, obs.raster, obs.height, obs.lab, settings)
+    times["evidence"] = (time.perf_counter() - t) * 1000
+    times["total"] = (time.perf_counter() - t0) * 1000
+    return Perception(design=design.frame_id, profile=profile, rectangles=rectangles,
+                      evidence=evidence, timings_ms={k: round(v, 2) for k, v in times.items()},
+                      mask_share=round(float(mask.mean()), 4))

@@ -1,0 +1,164 @@
+"""Geometric primitives (paper Sec. III-C-2): gradient, Canny, Hough, merging, rectangles.
+
+All functions work on raster pixel coordinates (col, row); segments are rows
+``[x1, y1, x2, y2]``; rectangles are (4, 2) corner arrays.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def edge_map(mask: np.ndarray) -> np.ndarray:
+    """Morphological gradient of the lumber mask, then Canny: the member boundaries."""
+    import cv2
+
+    m = mask.astype(np.uint8) * 255
+    grad = cv2.morphologyEx(m, cv2.MORPH_GRADIENT, np.ones((3, 3), np.uint8))
+    return cv2.Canny(grad, 50, 150)
+
+
+def hough_segments(edges: np.ndarray, min_length_px: float, max_gap_px: float,
+                   threshold: int = 20) -> np.ndarray:
+    """Probabilistic Hough line segments of an edge map, (N, 4) float."""
+    import cv2
+
+    lines = cv2.HoughLinesP(edges, 1, np.pi / 360, threshold, minLineLength=min_length_px,
+                            maxLineGap=max_gap_px)
+    return np.zeros((0, 4)) if lines is None else lines.reshape(-1, 4).astype(float)
+
+
+def _angle(seg: np.ndarray) -> np.ndarray:
+    """Undirected angle of segments in [0, pi)."""
+    return np.mod(np.arctan2(seg[:, 3] - seg[:, 1], seg[:, 2] - seg[:, 0]), np.pi)
+
+
+def _angle_diff(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    d = np.abs(a - b) % np.pi
+    return np.minimum(d, np.pi - d)
+
+
+def merge_collinear(segs: np.ndarray, angle_tol_deg: float = 3.0, offset_px: float = 2.5,
+                    gap_px: float = 8.0) -> np.ndarray:
+    """Merge nearly collinear segments that overlap or nearly touch into single lines."""
+    n = len(segs)
+    if n == 0:
+        return segs.reshape(0, 4)
+    ang = _angle(segs)
+    length = np.hypot(segs[:, 2] - segs[:, 0], segs[:, 3] - segs[:, 1])
+    parent = list(range(n))
+
+    def find(i: int) -> int:
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    tol = np.radians(angle_tol_deg)
+    order = np.argsort(-length)
+    for ii, i in enumerate(order):
+        d = np.array([np.cos(ang[i]), np.sin(ang[i])])
+        nrm = np.array([-d[1], d[0]])
+        p = segs[i, :2]
+        others = order[ii + 1:]
+        if others.size == 0:
+            break
+        ok = _angle_diff(ang[others], ang[i]) <= tol
+        ends = np.concatenate([segs[others, :2], segs[others, 2:]], axis=0) - p
+        off = np.abs(ends @ nrm).reshape(2, -1).max(axis=0)
+        t = (ends @ d).reshape(2, -1)
+        lo, hi = t.min(axis=0), t.max(axis=0)
+        gap = np.maximum(lo - length[i], -hi)
+        ok &= (off <= offset_px) & (gap <= gap_px)
+        for j in others[ok]:
+            parent[find(j)] = find(i)
+    groups: dict[int, list[int]] = {}
+    for i in range(n):
+        groups.setdefault(find(i), []).append(i)
+    out = []
+    for members in groups.values():
+        s = segs[members]
+        w = length[members]
+        base = members[int(np.argmax(w))]
+        d = np.array([np.cos(ang[base]), np.sin(ang[base])])
+        nrm = np.array([-d[1], d[0]])
+        pts = np.concatenate([s[:, :2], s[:, 2:]], axis=0)
+        t = pts @ d
+        off = float(np.average(np.concatenate([s[:, :2] @ nrm, s[:, 2:] @ nrm]),
+                               weights=np.concatenate([w, w])))
+        a, b = t.min() * d + off * nrm, t.max() * d + off * nrm
+        out.append([a[0], a[1], b[0], b[1]])
+    return np.array(out, dtype=float)
+
+
+def polygon_coverage(mask: np.ndarray, corners: np.ndarray) -> float:
+    """Share of the pixels inside a polygon (raster px) that are set in the mask."""
+    import cv2
+
+    h, w = mask.shape
+    x0, y0 = np.floor(corners.min(axis=0)).astype(int)
+    x1, y1 = np.ceil(corners.max(axis=0)).astype(int) + 1
+    x0c, y0c, x1c, y1c = max(x0, 0), max(y0, 0), min(x1, w), min(y1, h)
+    if x1c <= x0c or y1c <= y0c:
+        return 0.0
+    roi = np.zeros((y1c - y0c, x1c - x0c), np.uint8)
+    cv2.fillPoly(roi, [np.round(corners - [x0c, y0c]).astype(np.int32)], 1)
+    n = int(roi.sum())
+    return float(mask[y0c:y1c, x0c:x1c][roi.astype(bool)].sum()) / n if n else 0.0
+
+
+def min_area_rect(points: np.ndarray) -> np.ndarray:
+    """The minimum-area rectangle (4, 2) around points (Freeman & Shapira)."""
+    import cv2
+
+    return cv2.boxPoints(cv2.minAreaRect(points.astype(np.float32))).astype(float)
+
+
+def pair_rectangles(lines: np.ndarray, mask: np.ndarray, min_width_px: float,
+                    max_width_px: float, min_length_px: float, min_coverage: float = 0.7,
+                    angle_tol_deg: float = 4.0) -> list[np.ndarray]:
+    """Group parallel lines by orientation and proximity; each pair bounds a rectangle.
+
+    For every line and each side, the nearest parallel line within the width range whose
+    overlap is long enough and whose band between them is mostly lumber gives one group; the
+    group's clipped end points give a minimum-area rectangle.
+    """
+    n = len(lines)
+    if n < 2:
+        return []
+    ang = _angle(lines)
+    tol = np.radians(angle_tol_deg)
+    rects: list[np.ndarray] = []
+    seen: set[tuple[int, int]] = set()
+    for i in range(n):
+        d = np.array([np.cos(ang[i]), np.sin(ang[i])])
+        nrm = np.array([-d[1], d[0]])
+        p = lines[i, :2]
+        ti = np.sort([0.0, float((lines[i, 2:] - p) @ d)])
+        par = np.flatnonzero(_angle_diff(ang, ang[i]) <= tol)
+        par = par[par != i]
+        if par.size == 0:
+            continue
+        mids = (lines[par, :2] + lines[par, 2:]) / 2 - p
+        off = mids @ nrm
+        t1, t2 = (lines[par, :2] - p) @ d, (lines[par, 2:] - p) @ d
+        lo = np.maximum(np.minimum(t1, t2), ti[0])
+        hi = np.minimum(np.maximum(t1, t2), ti[1])
+        ok = (np.abs(off) >= min_width_px) & (np.abs(off) <= max_width_px) & (hi - lo >= min_length_px)
+        for side in (1, -1):
+            cand = par[ok & (np.sign(off) == side)]
+            if cand.size == 0:
+                continue
+            for j in cand[np.argsort(np.abs(off[np.searchsorted(par, cand)]))]:
+                k = int(np.searchsorted(par, j))
+                a, b = lo[k], hi[k]
+                pts = np.array([p + a * d, p + b * d, p + a * d + off[k] * nrm,
+                                p + b * d + off[k] * nrm])
+                rect = min_area_rect(pts)
+                if polygon_coverage(mask, rect) >= min_coverage:
+                    key = (min(i, int(j)), max(i, int(j)))
+                    if key not in seen:
+                        seen.add(key)
+                        rects.append(rect)
+                    break
+    return rects

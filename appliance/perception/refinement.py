@@ -1,0 +1,236 @@
+"""Topology-aware refinement (paper Sec. III-C-2): merge, split, filter, in design inches.
+
+Rectangles are (4, 2) corner arrays in design inches. ``coverage(corners)`` returns the share
+of a polygon that the lumber mask covers; the design gives the member footprints, widths and
+lengths the checks are derived from.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from appliance.design.model import Design
+from appliance.perception.primitives import min_area_rect
+
+Coverage = Callable[[np.ndarray], float]
+
+
+@dataclass(frozen=True)
+class Shape:
+    """Centre, long-axis length and width (inches) and long-axis angle (degrees, [0, 180))."""
+
+    center: tuple[float, float]
+    length: float
+    width: float
+    angle: float
+
+
+def shape_of(corners: np.ndarray) -> Shape:
+    """The centre, length, width and orientation of a rectangle or parallelogram."""
+    c = np.asarray(corners, dtype=float)
+    e1, e2 = c[1] - c[0], c[2] - c[1]
+    l1, l2 = float(np.hypot(*e1)), float(np.hypot(*e2))
+    long_edge = e1 if l1 >= l2 else e2
+    length = max(l1, l2)
+    area = polygon_area(c)
+    width = area / length if length > 0 else 0.0
+    ang = float(np.degrees(np.arctan2(long_edge[1], long_edge[0])) % 180.0)
+    cx, cy = c.mean(axis=0)
+    return Shape((float(cx), float(cy)), length, width, ang)
+
+
+def polygon_area(c: np.ndarray) -> float:
+    """Area of a simple polygon (shoelace)."""
+    x, y = c[:, 0], c[:, 1]
+    return float(abs(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))) / 2)
+
+
+def intersection(a: np.ndarray, b: np.ndarray) -> tuple[float, np.ndarray | None]:
+    """Area and polygon of the intersection of two convex polygons."""
+    import cv2
+
+    area, poly = cv2.intersectConvexConvex(a.astype(np.float32), b.astype(np.float32))
+    if area <= 0 or poly is None:
+        return 0.0, None
+    return float(area), poly.reshape(-1, 2).astype(float)
+
+
+def iou(a: np.ndarray, b: np.ndarray) -> float:
+    """Intersection over union of two convex polygons."""
+    inter, _ = intersection(a, b)
+    union = polygon_area(a) + polygon_area(b) - inter
+    return inter / union if union > 0 else 0.0
+
+
+def _angle_gap(a: float, b: float) -> float:
+    d = abs(a - b) % 180.0
+    return min(d, 180.0 - d)
+
+
+def footprints(design: Design) -> list[tuple[str, np.ndarray]]:
+    """Design footprints (id, corners), one per distinct footprint (stacked layers share one)."""
+    out: list[tuple[str, np.ndarray]] = []
+    for comp in design.components:
+        poly = np.asarray(comp.geometry.corners, dtype=float)
+        if any(iou(poly, other) > 0.9 for _, other in out):
+            continue
+        out.append((comp.component_id, poly))
+    return out
+
+
+def split_by_design(rects: list[np.ndarray], design_polys: list[tuple[str, np.ndarray]],
+                    coverage: Coverage, min_coverage: float) -> list[np.ndarray]:
+    """Subdivide a rectangle that spans several adjacent design members at their boundaries."""
+    out: list[np.ndarray] = []
+    for r in rects:
+        area_r = polygon_area(r)
+        spanned: list[np.ndarray] = []
+        for _, poly in design_polys:
+            inter, piece = intersection(r, poly)
+            if piece is not None and (inter >= 0.3 * polygon_area(poly) or inter >= 0.3 * area_r):
+                spanned.append(piece)
+        if len(spanned) < 2:
+            out.append(r)
+            continue
+        for piece in spanned:
+            rect = min_area_rect(piece)
+            if coverage(rect) >= min_coverage:
+                out.append(rect)
+    return out
+
+
+def split_crossings(rects: list[np.ndarray], design_polys: list[tuple[str, np.ndarray]],
+                    min_length: float) -> list[np.ndarray]:
+    """Divide a vertical where it crosses a horizontal, unless one design member spans both."""
+    shapes = [shape_of(r) for r in rects]
+    horizontals = [(r, s) for r, s in zip(rects, shapes) if _angle_gap(s.angle, 0) < 10]
+    out: list[np.ndarray] = []
+    for r, s in zip(rects, shapes):
+        if _angle_gap(s.angle, 90) >= 10:
+            out.append(r)
+            continue
+        pieces = [r]
+        for h, hs in horizontals:
+            new: list[np.ndarray] = []
+            for p in pieces:
+                new.extend(_cut(p, h, hs, design_polys, min_length))
+            pieces = new
+        out.extend(pieces)
+    return out
+
+
+def _cut(v: np.ndarray, h: np.ndarray, hs: Shape, design_polys: list[tuple[str, np.ndarray]],
+         min_length: float) -> list[np.ndarray]:
+    x0, y0 = v.min(axis=0)
+    x1, y1 = v.max(axis=0)
+    hy0, hy1 = h[:, 1].min(), h[:, 1].max()
+    hx0, hx1 = h[:, 0].min(), h[:, 0].max()
+    cx = (x0 + x1) / 2
+    if not (hx0 <= cx <= hx1 and y0 + min_length <= hy0 and hy1 <= y1 - min_length):
+        return [v]
+    area_v = polygon_area(v)
+    for _, poly in design_polys:  # a design member that contains the vertical: keep it whole
+        inter, _ = intersection(v, poly)
+        if inter >= 0.7 * area_v:
+            return [v]
+    below = np.array([[x0, y0], [x1, y0], [x1, hy0], [x0, hy0]], dtype=float)
+    above = np.array([[x0, hy1], [x1, hy1], [x1, y1], [x0, y1]], dtype=float)
+    return [below, above]
+
+
+def merge_fragments(rects: list[np.ndarray], design_polys: list[tuple[str, np.ndarray]],
+                    coverage: Coverage, width_tol: float, max_gap: float,
+                    min_coverage: float = 0.6) -> list[np.ndarray]:
+    """Merge collinear pieces of one member (occlusion, crossings) into one rectangle."""
+    rects = list(rects)
+    changed = True
+    while changed:
+        changed = False
+        shapes = [shape_of(r) for r in rects]
+        for i in range(len(rects)):
+            for j in range(i + 1, len(rects)):
+                if _mergeable(rects[i], rects[j], shapes[i], shapes[j], design_polys,
+                              width_tol, max_gap):
+                    merged = min_area_rect(np.concatenate([rects[i], rects[j]]))
+                    if coverage(merged) >= min_coverage:
+                        rects[i] = merged
+                        del rects[j]
+                        changed = True
+                        break
+            if changed:
+                break
+    return rects
+
+
+def _mergeable(a: np.ndarray, b: np.ndarray, sa: Shape, sb: Shape,
+               design_polys: list[tuple[str, np.ndarray]], width_tol: float,
+               max_gap: float) -> bool:
+    if _angle_gap(sa.angle, sb.angle) > 4 or abs(sa.width - sb.width) > width_tol:
+        return False
+    th = np.radians(sa.angle)
+    d = np.array([np.cos(th), np.sin(th)])
+    nrm = np.array([-d[1], d[0]])
+    delta = np.subtract(sb.center, sa.center)
+    if abs(float(delta @ nrm)) > max(width_tol, 0.5 * min(sa.width, sb.width)):
+        return False
+    gap = abs(float(delta @ d)) - (sa.length + sb.length) / 2
+    if gap <= max_gap:
+        return True
+    for _, poly in design_polys:  # both pieces inside one design member: same member
+        ia, _ = intersection(a, poly)
+        ib, _ = intersection(b, poly)
+        if ia >= 0.7 * polygon_area(a) and ib >= 0.7 * polygon_area(b):
+            return True
+    return False
+
+
+def member_sizes(design: Design) -> list[tuple[float, float]]:
+    """(width, length) of every design member, inches (width = area / length)."""
+    return [(shape_of(np.asarray(c.geometry.corners)).width,
+             shape_of(np.asarray(c.geometry.corners)).length) for c in design.components]
+
+
+def plausible(rect: np.ndarray, sizes: list[tuple[float, float]], width_tol: float,
+              min_length: float) -> bool:
+    """Some design member has this rectangle's width and at least its length."""
+    s = shape_of(rect)
+    if s.length < min_length:
+        return False
+    return any(abs(s.width - w) <= width_tol and s.length <= length + 2 * width_tol
+               for w, length in sizes)
+
+
+def dedupe(rects: list[np.ndarray], width_tol: float) -> list[np.ndarray]:
+    """Drop rectangles that repeat a larger one (same width, lying inside it)."""
+    order = sorted(range(len(rects)), key=lambda i: -polygon_area(rects[i]))
+    kept: list[np.ndarray] = []
+    for i in order:
+        r = rects[i]
+        s = shape_of(r)
+        area = polygon_area(r)
+        dup = False
+        for k in kept:
+            inter, _ = intersection(r, k)
+            if inter >= 0.85 * area and abs(shape_of(k).width - s.width) <= width_tol:
+                dup = True
+                break
+        if not dup:
+            kept.append(r)
+    return kept
+
+
+def refine(rects: list[np.ndarray], design: Design, coverage: Coverage, on_design: Coverage,
+           *, width_tol: float, min_length: float, max_gap: float, split_min_coverage: float,
+           min_on_design: float = 0.5) -> list[np.ndarray]:
+    """The whole refinement: split by design, split crossings, merge, filter, de-duplicate."""
+    polys = footprints(design)
+    out = split_by_design(rects, polys, coverage, split_min_coverage)
+    out = split_crossings(out, polys, min_length)
+    out = merge_fragments(out, polys, coverage, width_tol, max_gap)
+    sizes = member_sizes(design)
+    out = [r for r in out if plausible(r, sizes, width_tol, min_length)]
+    out = [r for r in out if on_design(r) >= min_on_design]
+    return dedupe(out, width_tol)
