@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import os
 import secrets
 import signal
 import sys
@@ -37,6 +38,16 @@ def read_design_file(path: Path) -> Design:
     from appliance.design.importer import import_design
 
     return import_design(path)
+
+
+def store_path(configured: Path | None, base: Path) -> Path:
+    """Where the store lives: configured, else systemd's StateDirectory, else ~/.local/state."""
+    if configured is not None:
+        return configured if configured.is_absolute() else base / configured
+    state_dir = os.environ.get("STATE_DIRECTORY", "").split(":")[0]
+    if state_dir:
+        return Path(state_dir) / "framewright.db"
+    return Path.home() / ".local" / "state" / "framewright" / "framewright.db"
 
 
 def open_led(settings: Any) -> StatusLed:
@@ -158,8 +169,7 @@ def run_service(config: Any, base: Path, build: BuildServices, *, max_cycles: in
     notifier = Notifier()
     led = open_led(settings.led)
     led.show("booting")
-    store_path = settings.store if settings.store.is_absolute() else base / settings.store
-    store = Store(store_path)
+    store = Store(store_path(settings.store, base))
     try:
         version, design = design_in_force(store, config)
         services = build(config, design, base)

@@ -82,8 +82,9 @@ class ServiceSettings(_S):
     """The daemon: loop rate, HTTP, authentication, store, LED, USB design updates."""
 
     loop_hz: float = Field(2.0, gt=0, le=60, description="closed-loop cycles per second (at most)")
-    store: Path = Field(Path("/var/lib/framewright/framewright.db"),
-                        description="the durable SQLite store (relative to the config file)")
+    store: Path | None = Field(
+        None, description="the durable SQLite store (relative to the config file); default "
+        "$STATE_DIRECTORY/framewright.db under systemd, else ~/.local/state/framewright/")
     http: HttpSettings = Field(default_factory=HttpSettings)
     auth: AuthSettings = Field(default_factory=AuthSettings)
     led: LedSettings = Field(default_factory=VirtualLedSettings)

@@ -1,0 +1,133 @@
+"""The executor as the loop sees it, and the simulated world of the embedded default.
+
+`SimWorld` is what is physically on the table in simulation: members the virtual cobots
+finished and members a simulated crew installed (and sometimes confirmed on the HTTP
+interface). The sim camera renders exactly this set; the loop must find it by perception.
+"""
+
+from __future__ import annotations
+
+import logging
+import random
+from collections.abc import Callable, Mapping
+from typing import Any
+
+from appliance.design.model import Design
+
+log = logging.getLogger(__name__)
+
+
+class ExecutionAdapter:
+    """Wraps the Executor: collects completions and failures for event detection."""
+
+    def __init__(self, executor: Any, drivers: Mapping[str, Any], world: SimWorld | None = None):
+        self.executor = executor
+        self.drivers = dict(drivers)
+        self.world = world
+        self.completed: dict[str, int] = {}  # component -> executor tick it was reported done
+        self.failures: list[Any] = []
+        self.ticks = 0
+
+    def update(self, plan: Any) -> None:
+        """BT_Update from the new plan."""
+        self.executor.update(plan)
+
+    def tick(self) -> None:
+        """Tick every tree; finished members are physically on the table in simulation."""
+        report = self.executor.tick()
+        self.ticks += 1
+        for done in report.completed:
+            self.completed[done.component_id] = self.ticks
+            if self.world is not None:
+                self.world.robot_installed(done.component_id)
+        self.failures.extend(report.failures)
+
+    def take_reports(self, installed: set[str], grace: int) -> tuple[set[str], list[Any]]:
+        """Robot installs to treat as expected now, and failures since the last call.
+
+        An install counts once perception sees it, or after `grace` ticks (then, if perception
+        still does not see it, event detection calls it unexplained).
+        """
+        expected = {c for c, t in self.completed.items()
+                    if c in installed or self.ticks - t >= grace}
+        for cid in expected:
+            self.completed.pop(cid, None)
+        failures, self.failures = self.failures, []
+        return expected, failures
+
+    def snapshot(self) -> dict[str, Any]:
+        """What each robot does now, its driver health, and the trees."""
+        busy = self.executor.busy()
+        robots: dict[str, Any] = {}
+        for name, driver in self.drivers.items():
+            health = driver.health()
+            robots[name] = {"component": busy.get(name), "busy": busy.get(name) is not None,
+                            "action": _action(self.executor, name) if busy.get(name) else "idle",
+                            "fault": None if health.get("ok", True) else
+                            str(health.get("error") or "not answering"),
+                            "driver": health.get("driver")}
+        return {"robots": robots, "tick": self.executor.tick_count}
+
+    def stop(self) -> None:
+        """Halt every tree (cancels running motions) and disconnect the cobots."""
+        from py_trees.common import Status
+
+        for queue in self.executor.queues.values():
+            queue.stop(Status.INVALID)
+        for driver in self.drivers.values():
+            driver.close()
+
+
+def _action(executor: Any, robot: str) -> str:
+    """The name of the running leaf of a robot's tree ('move', 'pick', ...)."""
+    queue = executor.queues.get(robot)
+    node = getattr(queue, "current_child", None)
+    while node is not None and getattr(node, "children", None):
+        node = getattr(node, "current_child", None) or node.children[-1]
+        if node is not None and not getattr(node, "children", None):
+            break
+    return str(getattr(node, "name", "working")) if node is not None else "working"
+
+
+class SimWorld:
+    """What is built on the simulated table, a clock in cycles, and the simulated crew."""
+
+    def __init__(self, design: Design, crew: Any) -> None:
+        self.design = design
+        self.crew = crew
+        self.built: set[str] = set()
+        self.cycle = 0
+        self.rng = random.Random(crew.seed)
+        self.confirm: Callable[..., Any] | None = None  # bound to the loop's confirm()
+        self.executor: ExecutionAdapter | None = None
+        self.crew_installs: list[str] = []
+        self._prereq = {c.component_id: set(c.topology.prerequisites) for c in design.components}
+
+    def clock(self) -> float:
+        """Virtual cobots' time, in loop cycles (actions last `durations_cycles`)."""
+        return float(self.cycle)
+
+    def built_now(self) -> set[str]:
+        """The installed source of the sim camera."""
+        return set(self.built)
+
+    def robot_installed(self, component_id: str) -> None:
+        """A virtual cobot finished installing a member."""
+        self.built.add(component_id)
+
+    def before_cycle(self, cycle: int) -> None:
+        """Advance the clock; every `install_every` cycles a crew member installs a member."""
+        self.cycle = cycle
+        if not self.crew.enabled or cycle % self.crew.install_every:
+            return
+        busy = set(self.executor.executor.busy().values()) if self.executor else set()
+        choices = sorted(c for c, pre in self._prereq.items()
+                         if c not in self.built and pre <= self.built and c not in busy)
+        if not choices:
+            return
+        cid = self.rng.choice(choices)
+        self.built.add(cid)
+        self.crew_installs.append(cid)
+        log.info("simulated crew installed %s", cid)
+        if self.confirm is not None and self.rng.random() < self.crew.confirm_share:
+            self.confirm(cid, "installed", f"crew-{cycle}-{cid}", "sim-crew")
