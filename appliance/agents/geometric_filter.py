@@ -24,6 +24,9 @@ from appliance.camera.frame import Frame
 from appliance.design.model import Design
 from appliance.perception.model import Rectangle
 
+#: height hypotheses of the sweep (inches above the table)
+SWEEP_IN = np.concatenate([np.arange(0.0, 12.0, 0.75), np.arange(12.0, 72.0, 2.0)])
+
 
 class FilterParams(BaseModel):
     """Thresholds of the geometric Filter agent (inches unless stated)."""
@@ -64,18 +67,32 @@ def footprints(design: Design) -> list[_Footprint]:
     return out
 
 
-def measure_height(frame: Frame, rect: Rectangle, samples: int) -> tuple[float, float] | None:
-    """(median height, rise along the long axis) of a rectangle from the raw depth, inches."""
-    centre, axis, length, _ = rect_axis(np.asarray(rect.corners))
+def measure_height(frame: Frame, rect: Rectangle, samples: int,
+                   tolerance: float = 1.0) -> tuple[float, float] | None:
+    """(median height, rise along the long axis) of a rectangle from the raw depth, inches.
+
+    The true height is unknown, and a raised board seen off-axis projects elsewhere than
+    the same board on the table (parallax), so heights are swept: at each position along
+    the rectangle the highest height hypothesis that the measured depth confirms wins.
+    """
+    centre, axis, length, width = rect_axis(np.asarray(rect.corners))
+    normal = np.array([-axis[1], axis[0]])
     t = np.linspace(-0.42, 0.42, samples) * length
-    pts = centre[None, :] + t[:, None] * axis[None, :]
-    z_guess = rect.height_in if rect.height_in is not None else 5.5
-    h = heights_at(frame, pts, float(np.clip(z_guess, 0.0, 40.0)))
-    ok = np.isfinite(h)
-    if ok.sum() < max(5, samples // 3):
+    s = np.array([-0.25, 0.0, 0.25]) * width
+    pts = (centre[None, None, :] + t[:, None, None] * axis + s[None, :, None] * normal)
+    pts = pts.reshape(-1, 2)
+    zs = SWEEP_IN
+    measured = np.stack([heights_at(frame, pts, float(z)) for z in zs])  # (Z, N)
+    hits = np.abs(measured - zs[:, None]) < tolerance
+    hits = hits.reshape(len(zs), samples, len(s)).sum(axis=2)  # (Z, samples)
+    good = hits >= 2  # the surface at a position is the highest hypothesis depth confirms
+    best = len(zs) - 1 - np.argmax(good[::-1], axis=0)
+    ok = good.any(axis=0)
+    if ok.sum() < max(4, samples // 3):
         return None
-    med = float(np.median(h[ok]))
-    slope = np.polyfit(t[ok], h[ok], 1)[0] if np.ptp(t[ok]) > 1e-6 else 0.0
+    prof = zs[best][ok]
+    med = float(np.median(prof))
+    slope = np.polyfit(t[ok], prof, 1)[0] if np.ptp(t[ok]) > 1e-6 else 0.0
     return med, float(abs(slope) * length * 0.84)
 
 
@@ -122,11 +139,11 @@ def filter_rectangles(design: Design, rects: list[Rectangle], frame: Frame | Non
         if measured is not None:
             med, rise = measured
             tops = [f.top for s, f in over if s >= 0.15] or [f.top for _, f in over]
-            if med > max_top + params.stacked_margin_in:
-                rejected[r.id] = f"stands {med:.1f} in high: stacked or held lumber"
-                continue
             if rise > params.max_rise_in:
                 rejected[r.id] = f"height changes {rise:.1f} in along it: leaning board"
+                continue
+            if med > max_top + params.stacked_margin_in:
+                rejected[r.id] = f"stands {med:.1f} in high: stacked or held lumber"
                 continue
             if min(abs(med - t) for t in tops) > params.height_tolerance_in:
                 rejected[r.id] = f"at {med:.1f} in, a height no member there has"

@@ -43,6 +43,7 @@ class MatchParams(BaseModel):
 
     min_purity: float = Field(0.3, ge=0, le=1, description="share of a rect on the footprint")
     min_coverage: float = Field(0.08, ge=0, le=1, description="share of the footprint covered")
+    centre_tolerance_in: float = Field(0.75, ge=0, le=12, description="free centre-line offset")
     max_angle_deg: float = Field(20.0, ge=0, le=90, description="orientation gate")
     unassigned_cost: float = Field(1.6, gt=0, le=10, description="cost of leaving a slot free")
     good_quality: float = Field(0.5, ge=0, le=1, description="rect fit that counts as a match")
@@ -61,6 +62,8 @@ class _Slot:
     center: np.ndarray
     angle: float
     width: float
+    length: float
+    grown: np.ndarray  # footprint grown by the position tolerance
     stage: int
 
 
@@ -72,7 +75,7 @@ class _Fit:
     notes: list[str] = field(default_factory=list)
 
 
-def _slots(design: Design) -> list[_Slot]:
+def _slots(design: Design, tol: float) -> list[_Slot]:
     """Group members sharing one footprint (stacked layers) into slots."""
     stage_of = {t: i for i, (_, types) in enumerate(STAGES) for t in types}
     slots: dict[tuple, _Slot] = {}
@@ -82,8 +85,11 @@ def _slots(design: Design) -> list[_Slot]:
             slots[key].members.append(c)
             continue
         hull = convex(np.asarray(c.geometry.corners))
-        slots[key] = _Slot([c], hull, poly_area(hull), np.asarray(c.geometry.center, float),
-                           c.geometry.orientation_deg, c.geometry.width, stage_of.get(c.type, 3))
+        center = np.asarray(c.geometry.center, float)
+        grown = convex(np.concatenate([hull + d for d in ((tol, tol), (tol, -tol), (-tol, tol),
+                                                          (-tol, -tol))]))
+        slots[key] = _Slot([c], hull, poly_area(hull), center, c.geometry.orientation_deg,
+                           c.geometry.width, c.geometry.length, grown, stage_of.get(c.type, 3))
     for s in slots.values():
         s.members.sort(key=lambda c: c.geometry.z_range[1])
     return list(slots.values())
@@ -91,23 +97,26 @@ def _slots(design: Design) -> list[_Slot]:
 
 def _cost(slot: _Slot, rect: Rectangle, hull: np.ndarray, area: float,
           p: MatchParams) -> tuple[float, float]:
-    """(assignment cost, footprint coverage) of a rectangle for a slot."""
+    """(assignment cost, share of the footprint's area inside the rectangle) for a slot."""
     if angle_diff(slot.angle, rect.orientation_deg) > p.max_angle_deg:
         return INFEASIBLE, 0.0
-    inter = intersection_area(slot.hull, hull)
-    cov, pur = inter / max(slot.area, 1e-6), inter / max(area, 1e-6)
+    pur = intersection_area(slot.grown, hull) / max(area, 1e-6)
+    along = np.array([axis_offsets(q, slot.center, slot.angle)[0] for q in hull])
+    half = slot.length / 2.0
+    cov = max(0.0, min(along.max(), half) - max(along.min(), -half)) / max(slot.length, 1e-6)
+    area_cov = intersection_area(slot.hull, hull) / max(slot.area, 1e-6)
     if pur < p.min_purity or cov < p.min_coverage:
-        return INFEASIBLE, cov
+        return INFEASIBLE, area_cov
     _, perp = axis_offsets(np.asarray(rect.center), slot.center, slot.angle)
-    off = min(abs(perp) / max(slot.width, 1.0), 2.0)
+    off = min(max(0.0, abs(perp) - p.centre_tolerance_in) / max(slot.width, 1.0), 2.0)
     wdiff = min(abs(min(rect.size) - slot.width) / max(slot.width, 1.0), 2.0)
     dtheta = angle_diff(slot.angle, rect.orientation_deg) / 30.0
-    return 2.0 - cov - pur + 0.5 * off + 0.3 * wdiff + dtheta, cov
+    return 2.0 - cov - pur + 0.5 * off + 0.3 * wdiff + dtheta, area_cov
 
 
 def assign(design: Design, rects: list[Rectangle], p: MatchParams) -> dict[str, _Fit]:
     """Stage by stage optimal assignment; then merged rectangles for members left over."""
-    slots = _slots(design)
+    slots = _slots(design, p.centre_tolerance_in)
     hulls = {r.id: convex(np.asarray(r.corners)) for r in rects}
     areas = {rid: max(poly_area(h), 1e-6) for rid, h in hulls.items()}
     costs = np.full((len(slots), len(rects)), INFEASIBLE)

@@ -45,11 +45,12 @@ def scene_frame(design: Design, installed: set[str],
     for c in members:
         _fill(depth, cam, np.asarray(c.geometry.corners), c.geometry.z_range[1])
     for corners, z_a, z_b in leaning or []:
-        a, b = corners[0], corners[1]
+        a, b, width_vec = corners[0], corners[1], corners[3] - corners[0]
+        if np.hypot(*width_vec) > np.hypot(*(b - a)):
+            b, width_vec = corners[3], corners[1] - corners[0]
         for k in range(24):  # a board rising along its length, drawn in slices
             t0, t1 = k / 24, (k + 1) / 24
             z = z_a + (z_b - z_a) * (t0 + t1) / 2
-            width_vec = corners[3] - corners[0]
             p0, p1 = a + (b - a) * t0, a + (b - a) * t1
             _fill(depth, cam, np.array([p0, p1, p1 + width_vec, p0 + width_vec]), z)
     if person is not None:
