@@ -6,8 +6,8 @@ Gamma maps the agent's raw installed set I (the complement of U_raw) and each co
 1. pruning (structural consistency, adjacency refinement, the Filter agent's verdict):
    a claimed member whose own evidence is not decisive is removed when its footprint
    shows it absent, when a predecessor is *seen* absent, when its matched rectangle was
-   rejected by the Filter agent or lies outside its footprint, or when no neighbour of it is
-   seen at all (an isolated detection in clutter);
+   rejected by the Filter agent or lies outside its footprint, or when every neighbour of it
+   is seen missing (an isolated detection in clutter);
 2. completion, iterated to a fixpoint: multi-layer inference, dependency inference (a header
    implies its opening's framing when the opening is anchored), support-dependency
    completion (an installed member's prerequisites), and adjacency completion (an
@@ -113,8 +113,9 @@ def _prune_reason(cid: str, rules: RuleSet, obs: Mapping[str, Observation],
     if missing:
         return "PRUNE_PREDECESSOR", f"predecessor {missing[0]} is seen absent, own evidence weak"
     near = rules.neighbours[cid]
-    if prune_isolated and near and not any(obs[n].present or obs[n].strong for n in near):
-        return "PRUNE_ISOLATED", "no neighbouring member is seen; isolated detection"
+    if prune_isolated and near and not any(
+            obs[n].present or obs[n].strong or not obs[n].observable for n in near):
+        return "PRUNE_ISOLATED", "every neighbouring member is seen missing; isolated detection"
     return None
 
 
