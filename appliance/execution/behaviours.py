@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 
@@ -22,6 +23,8 @@ class TaskContext:
     released: bool = False
     failure: tuple[str, str, str] | None = None  # robot, action, reason
     reported: bool = False
+    started: int | None = None  # start sequence number of the first member to begin
+    starts: Iterator[int] = field(default_factory=itertools.count, repr=False)
 
     @property
     def cooperative(self) -> bool:
@@ -39,6 +42,12 @@ class TaskContext:
         self.released = False
         self.failure = None
         self.reported = False
+        self.started = None
+
+    def mark_started(self) -> None:
+        """Record that a member began this task (partners then join it before anything else)."""
+        if self.started is None:
+            self.started = next(self.starts)
 
 
 class CobotAction(py_trees.behaviour.Behaviour):
@@ -55,6 +64,7 @@ class CobotAction(py_trees.behaviour.Behaviour):
 
     def initialise(self) -> None:
         """Start the motion (returns at once)."""
+        self.task.mark_started()
         self.handle = self.driver.start(self.motion)
 
     def update(self) -> Status:
@@ -114,6 +124,13 @@ class RobotQueue(py_trees.composites.Composite):
     def __init__(self, name: str) -> None:
         super().__init__(name, [])
         self.order: dict[py_trees.behaviour.Behaviour, int] = {}
+        self.context: dict[py_trees.behaviour.Behaviour, TaskContext] = {}
+
+    def enqueue(self, child: py_trees.behaviour.Behaviour, task: TaskContext, order: int) -> None:
+        """Add a task subtree with its shared context and execution rank."""
+        self.add_child(child)
+        self.context[child] = task
+        self.set_order(child, order)
 
     def set_order(self, child: py_trees.behaviour.Behaviour, order: int) -> None:
         """Give a task subtree its execution rank and keep children sorted by it."""
@@ -125,6 +142,7 @@ class RobotQueue(py_trees.composites.Composite):
         if child.status is not Status.INVALID:
             child.stop(Status.INVALID)
         self.order.pop(child, None)
+        self.context.pop(child, None)
         self.remove_child(child)
         if self.current_child is child:
             self.current_child = None
@@ -152,7 +170,9 @@ class RobotQueue(py_trees.composites.Composite):
         for child in self.children:
             if child.status is Status.RUNNING:
                 return child
-        for child in self.children:
-            if child.status is Status.INVALID:
-                return child
-        return None
+        pending = [c for c in self.children if c.status is Status.INVALID]
+        # Join a cooperative task a partner already began (earliest first): no wait cycles.
+        joined = [(self.context[c].started, i) for i, c in enumerate(pending) if self.context[c].started is not None]
+        if joined:
+            return pending[min(joined)[1]]
+        return pending[0] if pending else None

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -66,6 +67,7 @@ class Executor:
                 cx, cy = comp.geometry.center
                 self.targets[comp.component_id] = (float(cx), float(cy))
         self.tick_count = 0
+        self._starts = itertools.count()
 
     def update(self, plan: Plan) -> UpdateReport:
         """BT_Update: halt removed or reassigned tasks, retry failed ones, build only new ones."""
@@ -103,12 +105,11 @@ class Executor:
         unknown = sorted(coalition - set(self.drivers))
         if unknown:
             raise KeyError(f"plan assigns {cid} to robots without a driver: {unknown}")
-        ctx = TaskContext(cid, coalition, self.targets.get(cid, (0.0, 0.0)))
+        ctx = TaskContext(cid, coalition, self.targets.get(cid, (0.0, 0.0)), starts=self._starts)
         branches = {}
         for robot in sorted(coalition):
             branch = build_branch(robot, self.drivers[robot], ctx)
-            self.queues[robot].add_child(branch)
-            self.queues[robot].set_order(branch, order)
+            self.queues[robot].enqueue(branch, ctx, order)
             branches[robot] = branch
         self.tasks[cid] = _Task(ctx, order, branches)
 
@@ -123,9 +124,14 @@ class Executor:
         report = TickReport(self.tick_count)
         for queue in self.queues.values():
             queue.tick_once()
+        for task in list(self.tasks.values()):
+            if task.ctx.cooperative and not task.ctx.released:
+                task.ctx.commit()
+                if task.ctx.released:  # all members start Co-Install in this same cycle
+                    for robot in sorted(task.ctx.coalition):
+                        self.queues[robot].tick_once()
         for cid in list(self.tasks):
             task = self.tasks[cid]
-            task.ctx.commit()
             statuses = [b.status for b in task.branches.values()]
             robots = tuple(sorted(task.ctx.coalition))
             if all(s is Status.SUCCESS for s in statuses):

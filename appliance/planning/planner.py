@@ -96,9 +96,10 @@ class Planner:
         self.priority = {
             cid: (-depth[cid], -self.capability.mass[cid], index[cid]) for cid in prereq
         }
+        ranked = sorted(prereq, key=self.priority.__getitem__)
+        self.rank = {cid: i for i, cid in enumerate(ranked)}
         self.plan: Plan = EMPTY_PLAN
         self.t = -1
-        self._seq = 0
         self._blocked: frozenset[str] = frozenset()
         self._available = frozenset(self.robots)
 
@@ -134,13 +135,7 @@ class Planner:
                 if cid in frontier and cid not in blocked and cap.feasible(cid, coalition, available):
                     kept[cid] = coalition
         assignments, infeasible = self._assign(frontier, kept, blocked, available)
-        order: dict[str, int] = {}
-        for cid in sorted(assignments, key=lambda c: (prev.order.get(c, 1 << 60), self.priority[c])):
-            if prev.assignments.get(cid) == assignments[cid]:
-                order[cid] = prev.order[cid]
-            else:
-                self._seq += 1
-                order[cid] = self._seq
+        order = {cid: self.rank[cid] for cid in assignments}
         plan = Plan(self.t, assignments, order, frontier, infeasible, replan)
         plan = Plan(
             self.t, assignments, order, frontier, infeasible, replan, edit_distance(plan, prev)

@@ -1,0 +1,126 @@
+"""The paper's planning scenarios S1-S7 (Table II) and how to run them (Table IV)."""
+
+from __future__ import annotations
+
+import math
+import random
+from dataclasses import dataclass
+from pathlib import Path
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from appliance.design.model import Design
+from appliance.execution.settings import ActionDurations
+from appliance.planning.capability import Capability
+from appliance.planning.frontier import prerequisites_of
+from appliance.planning.settings import TeamSettings, load_team
+from appliance.sim.humans import HumanSettings, make_policy
+from appliance.sim.metrics import ScenarioRow, summarise
+from appliance.sim.taskloop import EpisodeResult, run_episode
+
+
+def _default_humans() -> dict[str, HumanSettings]:
+    return {
+        "random": HumanSettings(rate=0.15, budget=8, install_share=0.5),
+        "adversarial": HumanSettings(rate=0.3, budget=16),
+        "cooperative": HumanSettings(rate=0.3, budget=1000),
+    }
+
+
+class SimulationSettings(BaseModel):
+    """The action model and the people of the task-level simulation."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    durations: ActionDurations = Field(
+        default_factory=ActionDurations, description="cycles per action (Move, Pick, ...)"
+    )
+    failure_rate: float = Field(0.0, ge=0, le=1, description="chance that a cobot action fails")
+    max_cycles: int = Field(5000, ge=10, le=1_000_000, description="a run stops here")
+    humans: dict[str, HumanSettings] = Field(
+        default_factory=_default_humans, description="per policy: rate, budget, start"
+    )
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One row of Table II."""
+
+    id: str
+    team: str
+    policy: str
+    method: str
+
+
+SCENARIOS: dict[str, Scenario] = {
+    s.id: s
+    for s in (
+        Scenario("S1", "homogeneous", "no_intervention", "minimal_change"),
+        Scenario("S2", "homogeneous", "random", "minimal_change"),
+        Scenario("S3", "heterogeneous", "random", "minimal_change"),
+        Scenario("S4", "scalable", "random", "minimal_change"),
+        Scenario("S5", "homogeneous", "adversarial", "minimal_change"),
+        Scenario("S6", "homogeneous", "adversarial", "full_replanning"),
+        Scenario("S7", "homogeneous", "cooperative", "minimal_change"),
+    )
+}
+
+
+def cycles_lower_bound(design: Design, team: TeamSettings, durations: ActionDurations) -> int:
+    """max(critical path, total work / robots) in cycles, plus the tick that starts the first action."""
+    cap = Capability(design, team)
+    everyone = frozenset(cap.robots)
+    prereq = prerequisites_of(design)
+    length: dict[str, float] = {}
+    work = 0.0
+    for cid in prereq:
+        options = cap.smallest_coalitions(cid, everyone)
+        size = len(options[0]) if options else 1
+        if size > 1:
+            length[cid] = durations.move + durations.co_pick + durations.co_install
+        else:
+            length[cid] = durations.move + durations.pick + durations.install
+        work += length[cid] * size
+    finish: dict[str, float] = {}
+
+    def end(cid: str) -> float:
+        if cid not in finish:
+            finish[cid] = length[cid] + max((end(p) for p in prereq[cid]), default=0.0)
+        return finish[cid]
+
+    critical = max(end(c) for c in prereq)
+    return int(math.ceil(max(critical, work / len(cap.robots)))) + 1
+
+
+def run_scenario(
+    design: Design,
+    scenario_id: str,
+    runs: int,
+    seed: int,
+    settings: SimulationSettings | None = None,
+    configs_dir: Path | None = None,
+) -> tuple[ScenarioRow, list[EpisodeResult]]:
+    """Simulate one scenario `runs` times; seeds are shared across scenarios (paired runs)."""
+    settings = settings or SimulationSettings()
+    scenario = SCENARIOS[scenario_id]
+    team = load_team(scenario.team, configs_dir)
+    human = settings.humans.get(scenario.policy, HumanSettings())
+    results = []
+    for i in range(runs):
+        run_seed = seed * 1_000_003 + i
+        policy = make_policy(scenario.policy, human, random.Random(run_seed))
+        results.append(
+            run_episode(
+                design,
+                team,
+                policy,
+                scenario.method,
+                settings.durations,
+                settings.failure_rate,
+                run_seed,
+                settings.max_cycles,
+            )
+        )
+    bound = cycles_lower_bound(design, team, settings.durations)
+    row = summarise(scenario.id, scenario.team, scenario.policy, scenario.method, results, bound)
+    return row, results

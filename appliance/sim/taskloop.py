@@ -1,0 +1,117 @@
+"""Task-level closed-loop simulation of Algorithm 1: one cycle per iteration.
+
+Each iteration: state update (the simulated frame, perceived without error), event detection,
+frontier and plan update, behaviour-tree update, one tick of every tree. Virtual cobots count
+time in cycles; people act on the frame between iterations.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+from appliance.design.model import Design
+from appliance.execution.executor import Executor
+from appliance.execution.settings import ActionDurations
+from appliance.execution.virtual import VirtualCobot
+from appliance.planning.frontier import prerequisites_of
+from appliance.planning.planner import Planner, workload_deviation
+from appliance.planning.settings import TeamSettings
+from appliance.sim.humans import HumanPolicy, Intervention, World
+from appliance.state.events import RobotFailure, detect_event
+
+
+@dataclass
+class EpisodeResult:
+    """The metrics of one simulated assembly."""
+
+    cycles: int
+    completed: bool
+    plan_times_ms: list[float] = field(default_factory=list)
+    edit_distances: list[int] = field(default_factory=list)  # replanning iterations only
+    deviations: list[float] = field(default_factory=list)  # every planning iteration
+    interventions: list[Intervention] = field(default_factory=list)
+    robot_failures: int = 0
+
+    @property
+    def mean_edit_distance(self) -> float:
+        """Eq. 4: mean d(P_t, P_{t-1}) over iterations with E_t != None (0 when none)."""
+        d = self.edit_distances
+        return sum(d) / len(d) if d else 0.0
+
+    @property
+    def mean_deviation(self) -> float:
+        """Eq. 5 averaged over all planning iterations."""
+        d = self.deviations
+        return sum(d) / len(d) if d else 0.0
+
+    @property
+    def mean_plan_time_ms(self) -> float:
+        """Planning computation per iteration (frontier and plan update), ms."""
+        d = self.plan_times_ms
+        return sum(d) / len(d) if d else 0.0
+
+
+def run_episode(
+    design: Design,
+    team: TeamSettings,
+    policy: HumanPolicy,
+    method: str = "minimal_change",
+    durations: ActionDurations | None = None,
+    failure_rate: float = 0.0,
+    seed: int = 0,
+    max_cycles: int = 5000,
+) -> EpisodeResult:
+    """Run Algorithm 1 until the perceived state shows every member installed."""
+    cycle = [0.0]
+
+    def clock() -> float:
+        return cycle[0]
+
+    drivers = {
+        r.name: VirtualCobot(r.name, durations, clock, failure_rate, seed) for r in team.robots
+    }
+    executor = Executor(drivers, design)
+    planner = Planner(design, team, method)
+    world = World(prerequisites_of(design))
+    every = frozenset(design.ids())
+    robots = planner.robots
+    result = EpisodeResult(cycles=0, completed=False)
+    prev_uninstalled: frozenset[str] = every  # U_{-1} = V
+    expected: set[str] = set()
+    failures: list[RobotFailure] = []
+    t = 0
+    while t < max_cycles:
+        installed = frozenset(world.installed)  # state update: O_t -> I_t, U_t
+        uninstalled = every - installed
+        if not uninstalled:
+            result.completed = True
+            break
+        event = detect_event(
+            prev_uninstalled, uninstalled, expected, failures, planner.plan.assignments
+        )
+        start = time.perf_counter()
+        plan = planner.update(installed, event)
+        result.plan_times_ms.append((time.perf_counter() - start) * 1e3)
+        if event is not None:
+            result.edit_distances.append(plan.edit_distance)
+        result.deviations.append(workload_deviation(plan, robots))
+        executor.update(plan)
+        report = executor.tick()
+        cycle[0] += 1.0
+        expected = {c.component_id for c in report.completed}
+        failures = report.failures
+        result.robot_failures += len(failures)
+        world.installed |= expected
+        busy = [c for c in executor.busy().values() if c is not None]
+        act = policy.act(t, world, plan.assignments, busy)
+        if act is not None:
+            result.interventions.append(act)
+            if act.kind == "install":
+                world.installed.add(act.component_id)
+            else:
+                world.installed.discard(act.component_id)
+        prev_uninstalled = uninstalled
+        t += 1
+    result.cycles = t
+    return result
