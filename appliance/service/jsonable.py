@@ -12,7 +12,7 @@ def to_jsonable(obj: Any) -> Any:
         return obj
     if hasattr(obj, "model_dump"):
         return to_jsonable(obj.model_dump(mode="json"))
-    for name in ("as_dict", "to_dict", "to_json_dict"):
+    for name in ("to_json", "as_dict", "to_dict"):
         method = getattr(obj, name, None)
         if callable(method):
             return to_jsonable(method())
