@@ -7,6 +7,7 @@ simulator renders the same layout, so both agree on where the design frame is.
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -144,4 +145,14 @@ def _rotation(axis: np.ndarray, angle: float) -> np.ndarray:
 def load_workcell(path: str | Path | None = None) -> Workcell:
     """Load configs/workcell.yaml (or ``path``); errors name file, line and key."""
     p = Path(path) if path is not None else CONFIGS_DIR / "workcell.yaml"
-    return validate_file(Workcell, p)
+    try:
+        stamp = p.stat().st_mtime_ns
+    except OSError:
+        stamp = -1
+    return _load_cached(str(p.resolve()), stamp).model_copy(deep=True)
+
+
+@lru_cache(maxsize=8)
+def _load_cached(path: str, stamp: int) -> Workcell:
+    """Parse once per file version (renderers load the workcell for every frame)."""
+    return validate_file(Workcell, Path(path))

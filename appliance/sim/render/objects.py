@@ -1,0 +1,169 @@
+"""Scene geometry as primitives: prisms, oriented boxes, the table, floor, markers and members."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from appliance.design.model import Component, Design
+from appliance.sim.render.raster import Prim
+from appliance.workcell import Workcell
+
+INCH = 0.0254
+Z = np.array([0.0, 0.0, 1.0])
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / (np.linalg.norm(v) + 1e-12)
+
+
+def prism(footprint: np.ndarray, z0: float, z1: float, top: str, side: str,
+          params: dict[str, Any], side_params: dict[str, Any] | None = None,
+          end: str | None = None, long_axis: np.ndarray | None = None,
+          component: str | None = None) -> list[Prim]:
+    """A vertical prism over a convex footprint: top face and side walls (no bottom)."""
+    fp = np.asarray(footprint, dtype=float)
+    if _signed_area(fp) < 0:
+        fp = fp[::-1]
+    n = len(fp)
+    axis = _unit(np.asarray(long_axis, float)) if long_axis is not None else _unit(
+        np.r_[fp[1] - fp[0], 0.0])
+    perp = np.cross(Z, axis)
+    top_v = np.c_[fp, np.full(n, z1)]
+    origin = top_v[0]
+    prims = [Prim("poly", top, verts=top_v, normal=Z.copy(), uv_origin=origin, uv_u=axis,
+                  uv_v=perp, params=params, component=component, top=True)]
+    for i in range(n):
+        a, b = fp[i], fp[(i + 1) % n]
+        edge = np.r_[b - a, 0.0]
+        length = np.linalg.norm(edge)
+        if length < 1e-6:
+            continue
+        normal = _unit(np.cross(edge, Z))
+        verts = np.array([[a[0], a[1], z0], [b[0], b[1], z0], [b[0], b[1], z1], [a[0], a[1], z1]])
+        along = abs(float(_unit(edge) @ axis)) > 0.7
+        mat = side if (along or end is None) else end
+        prims.append(Prim("poly", mat, verts=verts, normal=normal, uv_origin=verts[0],
+                          uv_u=_unit(edge), uv_v=Z.copy(), params=side_params or params,
+                          component=component))
+    return prims
+
+
+def box(center: np.ndarray, axes: np.ndarray, material: str, params: dict[str, Any],
+        component: str | None = None, caster: bool = True) -> list[Prim]:
+    """An oriented box: ``axes`` columns are half-extent vectors (world); all six faces."""
+    c = np.asarray(center, float)
+    A = np.asarray(axes, float)
+    prims = []
+    for k in range(3):
+        i, j = (k + 1) % 3, (k + 2) % 3
+        for s in (-1.0, 1.0):
+            fc = c + s * A[:, k]
+            verts = np.array([fc - A[:, i] - A[:, j], fc + A[:, i] - A[:, j],
+                              fc + A[:, i] + A[:, j], fc - A[:, i] + A[:, j]])
+            normal = _unit(s * A[:, k])
+            prims.append(Prim("poly", material, verts=verts, normal=normal, uv_origin=verts[0],
+                              uv_u=_unit(A[:, i]), uv_v=_unit(A[:, j]), params=params,
+                              component=component, caster=caster))
+    return prims
+
+
+def ellipsoid(center: np.ndarray, axes: np.ndarray, material: str, params: dict[str, Any],
+              caster: bool = True) -> Prim:
+    """An ellipsoid; ``axes`` columns are its semi-axis vectors (world)."""
+    return Prim("ellipsoid", material, center=np.asarray(center, float),
+                axes=np.asarray(axes, float), params=params, caster=caster)
+
+
+def frame_axes(direction: np.ndarray, up_hint: np.ndarray = Z) -> np.ndarray:
+    """Three orthonormal columns: ``direction`` first, the second as horizontal as possible."""
+    d = _unit(np.asarray(direction, float))
+    side = np.cross(up_hint, d)
+    if np.linalg.norm(side) < 1e-6:
+        side = np.cross(np.array([0.0, 1.0, 0.0]), d)
+    side = _unit(side)
+    return np.stack([d, side, np.cross(d, side)], axis=1)
+
+
+def _signed_area(p: np.ndarray) -> float:
+    return 0.5 * float(np.dot(p[:, 0], np.roll(p[:, 1], -1)) - np.dot(p[:, 1], np.roll(p[:, 0], -1)))
+
+
+def member_prims(comp: Component, rng: np.random.Generator, tone: float) -> list[Prim]:
+    """One framing member as a box extruded from its footprint over its z range (metres)."""
+    corners = np.asarray(comp.geometry.corners, float) * INCH
+    z0, z1 = (v * INCH for v in comp.geometry.z_range)
+    if comp.type == "diagonal_brace":
+        z1 += 0.001  # let-in brace: drawn flush but above the studs it crosses
+    ang = np.radians(comp.geometry.orientation_deg)
+    axis = np.array([np.cos(ang), np.sin(ang), 0.0])
+    params = wood_params(rng, tone)
+    params["width"] = comp.geometry.width * INCH
+    fp = corners
+    return prism(fp, z0, z1, "wood", "wood", params, end="endgrain", long_axis=axis,
+                 component=comp.component_id)
+
+
+def wood_params(rng: np.random.Generator, tone: float) -> dict[str, Any]:
+    """Per-board look: tile variant, grain offset, tint and brightness."""
+    base = np.array([1.0, 1.0, 1.0]) + tone * np.array([-0.06, -0.14, -0.22])
+    tint = base * rng.normal(1.0, 0.035, 3).clip(0.9, 1.1) * rng.uniform(0.86, 1.08)
+    return {"variant": int(rng.integers(0, 6)), "offset": (float(rng.uniform(0, 2048)),
+            float(rng.uniform(0, 20))), "tint": tint, "spec": 0.05}
+
+
+def environment(workcell: Workcell, setting: str, table_kind: str, rng: np.random.Generator,
+                tarp_color: np.ndarray) -> list[Prim]:
+    """Floor, table (top at z = 0) and the calibration markers."""
+    t = workcell.table
+    h = t.height_m if setting == "indoor" else min(t.height_m, float(rng.uniform(0.15, 0.5)))
+    floor_mat = "concrete" if setting == "indoor" else "tarp"
+    fp = {"variant": int(rng.integers(0, 4)), "offset": (float(rng.uniform(0, 1024)),
+          float(rng.uniform(0, 1024))), "tint": rng.uniform(0.92, 1.06, 3), "spec": 0.03}
+    if setting == "outdoor":
+        fp["tint"] = tarp_color * rng.uniform(0.9, 1.0)
+        fp["spec"] = 0.35
+    S = 15.0
+    floor = Prim("poly", floor_mat, verts=np.array([[-S, -S, -h], [S, -S, -h], [S, S, -h], [-S, S, -h]]),
+                 normal=Z.copy(), uv_origin=np.array([-S, -S, -h]), uv_u=np.array([1.0, 0, 0]),
+                 uv_v=np.array([0, 1.0, 0]), params=fp, caster=False)
+    tp: dict[str, Any] = {"variant": int(rng.integers(0, 4)), "offset": (float(rng.uniform(0, 900)),
+                          float(rng.uniform(0, 500))), "tint": rng.uniform(0.9, 1.08, 3), "spec": 0.05}
+    if table_kind == "steel":
+        tp["spec"] = 0.25
+    if table_kind == "tarp":
+        tp["tint"] = tarp_color
+        tp["spec"] = 0.35
+    (x0, x1), (y0, y1) = t.x_range, t.y_range
+    top = prism(np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]]), -0.06, 0.0, table_kind,
+                "steel" if table_kind == "steel" else "paint",
+                tp, side_params={"variant": 0, "offset": (0.0, 0.0), "tint": np.array([0.3, 0.3, 0.32])})
+    prims = [floor] + top
+    cells = 8  # marker tile: 6 cells (4x4 + border) + a one-cell quiet zone each side
+    for m in workcell.markers:
+        from appliance.sim.render.textures import marker_cells
+
+        cells = marker_cells(workcell.aruco_dictionary_id()) + 2
+        side = workcell.marker_size_m * cells / (cells - 2)
+        cx, cy = m.center
+        hs = side / 2
+        verts = np.array([[cx - hs, cy - hs, 0.0008], [cx + hs, cy - hs, 0.0008],
+                          [cx + hs, cy + hs, 0.0008], [cx - hs, cy + hs, 0.0008]])
+        prims.append(Prim("poly", "marker", verts=verts, normal=Z.copy(),
+                          uv_origin=np.array([cx - hs, cy + hs, 0.0]), uv_u=np.array([1.0, 0, 0]),
+                          uv_v=np.array([0, -1.0, 0]),
+                          params={"id": m.id, "dict": workcell.aruco_dictionary_id(),
+                                  "texel": side / (cells * 12), "spec": 0.1}, caster=False))
+    return prims
+
+
+def design_prims(design: Design, installed: set[str], rng: np.random.Generator,
+                 tone: float) -> list[Prim]:
+    """The installed members of the design."""
+    out: list[Prim] = []
+    for comp in design.components:
+        prims = member_prims(comp, rng, tone)  # draw for every member: stable per-board looks
+        if comp.component_id in installed:
+            out.extend(prims)
+    return out

@@ -1,0 +1,157 @@
+"""A small z-buffer rasteriser for planar convex polygons and ellipsoids (pinhole camera)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import cv2
+import numpy as np
+
+
+@dataclass
+class Prim:
+    """One drawable: a planar convex polygon or an ellipsoid, in design-frame metres."""
+
+    kind: str  # "poly" | "ellipsoid"
+    material: str
+    verts: np.ndarray | None = None  # poly: (n, 3) world vertices, convex, any winding
+    normal: np.ndarray | None = None  # poly: outward unit normal (world)
+    center: np.ndarray | None = None  # ellipsoid: centre (world)
+    axes: np.ndarray | None = None  # ellipsoid: 3x3, columns = semi-axes vectors (world)
+    uv_origin: np.ndarray | None = None  # texture frame: origin and unit vectors (world)
+    uv_u: np.ndarray | None = None
+    uv_v: np.ndarray | None = None
+    params: dict[str, Any] = field(default_factory=dict)  # per-material knobs (tint, offsets)
+    component: str | None = None  # design component this belongs to
+    top: bool = False  # is it the component's top face (for visibility shares)
+    caster: bool = True  # casts shadows
+
+
+class View:
+    """A pinhole camera looking at the scene: intrinsics, pose and per-pixel rays."""
+
+    def __init__(self, K: np.ndarray, T_cw: np.ndarray, width: int, height: int) -> None:
+        self.K = np.asarray(K, dtype=np.float64)
+        self.T = np.asarray(T_cw, dtype=np.float64)
+        self.R = self.T[:3, :3]
+        self.t = self.T[:3, 3]
+        self.width, self.height = width, height
+        fx, fy, cx, cy = self.K[0, 0], self.K[1, 1], self.K[0, 2], self.K[1, 2]
+        self.rx = ((np.arange(width) - cx) / fx).astype(np.float32)
+        self.ry = ((np.arange(height) - cy) / fy).astype(np.float32)
+        self.centre_world = -self.R.T @ self.t
+
+    def to_camera(self, pts: np.ndarray) -> np.ndarray:
+        """World points (n, 3) to camera coordinates."""
+        return pts @ self.R.T + self.t
+
+    def project(self, pc: np.ndarray) -> np.ndarray:
+        """Camera points (n, 3) to pixel coordinates (n, 2)."""
+        uv = pc @ self.K.T
+        return uv[:, :2] / uv[:, 2:3]
+
+    def world_points(self, z: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+        """Back-project pixels with camera depth z to world points (n, 3)."""
+        pc = np.stack([self.rx[cols] * z, self.ry[rows] * z, z], axis=1).astype(np.float64)
+        return (pc - self.t) @ self.R
+
+
+class Raster:
+    """Depth, primitive-id and normal buffers filled by z-test."""
+
+    NEAR = 0.05
+
+    def __init__(self, view: View, normals: bool = True) -> None:
+        self.view = view
+        h, w = view.height, view.width
+        self.z = np.full((h, w), np.inf, dtype=np.float32)
+        self.ids = np.full((h, w), -1, dtype=np.int32)
+        self.n = np.zeros((h, w, 3), dtype=np.float32) if normals else None
+        self.areas: dict[int, float] = {}
+        self.bboxes: dict[int, tuple[int, int, int, int]] = {}
+
+    def draw(self, pid: int, prim: Prim) -> None:
+        """Rasterise one primitive with id ``pid``."""
+        if prim.kind == "poly":
+            self._poly(pid, prim)
+        else:
+            self._ellipsoid(pid, prim)
+
+    def _commit(self, pid: int, r0: int, c0: int, z: np.ndarray, inside: np.ndarray,
+                normal: np.ndarray) -> None:
+        h, w = z.shape
+        zb = self.z[r0:r0 + h, c0:c0 + w]
+        win = inside & (z < zb) & (z > self.NEAR)
+        if not win.any():
+            return
+        zb[win] = z[win]
+        self.bboxes[pid] = (r0, r0 + h, c0, c0 + w)
+        self.ids[r0:r0 + h, c0:c0 + w][win] = pid
+        if self.n is not None:
+            nb = self.n[r0:r0 + h, c0:c0 + w]
+            nb[win] = normal[win] if normal.ndim == 3 else normal
+
+    def _poly(self, pid: int, prim: Prim) -> None:
+        v = self.view
+        assert prim.verts is not None and prim.normal is not None
+        pc = v.to_camera(prim.verts)
+        if (pc[:, 2] <= self.NEAR).any():
+            return
+        nc = v.R @ prim.normal
+        d = float(nc @ pc[0])
+        if d >= 0:  # back face
+            return
+        px = v.project(pc)
+        if prim.top:
+            x, y = px[:, 0], px[:, 1]
+            self.areas[pid] = 0.5 * abs(float(x[:-1] @ y[1:] - y[:-1] @ x[1:]
+                                              + x[-1] * y[0] - y[-1] * x[0]))
+        c0 = max(int(np.floor(px[:, 0].min())), 0)
+        c1 = min(int(np.ceil(px[:, 0].max())) + 1, v.width)
+        r0 = max(int(np.floor(px[:, 1].min())), 0)
+        r1 = min(int(np.ceil(px[:, 1].max())) + 1, v.height)
+        if c1 <= c0 or r1 <= r0:
+            return
+        mask = np.zeros((r1 - r0, c1 - c0), dtype=np.uint8)
+        pts = np.round((px - [c0, r0]) * 16).astype(np.int32)
+        cv2.fillConvexPoly(mask, pts, 1, lineType=cv2.LINE_8, shift=4)
+        denom = nc[0] * v.rx[c0:c1][None, :] + nc[1] * v.ry[r0:r1][:, None] + np.float32(nc[2])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            z = (np.float32(d) / denom).astype(np.float32)
+        self._commit(pid, r0, c0, z, mask.astype(bool), nc.astype(np.float32))
+
+    def _ellipsoid(self, pid: int, prim: Prim) -> None:
+        v = self.view
+        assert prim.center is not None and prim.axes is not None
+        c = v.to_camera(prim.center[None, :])[0]
+        a_cam = v.R @ prim.axes  # columns: semi-axes in camera frame
+        corners = c + np.array([[i, j, k] for i in (-1, 1) for j in (-1, 1) for k in (-1, 1)],
+                               dtype=float) @ a_cam.T
+        if (corners[:, 2] <= self.NEAR).any():
+            return
+        px = v.project(corners)
+        c0 = max(int(np.floor(px[:, 0].min())), 0)
+        c1 = min(int(np.ceil(px[:, 0].max())) + 1, v.width)
+        r0 = max(int(np.floor(px[:, 1].min())), 0)
+        r1 = min(int(np.ceil(px[:, 1].max())) + 1, v.height)
+        if c1 <= c0 or r1 <= r0:
+            return
+        inv = np.linalg.inv(a_cam)
+        M = inv.T @ inv  # (X - c)^T M (X - c) = 1
+        rx = v.rx[c0:c1][None, :].astype(np.float64)
+        ry = v.ry[r0:r1][:, None].astype(np.float64)
+        a = (M[0, 0] * rx * rx + M[1, 1] * ry * ry + M[2, 2] + 2 * M[0, 1] * rx * ry
+             + 2 * M[0, 2] * rx + 2 * M[1, 2] * ry)
+        mc = M @ c
+        b = -2 * (mc[0] * rx + mc[1] * ry + mc[2])
+        cc = float(c @ mc) - 1.0
+        disc = b * b - 4 * a * cc
+        inside = disc > 0
+        t = (-b - np.sqrt(np.maximum(disc, 0))) / (2 * a)
+        z = t.astype(np.float32)
+        self.areas[pid] = float(inside.sum())
+        X = np.stack([rx * t, ry * t + 0 * rx, t], axis=-1) - c
+        n = X @ M.T
+        n /= np.linalg.norm(n, axis=-1, keepdims=True) + 1e-12
+        self._commit(pid, r0, c0, z, inside, n.astype(np.float32))
