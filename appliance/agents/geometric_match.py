@@ -25,6 +25,7 @@ from appliance.agents.geometric_geometry import (
 from appliance.agents.schemas import ComponentMatch, MatchReply
 from appliance.design.model import Component, Design
 from appliance.perception.model import ComponentEvidence, Rectangle
+from appliance.state.reconcile import covered
 
 #: Appendix A 3.2: the order in which member kinds are matched.
 STAGES: tuple[tuple[str, tuple[str, ...]], ...] = (
@@ -173,6 +174,8 @@ def decide(c: Component, fit: _Fit, ev: ComponentEvidence | None, hidden: bool,
         top = ev.at_top / visible if visible > 1e-6 else 0.0
         depth_ok = visible >= p.min_visible and ev.pixels * visible >= p.min_pixels
         where = f"depth: {top:.0%} of visible {visible:.0%} at its top height"
+        if depth_ok and covered(ev, float(c.geometry.z_range[1])):
+            depth_ok, hidden = False, True
         if depth_ok and top >= p.present_share:
             status = "matched_with_high_confidence" if rect_ok and not fit.merged else (
                 "uncertain_merge" if fit.merged else "partial_match")
@@ -186,7 +189,7 @@ def decide(c: Component, fit: _Fit, ev: ComponentEvidence | None, hidden: bool,
             why = f"{where}: table or lower surface" + (
                 f"; rect {fit.rect} not trusted" if fit.rect else "")
         elif hidden:
-            status, why = "unclear", "lower layer hidden under its upper layer"
+            status, why = "unclear", "covered by a higher surface (a layer on it)"
         elif rect_ok:
             status, matched = "partial_match", fit.rect
             why = f"occluded ({ev.occluded:.0%}); rect {fit.rect} fits ({fit.quality:.2f})"

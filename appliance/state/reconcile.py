@@ -57,8 +57,17 @@ def depth_shares(ev: ComponentEvidence) -> tuple[float, float]:
     return visible, min(1.0, top)
 
 
+def covered(ev: ComponentEvidence, top_in: float | None, margin_in: float = 0.75) -> bool:
+    """Whether the footprint's surface stands above the member's top (a layer lies on it)."""
+    height = getattr(ev, "height_in", None)
+    if top_in is None or height is None:
+        return False
+    visible, top = depth_shares(ev)
+    return float(height) > top_in + margin_in and top < 0.5
+
+
 def observe(match: ComponentMatch, ev: ComponentEvidence | None,
-            settings: EvidenceSettings) -> Observation:
+            settings: EvidenceSettings, top_in: float | None = None) -> Observation:
     """Combine the agent's decision with the component's own depth evidence."""
     present = match.match_status in DIRECT_STATUSES
     if ev is None or ev.pixels <= 0:
@@ -69,6 +78,8 @@ def observe(match: ComponentMatch, ev: ComponentEvidence | None,
     visible, top = depth_shares(ev)
     observable = visible >= settings.min_visible and ev.pixels * visible >= settings.min_pixels
     note = f"visible {visible:.0%}, at top {top:.0%}, occluded {ev.occluded:.0%}"
+    if observable and covered(ev, top_in):
+        observable, note = False, f"covered: surface at {ev.height_in} in, above its top; {note}"
     if not observable:
         return Observation(present, False, False, False, note)
     strong = top >= settings.present_strong

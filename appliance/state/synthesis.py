@@ -63,7 +63,8 @@ def synthesize(design: Design, frame: Frame | None, perception: Perception, chai
     reply, backend = chain.match(inputs)
     decisions = {m.component_id: m for m in reply.component_matches}
     evidence = {e.component_id: e for e in perception.evidence}
-    obs = {cid: observe(decisions[cid], evidence.get(cid), settings.evidence)
+    tops = {c.component_id: float(c.geometry.z_range[1]) for c in design.components}
+    obs = {cid: observe(decisions[cid], evidence.get(cid), settings.evidence, tops[cid])
            for cid in rules.ids}
     matched = {cid: m.matched_to for cid, m in decisions.items()}
     facts = LayoutFacts(matched_to=matched, retained=retained,
