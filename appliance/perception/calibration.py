@@ -82,7 +82,7 @@ def detect_markers(gray: np.ndarray, dictionary: str) -> dict[int, np.ndarray]:
     corners, ids, _ = _detector(dictionary).detectMarkers(gray)
     if ids is None:
         return {}
-    return {int(i): c.reshape(4, 2).astype(float) for i, c in zip(ids.ravel(), corners)}
+    return {int(i): c.reshape(4, 2).astype(float) for i, c in zip(ids.ravel(), corners, strict=True)}
 
 
 def _gray(color: np.ndarray) -> np.ndarray:

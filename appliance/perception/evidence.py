@@ -87,7 +87,7 @@ def component_evidence(design: Design, raster: DesignRaster, height_m: np.ndarra
     valid = np.isfinite(h)
     tops = [c.geometry.z_range[1] * INCH for c in design.components]
     tols = dict(zip([c.component_id for c in design.components],
-                    level_tolerances(tops, settings.height_tol_in * INCH)))
+                    level_tolerances(tops, settings.height_tol_in * INCH), strict=True))
     # Learn the lumber colour from footprint pixels that stand at a member's top height.
     sample_parts = []
     for c in design.components:

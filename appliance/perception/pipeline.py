@@ -116,9 +116,14 @@ def rectangles_from_mask(mask: np.ndarray, design: Design, raster: geo.DesignRas
     widths = [shape_of(np.asarray(c.geometry.corners)).width for c in design.components]
     edges = prim.edge_map(mask)
     segs = prim.hough_segments(edges, min_length_px=3.0 * ppi, max_gap_px=2.5 * ppi,
-                               threshold=int(max(10, 2 * ppi)))
+                               threshold=int(max(10, 2 * ppi)), polarity=prim.edge_polarity(mask))
+    # In the raster, image rows run down: a design angle a is the raster angle -a.
+    angles = sorted({round(-shape_of(np.asarray(c.geometry.corners)).angle % 180.0, 2)
+                     for c in design.components})
+    segs = prim.snap_angles(segs, angles, tol_deg=4.0)
     lines = prim.merge_collinear(segs, angle_tol_deg=3.0, offset_px=0.75 * ppi,
-                                 gap_px=settings.merge_gap_in * ppi)
+                                 gap_px=settings.merge_gap_in * ppi, mask=mask)
+    lines = prim.snap_angles(lines, angles, tol_deg=2.0)
     rects_px = prim.pair_rectangles(
         lines, mask, min_width_px=0.6 * min(widths) * ppi,
         max_width_px=(max(widths) + settings.width_tol_in) * ppi,

@@ -18,14 +18,41 @@ def edge_map(mask: np.ndarray) -> np.ndarray:
     return cv2.Canny(grad, 50, 150)
 
 
-def hough_segments(edges: np.ndarray, min_length_px: float, max_gap_px: float,
-                   threshold: int = 20) -> np.ndarray:
-    """Probabilistic Hough line segments of an edge map, (N, 4) float."""
+def edge_polarity(mask: np.ndarray) -> np.ndarray:
+    """Direction of the mask's outward normal at every pixel, in 8 sectors of 45 degrees."""
     import cv2
 
-    lines = cv2.HoughLinesP(edges, 1, np.pi / 360, threshold, minLineLength=min_length_px,
-                            maxLineGap=max_gap_px)
-    return np.zeros((0, 4)) if lines is None else lines.reshape(-1, 4).astype(float)
+    m = cv2.GaussianBlur(mask.astype(np.float32), (5, 5), 1.0)
+    gx = cv2.Sobel(m, cv2.CV_32F, 1, 0, ksize=3)
+    gy = cv2.Sobel(m, cv2.CV_32F, 0, 1, ksize=3)
+    ang = np.degrees(np.arctan2(gy, gx)) % 360.0
+    return (np.floor((ang + 22.5) / 45.0).astype(np.int32) % 8).astype(np.uint8)
+
+
+def hough_segments(edges: np.ndarray, min_length_px: float, max_gap_px: float,
+                   threshold: int = 20, polarity: np.ndarray | None = None) -> np.ndarray:
+    """Probabilistic Hough line segments of an edge map, (N, 4) float.
+
+    With ``polarity`` (see :func:`edge_polarity`) the transform runs once per pair of
+    neighbouring normal directions, so a line never joins the two opposite edges of a thin
+    member (a long, slightly slanted "line" across a plate).
+    """
+    import cv2
+
+    def run(img: np.ndarray) -> np.ndarray:
+        lines = cv2.HoughLinesP(img, 1, np.pi / 360, threshold, minLineLength=min_length_px,
+                                maxLineGap=max_gap_px)
+        return np.zeros((0, 4)) if lines is None else lines.reshape(-1, 4).astype(float)
+
+    if polarity is None:
+        return run(edges)
+    on = edges > 0
+    parts = []
+    for s in range(8):
+        sel = on & ((polarity == s) | (polarity == (s + 1) % 8))
+        if sel.sum() >= threshold:
+            parts.append(run(sel.astype(np.uint8) * 255))
+    return np.concatenate(parts) if parts else np.zeros((0, 4))
 
 
 def _angle(seg: np.ndarray) -> np.ndarray:
@@ -38,13 +65,37 @@ def _angle_diff(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.minimum(d, np.pi - d)
 
 
+def interior_side(segs: np.ndarray, mask: np.ndarray, probe_px: float = 2.0) -> np.ndarray:
+    """For each segment, on which side of it (+1 / -1 along its normal) the lumber lies (0: both)."""
+    h, w = mask.shape
+    ang = _angle(segs)
+    nrm = np.stack([-np.sin(ang), np.cos(ang)], axis=1)
+    out = np.zeros(len(segs), int)
+    for f in (0.25, 0.5, 0.75):
+        mid = segs[:, :2] * (1 - f) + segs[:, 2:] * f
+        votes = []
+        for sgn in (1, -1):
+            p = np.round(mid + sgn * probe_px * nrm).astype(int)
+            ok = (p[:, 0] >= 0) & (p[:, 0] < w) & (p[:, 1] >= 0) & (p[:, 1] < h)
+            v = np.zeros(len(segs), bool)
+            v[ok] = mask[p[ok, 1], p[ok, 0]]
+            votes.append(v)
+        out += votes[0].astype(int) - votes[1].astype(int)
+    return np.sign(out)
+
+
 def merge_collinear(segs: np.ndarray, angle_tol_deg: float = 3.0, offset_px: float = 2.5,
-                    gap_px: float = 8.0) -> np.ndarray:
-    """Merge nearly collinear segments that overlap or nearly touch into single lines."""
+                    gap_px: float = 8.0, mask: np.ndarray | None = None) -> np.ndarray:
+    """Merge nearly collinear segments that overlap or nearly touch into single lines.
+
+    With ``mask``, only segments with lumber on the same side merge (never the two edges
+    of one thin member).
+    """
     n = len(segs)
     if n == 0:
         return segs.reshape(0, 4)
     ang = _angle(segs)
+    side = interior_side(segs, mask) if mask is not None else np.zeros(n, int)
     length = np.hypot(segs[:, 2] - segs[:, 0], segs[:, 3] - segs[:, 1])
     parent = list(range(n))
 
@@ -69,7 +120,9 @@ def merge_collinear(segs: np.ndarray, angle_tol_deg: float = 3.0, offset_px: flo
         t = (ends @ d).reshape(2, -1)
         lo, hi = t.min(axis=0), t.max(axis=0)
         gap = np.maximum(lo - length[i], -hi)
-        ok &= (off <= offset_px) & (gap <= gap_px)
+        nrm_o = np.stack([-np.sin(ang[others]), np.cos(ang[others])], axis=1)
+        side_o = side[others] * np.sign(nrm_o @ nrm)  # normals flip across the 0/180 wrap
+        ok &= (off <= offset_px) & (gap <= gap_px) & (side_o == side[i])
         for j in others[ok]:
             parent[find(j)] = find(i)
     groups: dict[int, list[int]] = {}
@@ -78,17 +131,40 @@ def merge_collinear(segs: np.ndarray, angle_tol_deg: float = 3.0, offset_px: flo
     out = []
     for members in groups.values():
         s = segs[members]
-        w = length[members]
-        base = members[int(np.argmax(w))]
-        d = np.array([np.cos(ang[base]), np.sin(ang[base])])
-        nrm = np.array([-d[1], d[0]])
+        w = np.concatenate([length[members], length[members]])
         pts = np.concatenate([s[:, :2], s[:, 2:]], axis=0)
+        centre = np.average(pts, axis=0, weights=w)
+        cov = np.cov((pts - centre).T, aweights=w)
+        d = np.linalg.eigh(cov)[1][:, -1]
+        nrm = np.array([-d[1], d[0]])
         t = pts @ d
-        off = float(np.average(np.concatenate([s[:, :2] @ nrm, s[:, 2:] @ nrm]),
-                               weights=np.concatenate([w, w])))
+        off = float(centre @ nrm)
         a, b = t.min() * d + off * nrm, t.max() * d + off * nrm
         out.append([a[0], a[1], b[0], b[1]])
     return np.array(out, dtype=float)
+
+
+def snap_angles(lines: np.ndarray, angles_deg: list[float], tol_deg: float = 3.0) -> np.ndarray:
+    """Rotate each line about its midpoint onto the nearest expected orientation within tol.
+
+    In the design raster the members' orientations are known (the design's own angles), so
+    Hough's angular noise on short edges is removed without moving the line.
+    """
+    if len(lines) == 0 or not angles_deg:
+        return lines
+    out = lines.copy()
+    ang = np.degrees(_angle(lines))
+    targets = np.array(angles_deg, dtype=float) % 180.0
+    diff = np.abs(ang[:, None] - targets[None, :]) % 180.0
+    diff = np.minimum(diff, 180.0 - diff)
+    best = np.argmin(diff, axis=1)
+    for k in np.flatnonzero(diff[np.arange(len(lines)), best] <= tol_deg):
+        mid = (lines[k, :2] + lines[k, 2:]) / 2
+        half = np.hypot(*(lines[k, 2:] - lines[k, :2])) / 2
+        th = np.radians(targets[best[k]])
+        d = np.array([np.cos(th), np.sin(th)])
+        out[k, :2], out[k, 2:] = mid - half * d, mid + half * d
+    return out
 
 
 def polygon_coverage(mask: np.ndarray, corners: np.ndarray) -> float:

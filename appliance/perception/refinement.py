@@ -106,9 +106,9 @@ def split_crossings(rects: list[np.ndarray], design_polys: list[tuple[str, np.nd
                     min_length: float) -> list[np.ndarray]:
     """Divide a vertical where it crosses a horizontal, unless one design member spans both."""
     shapes = [shape_of(r) for r in rects]
-    horizontals = [(r, s) for r, s in zip(rects, shapes) if _angle_gap(s.angle, 0) < 10]
+    horizontals = [(r, s) for r, s in zip(rects, shapes, strict=True) if _angle_gap(s.angle, 0) < 10]
     out: list[np.ndarray] = []
-    for r, s in zip(rects, shapes):
+    for r, s in zip(rects, shapes, strict=True):
         if _angle_gap(s.angle, 90) >= 10:
             out.append(r)
             continue
@@ -174,7 +174,7 @@ def _mergeable(a: np.ndarray, b: np.ndarray, sa: Shape, sb: Shape,
     d = np.array([np.cos(th), np.sin(th)])
     nrm = np.array([-d[1], d[0]])
     delta = np.subtract(sb.center, sa.center)
-    if abs(float(delta @ nrm)) > max(width_tol, 0.5 * min(sa.width, sb.width)):
+    if abs(float(delta @ nrm)) > 0.5 * min(width_tol, sa.width, sb.width):
         return False
     gap = abs(float(delta @ d)) - (sa.length + sb.length) / 2
     if gap <= max_gap:

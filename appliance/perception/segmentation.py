@@ -117,7 +117,7 @@ def member_height_mask(height_m: np.ndarray, tops_m: list[float], tol_m: float) 
     """Pixels whose height is near any member top height (NaN -> False)."""
     out = np.zeros(height_m.shape, bool)
     h = np.nan_to_num(height_m, nan=-9.0)
-    for t, tol in zip(tops_m, level_tolerances(tops_m, tol_m)):
+    for t, tol in zip(tops_m, level_tolerances(tops_m, tol_m), strict=True):
         out |= np.abs(h - t) <= tol
     return out
 
