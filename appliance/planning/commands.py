@@ -1,0 +1,119 @@
+"""`framewright plan simulate` (the paper's planning experiment) and `framewright plan next`."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+SCENARIO_IDS = ("S1", "S2", "S3", "S4", "S5", "S6", "S7")
+
+
+def register(sub: Any) -> None:
+    """Add the `plan` command group."""
+    from appliance.config import CONFIGS_DIR
+
+    plan = sub.add_parser("plan", help="task planning: the scenario experiment, one plan from files")
+    plan_sub = plan.add_subparsers(dest="plan_command", metavar="PLAN_COMMAND")
+    plan.set_defaults(func=lambda args: (plan.print_help(), 2)[1])
+
+    sim = plan_sub.add_parser("simulate", help="run scenarios S1-S7 (Table IV) on a design")
+    sim.add_argument("--scenario", default="all", choices=(*SCENARIO_IDS, "all"))
+    sim.add_argument("--runs", type=int, default=100, help="simulated assemblies per scenario")
+    sim.add_argument("--seed", type=int, default=0)
+    sim.add_argument(
+        "--design",
+        type=Path,
+        default=CONFIGS_DIR / "designs" / "reference-frame.dxf",
+        help="DXF or components.json (default: the reference frame)",
+    )
+    sim.add_argument("--config", type=Path, default=None, help="simulation settings YAML")
+    sim.add_argument("--json", action="store_true", help="print the rows as one JSON document")
+    sim.set_defaults(func=_simulate)
+
+    nxt = plan_sub.add_parser("next", help="the plan for one state.json (no history)")
+    nxt.add_argument("--design", type=Path, required=True, help="DXF or components.json")
+    nxt.add_argument("--state", type=Path, required=True, help="state.json")
+    nxt.add_argument("--team", default="homogeneous", help="team preset name or YAML file")
+    nxt.add_argument("--person-in", action="append", default=[], metavar="ZONE",
+                     help="a person is in this named zone (repeatable)")
+    nxt.add_argument("--json", action="store_true")
+    nxt.set_defaults(func=_next)
+
+
+def load_any_design(path: Path) -> Any:
+    """A design from a DXF (through the importer) or a components.json."""
+    from appliance.errors import BadInputError
+
+    if not path.exists():
+        raise BadInputError(path, "no such file")
+    if path.suffix.lower() == ".dxf":
+        try:
+            from appliance.design.importer import import_design
+        except ModuleNotFoundError as exc:
+            if exc.name != "appliance.design.importer":
+                raise
+            raise BadInputError(path, "DXF import is not available; pass a components.json") from None
+        return import_design(path)
+    from appliance.design.model import load_design
+
+    return load_design(path)
+
+
+def _simulate(args: argparse.Namespace) -> int:
+    from appliance.config import validate_file
+    from appliance.errors import BadInputError
+    from appliance.sim.metrics import format_table
+    from appliance.sim.scenarios import SCENARIOS, SimulationSettings, run_scenario
+
+    if not 1 <= args.runs <= 100_000:
+        raise BadInputError("--runs", f"must be between 1 and 100000, got {args.runs}")
+    settings = validate_file(SimulationSettings, args.config) if args.config else SimulationSettings()
+    design = load_any_design(args.design)
+    ids = list(SCENARIOS) if args.scenario == "all" else [args.scenario]
+    rows = [run_scenario(design, sid, args.runs, args.seed, settings)[0] for sid in ids]
+    if args.json:
+        doc = {
+            "design": design.frame_id,
+            "runs": args.runs,
+            "seed": args.seed,
+            "action_model_cycles": settings.durations.model_dump(),
+            "rows": [r.to_json() for r in rows],
+        }
+        print(json.dumps(doc, indent=1))
+    else:
+        print(f"design: {design.frame_id}  runs: {args.runs}  seed: {args.seed}  "
+              f"(mean ± sample std over runs; Bound = lower bound on cycles)")
+        print(format_table(rows), end="")
+    return 0
+
+
+def _next(args: argparse.Namespace) -> int:
+    from appliance.errors import BadInputError
+    from appliance.planning.planner import Planner
+    from appliance.planning.settings import load_team
+
+    design = load_any_design(args.design)
+    try:
+        state = json.loads(args.state.read_text(encoding="utf-8"))
+        installed = set(state["installed"])
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise BadInputError(args.state, f"not a readable state.json: {exc}") from None
+    unknown = installed - set(design.ids())
+    if unknown:
+        raise BadInputError(args.state, f"unknown component ids {sorted(unknown)[:3]}")
+    team = load_team(args.team)
+    planner = Planner(design, team)
+    try:
+        plan = planner.update(installed, occupancy=args.person_in)
+    except KeyError as exc:
+        raise BadInputError("--person-in", str(exc)) from None
+    if args.json:
+        print(json.dumps(plan.to_json(), indent=1))
+        return 0
+    for item in plan.to_json()["assignments"]:
+        print(f"{item['order']:>4}  {item['component_id']:<32} {' + '.join(item['robots'])}")
+    for cid, reason in sorted(plan.infeasible.items()):
+        print(f"   -  {cid:<32} infeasible: {reason}")
+    return 0

@@ -1,0 +1,98 @@
+"""The planning experiment (Table II/IV): runs end, bounds hold, edit distance behaves as the paper says."""
+
+from __future__ import annotations
+
+import json
+import random
+import subprocess
+import sys
+
+import pytest
+
+from appliance.design.model import save_design
+from appliance.execution.settings import ActionDurations
+from appliance.planning.frontier import prerequisites_of
+from appliance.planning.settings import load_team
+from appliance.sim.humans import AdversarialPolicy, HumanSettings, World, make_policy
+from appliance.sim.scenarios import SCENARIOS, SimulationSettings, cycles_lower_bound, run_scenario
+from appliance.sim.taskloop import run_episode
+from tests.fixtures.reference_frame import provisional_design
+
+DESIGN = provisional_design()
+
+
+@pytest.mark.parametrize("sid", sorted(SCENARIOS))
+def test_every_scenario_completes_above_its_lower_bound(sid: str) -> None:
+    row, results = run_scenario(DESIGN, sid, runs=3, seed=1)
+    assert row.completed == 1.0
+    assert all(r.cycles >= row.lower_bound_cycles for r in results) or SCENARIOS[sid].policy == "cooperative"
+    assert row.workload_deviation.mean >= 0.0
+    assert row.time_ms.mean > 0.0
+
+
+@pytest.mark.parametrize("sid", ["S2", "S3", "S4", "S5", "S7"])
+def test_minimal_change_has_zero_edit_distance_under_interventions(sid: str) -> None:
+    row, results = run_scenario(DESIGN, sid, runs=4, seed=2)
+    assert sum(len(r.edit_distances) for r in results) > 0  # there were replanning iterations
+    assert row.edit_distance.mean == 0.0
+
+
+def test_full_replanning_changes_assignments_under_the_adversary() -> None:
+    row, results = run_scenario(DESIGN, "S6", runs=4, seed=2)
+    assert row.edit_distance.mean > 0.0
+
+
+def test_no_intervention_run_takes_the_same_cycles_every_time() -> None:
+    row, _ = run_scenario(DESIGN, "S1", runs=3, seed=5)
+    assert row.cycles.std == 0.0 and row.interventions.mean == 0
+
+
+def test_cooperative_people_shorten_the_assembly() -> None:
+    s1, _ = run_scenario(DESIGN, "S1", runs=3, seed=3)
+    s7, _ = run_scenario(DESIGN, "S7", runs=3, seed=3)
+    assert s7.cycles.mean < s1.cycles.mean
+
+
+def test_lower_bound_is_work_over_capacity_for_the_reference_frame() -> None:
+    # 24 single tasks x 3 cycles + 3 plates x 3 cycles x 2 robots = 90 robot-cycles / 2 robots.
+    assert cycles_lower_bound(DESIGN, load_team("homogeneous"), ActionDurations()) == 46
+
+
+def test_action_durations_from_configuration_stretch_the_run() -> None:
+    team = load_team("homogeneous")
+    policy = make_policy("no_intervention", HumanSettings(), random.Random(0))
+    slow = ActionDurations(move=2, pick=1, install=2, co_pick=1, co_install=2)
+    fast_run = run_episode(DESIGN, team, policy)
+    slow_run = run_episode(DESIGN, team, policy, durations=slow)
+    assert slow_run.cycles > fast_run.cycles >= cycles_lower_bound(DESIGN, team, ActionDurations())
+    assert slow_run.cycles >= cycles_lower_bound(DESIGN, team, slow)
+
+
+def test_robot_failures_are_retried_and_keep_the_edit_distance_zero() -> None:
+    settings = SimulationSettings(failure_rate=0.1)
+    row, results = run_scenario(DESIGN, "S1", runs=3, seed=4, settings=settings)
+    assert row.completed == 1.0
+    assert sum(r.robot_failures for r in results) > 0
+    assert row.edit_distance.mean == 0.0
+
+
+def test_adversary_removes_a_support_of_planned_or_admissible_work() -> None:
+    world = World(prerequisites_of(DESIGN))
+    world.installed = {"bottom_plate", "window_1_king_stud_left", "stud_1"}
+    policy = AdversarialPolicy(HumanSettings(rate=1.0, start_after=0), random.Random(0))
+    trimmer = "window_1_trimmer_left_1"
+    act = policy.act(5, world, {trimmer: frozenset({"cobot_1"})}, busy=[trimmer])
+    # stud_1 supports nothing admissible yet; the plate carries installed members
+    assert act is not None and (act.kind, act.component_id) == ("remove", "window_1_king_stud_left")
+
+
+def test_cli_simulate_prints_json_rows_and_rejects_a_missing_design(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    path = tmp_path / "components.json"
+    save_design(DESIGN, path)
+    cmd = [sys.executable, "-m", "appliance.cli", "plan", "simulate", "--scenario", "S6",
+           "--runs", "2", "--seed", "0", "--json", "--design", str(path)]
+    out = subprocess.run(cmd, capture_output=True, text=True, check=True)
+    doc = json.loads(out.stdout)
+    assert doc["rows"][0]["scenario"] == "S6" and doc["rows"][0]["runs"] == 2
+    bad = subprocess.run(cmd[:-1] + [str(tmp_path / "missing.json")], capture_output=True, text=True)
+    assert bad.returncode == 2 and "Traceback" not in bad.stderr and len(bad.stderr.splitlines()) == 1
