@@ -311,8 +311,8 @@ def match_schema(inputs: AgentInputs) -> dict[str, Any]:
         "required": ["component_id", "match_status", "matched_to", "design_rectangle_id",
                      "inference_type", "reason"],
     }
-    filtered: dict[str, Any] = {"type": "array", "items": rect} if rect else {
-        "type": "array", "maxItems": 0}
+    filtered: dict[str, Any] = {"type": "array", "items": rect, "maxItems": len(rect_ids)} \
+        if rect else {"type": "array", "maxItems": 0}
     return {
         "type": "object",
         "additionalProperties": False,
