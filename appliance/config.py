@@ -101,6 +101,7 @@ from appliance.execution.settings import ExecutionSettings  # noqa: E402
 from appliance.perception.settings import PerceptionSettings  # noqa: E402
 from appliance.planning.settings import TeamSettings  # noqa: E402
 from appliance.service.settings import ServiceSettings  # noqa: E402
+from appliance.state.settings import StateSettings  # noqa: E402
 
 
 class AppConfig(Strict):
@@ -116,6 +117,7 @@ class AppConfig(Strict):
     camera: CameraSettings = Field(default_factory=default_camera)
     perception: PerceptionSettings = Field(default_factory=PerceptionSettings)
     agents: AgentsSettings = Field(default_factory=AgentsSettings)
+    state: StateSettings = Field(default_factory=StateSettings)
     team: TeamSettings = Field(default_factory=TeamSettings)
     execution: ExecutionSettings = Field(default_factory=ExecutionSettings)
     service: ServiceSettings = Field(default_factory=ServiceSettings)
