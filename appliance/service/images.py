@@ -11,7 +11,7 @@ from appliance.design.model import TYPE_COLORS, Design
 
 GREY = (205, 205, 205)
 DARK = (60, 60, 60)
-FRONTIER = (255, 140, 0)
+FRONTIER = (20, 20, 20)
 
 
 class Canvas:
@@ -53,7 +53,7 @@ def render_state(design: Design, installed: set[str] | None = None,
         on = installed is None or cid in installed
         fill = TYPE_COLORS.get(comp.type, (128, 128, 128)) if on else GREY
         cv2.fillPoly(img, [pts], fill, lineType=cv2.LINE_AA)
-        edge, thick = (FRONTIER, 3) if cid in frontier else (DARK, 1)
+        edge, thick = (FRONTIER, 4) if cid in frontier else (DARK, 1)
         cv2.polylines(img, [pts], True, edge, thick, lineType=cv2.LINE_AA)
         if cid in assigned or cid in confirmed:
             cx, cy = pts.mean(axis=0).astype(int)
