@@ -124,3 +124,63 @@ def run_scenario(
     bound = cycles_lower_bound(design, team, settings.durations)
     row = summarise(scenario.id, scenario.team, scenario.policy, scenario.method, results, bound)
     return row, results
+
+
+def generated_job(components: int, seed: int = 0, walls: int | None = None) -> Design:
+    """A synthetic job of several wall-like frames (layered prerequisites), for scale tests."""
+    from appliance.design.model import parse_design
+
+    rng = random.Random(seed)
+    walls = walls or max(1, components // 25)
+    per_wall = [components // walls + (1 if w < components % walls else 0) for w in range(walls)]
+    comps = []
+    for w, count in enumerate(per_wall):
+        ids: list[str] = []
+        x_base = 260.0 * w
+        for i in range(count):
+            cid = f"w{w}_m{i}"
+            if i == 0:
+                pre: list[str] = []
+                mass, box = 14.6, (x_base, 0.0, x_base + 240.0, 1.5)
+            elif i == count - 1 and count > 2:
+                pre = ids[1:]
+                mass, box = 14.6, (x_base, 94.0, x_base + 240.0, 95.5)
+            else:
+                earlier = ids[1:i]
+                pre = [ids[0]] + rng.sample(earlier, min(len(earlier), rng.randint(0, 2)))
+                x = x_base + rng.uniform(0, 238)
+                mass, box = rng.choice((1.46, 3.1, 3.61, 5.64, 5.83)), (x, 1.5, x + 1.5, 94.0)
+            x0, y0, x1, y1 = box
+            comps.append({
+                "component_id": cid,
+                "type": "stud",
+                "dxf_entity_id": [cid],
+                "geometry": {
+                    "bounding_box": [x0, y0, x1, y1],
+                    "corners": [[x0, y0], [x1, y0], [x1, y1], [x0, y1]],
+                    "z_range": [0, 5.5],
+                    "length": max(x1 - x0, y1 - y0),
+                    "width": min(x1 - x0, y1 - y0),
+                    "orientation_deg": 0.0 if x1 - x0 > y1 - y0 else 90.0,
+                    "center": [(x0 + x1) / 2, (y0 + y1) / 2],
+                },
+                "topology": {"prerequisites": sorted(set(pre))},
+                "physical": {"mass_kg": mass, "material": "SPF"},
+            })
+            ids.append(cid)
+    data = {"frame_id": f"generated-{components}", "wall_name": "generated", "components": comps}
+    return parse_design(data, "<generated>")
+
+
+def generated_team(robots: int, seed: int = 0) -> TeamSettings:
+    """A team of `robots` cobots with payloads between 6 and 15 kg."""
+    from appliance.planning.settings import RobotSettings
+
+    rng = random.Random(seed)
+    return TeamSettings(
+        name=f"generated-{robots}",
+        robots=[
+            RobotSettings(name=f"cobot_{k + 1}", payload_kg=round(rng.uniform(6.0, 15.0), 1))
+            for k in range(robots)
+        ],
+    )
