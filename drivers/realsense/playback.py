@@ -47,11 +47,16 @@ class RealSensePlaybackCamera(Camera):
         config.enable_device_from_file(str(self.path), repeat_playback=False)
         config.enable_all_streams()
         try:
+            # Hold the file still while the pipeline starts its sensors one by one; otherwise
+            # frames read before the last sensor starts are lost.
+            resolved = config.resolve(rs.pipeline_wrapper(pipeline)).get_device().as_playback()
+            resolved.set_real_time(self.settings.real_time)
+            resolved.pause()
             profile = pipeline.start(config)
         except RuntimeError as exc:
             raise CorruptRecordingError(self.path, _short(str(exc))) from None
         playback = profile.get_device().as_playback()
-        playback.set_real_time(self.settings.real_time)
+        playback.resume()
         streams = {s.stream_type() for s in profile.get_streams()}
         if not {rs.stream.depth, rs.stream.color} <= streams:
             pipeline.stop()
