@@ -121,7 +121,7 @@ def _add_lines(target, pts, layer, edges, index) -> None:
         ts = [0.0, 1.0]
         if edges is not None:
             ts = [0.0, *_split_points(a, b, edges, index), 1.0]
-        for t0, t1 in zip(ts, ts[1:]):
+        for t0, t1 in zip(ts[:-1], ts[1:], strict=True):
             p, q = a + (b - a) * t0, a + (b - a) * t1
             target.add_line(tuple(p), tuple(q), dxfattribs={"layer": layer})
 
@@ -184,8 +184,8 @@ def _annotate(msp, members: list[WallMember], style: DrawingStyle, factor: float
     for a, b in (((tx0, by0), (tx0, by0 + 30)), ((tx0, by0 + 30), (bx1, by0 + 30)),
                  ((tx0, by0 + 15), (bx1, by0 + 15))):
         msp.add_line(u(*a), u(*b), dxfattribs={"layer": "TITLE"})
-    for text_value, y in ((style.title.upper(), by0 + 20), (style.lumber_note, by0 + 5)):
-        text = msp.add_text(text_value, height=3 * factor, dxfattribs={"layer": "TITLE"})
+    for text_value, y, th in ((style.title, by0 + 20, 3.0), (style.lumber_note, by0 + 5, 2.5)):
+        text = msp.add_text(text_value, height=th * factor, dxfattribs={"layer": "TITLE"})
         text.set_placement(u(tx0 + 5, y), align=TextEntityAlignment.LEFT)
     note = msp.add_mtext("ALL FRAMING 2x6 SPF UNLESS NOTED. HEADER (2) 2x10.",
                          dxfattribs={"layer": "TEXT", "char_height": 2 * factor})

@@ -1,0 +1,150 @@
+"""Read a DXF drawing into flat drawing primitives (segments, closed outlines, texts).
+
+Model space only; INSERTs are expanded recursively (nested, scaled, rotated, mirrored,
+MINSERT arrays); annotation entities are kept only as text for construction hints.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from appliance.errors import BadInputError
+
+log = logging.getLogger(__name__)
+
+ANNOTATION = {"TEXT", "MTEXT", "DIMENSION", "ARC_DIMENSION", "LARGE_RADIAL_DIMENSION", "HATCH",
+              "LEADER", "MLEADER", "MULTILEADER", "ATTRIB", "ATTDEF", "TOLERANCE", "SOLID",
+              "POINT", "VIEWPORT", "IMAGE", "WIPEOUT", "ACAD_TABLE"}
+MAX_DEPTH = 16
+
+
+@dataclass
+class Outline:
+    """A closed polygon as drawn (one LWPOLYLINE/POLYLINE/closed LINE set), drawing units."""
+
+    points: np.ndarray  # (N, 2)
+    handle: str
+    layer: str
+
+
+@dataclass
+class OpenPolyline:
+    """A polyline that is not closed (its ends do not meet)."""
+
+    points: np.ndarray
+    handle: str
+    layer: str
+
+
+@dataclass
+class Drawing:
+    """Everything the importer needs from one DXF file, in drawing units."""
+
+    source: str
+    insunits: int
+    starts: list[tuple[float, float]] = field(default_factory=list)
+    ends: list[tuple[float, float]] = field(default_factory=list)
+    handles: list[str] = field(default_factory=list)
+    layers: list[str] = field(default_factory=list)
+    outlines: list[Outline] = field(default_factory=list)
+    open_polylines: list[OpenPolyline] = field(default_factory=list)
+    texts: list[tuple[str, float]] = field(default_factory=list)  # (text, height)
+    skipped: dict[str, int] = field(default_factory=dict)
+
+    def add_segment(self, p, q, handle: str, layer: str) -> None:
+        """Record one straight piece (zero-length pieces are dropped)."""
+        if abs(p[0] - q[0]) < 1e-12 and abs(p[1] - q[1]) < 1e-12:
+            return
+        self.starts.append((float(p[0]), float(p[1])))
+        self.ends.append((float(q[0]), float(q[1])))
+        self.handles.append(handle)
+        self.layers.append(layer)
+
+
+def read_drawing(path: str | Path) -> Drawing:
+    """Open the DXF and flatten model space; unreadable files are BadInputError."""
+    import ezdxf
+
+    path = Path(path)
+    if not path.is_file():
+        raise BadInputError(path, "no such file")
+    try:
+        doc = ezdxf.readfile(str(path))
+    except ezdxf.DXFStructureError as exc:
+        raise BadInputError(path, f"not a readable DXF file ({_short(exc)})") from None
+    except ezdxf.DXFError as exc:
+        raise BadInputError(path, f"not a readable DXF file ({_short(exc)})") from None
+    except (UnicodeDecodeError, ValueError, IndexError, KeyError, EOFError) as exc:
+        raise BadInputError(path, f"not a readable DXF file ({_short(exc)})") from None
+    except OSError as exc:
+        raise BadInputError(path, f"cannot read: {exc.strerror or exc}") from None
+    drawing = Drawing(source=str(path), insunits=int(doc.header.get("$INSUNITS", 0) or 0))
+    for entity in doc.modelspace():
+        _flatten(entity, drawing, entity.dxf.handle, "0", 0)
+    return drawing
+
+
+def _short(exc: BaseException) -> str:
+    return " ".join(str(exc).split())[:120] or type(exc).__name__
+
+
+def _layer(entity, parent_layer: str) -> str:
+    layer = entity.dxf.get("layer", "0")
+    return parent_layer if layer == "0" else layer
+
+
+def _flatten(entity, drawing: Drawing, handle: str, parent_layer: str, depth: int) -> None:
+    """Add one entity (recursing into block references) to the drawing."""
+    kind = entity.dxftype()
+    layer = _layer(entity, parent_layer)
+    if kind == "LINE":
+        drawing.add_segment(entity.dxf.start, entity.dxf.end, handle, layer)
+    elif kind == "LWPOLYLINE":
+        pts = [(v.x, v.y) for v in entity.vertices_in_wcs()]
+        _add_polyline(drawing, pts, bool(entity.closed), handle, layer)
+    elif kind == "POLYLINE":
+        if entity.is_poly_face_mesh or entity.is_polygon_mesh:
+            drawing.skipped[kind] = drawing.skipped.get(kind, 0) + 1
+            return
+        pts = [(v.x, v.y) for v in entity.points_in_wcs()]
+        _add_polyline(drawing, pts, bool(entity.is_closed), handle, layer)
+    elif kind == "INSERT":
+        if depth >= MAX_DEPTH:
+            raise BadInputError(drawing.source, f"block references nested deeper than {MAX_DEPTH}")
+        for grid_index, insert in enumerate(entity.multi_insert()):
+            for k, child in enumerate(insert.virtual_entities()):
+                _flatten(child, drawing, f"{handle}:{grid_index}.{k}" if entity.mcount > 1
+                         else f"{handle}:{k}", layer, depth + 1)
+    elif kind == "TEXT":
+        drawing.texts.append((entity.dxf.get("text", ""), float(entity.dxf.get("height", 0) or 0)))
+    elif kind == "MTEXT":
+        drawing.texts.append((entity.plain_text(), float(entity.dxf.get("char_height", 0) or 0)))
+    else:
+        drawing.skipped[kind] = drawing.skipped.get(kind, 0) + 1
+
+
+def _add_polyline(drawing: Drawing, pts: list[tuple[float, float]], closed: bool, handle: str,
+                  layer: str) -> None:
+    """Decompose a polyline into segments; remember closed ones as outlines."""
+    clean: list[tuple[float, float]] = []
+    for p in pts:
+        if not clean or abs(p[0] - clean[-1][0]) > 1e-9 or abs(p[1] - clean[-1][1]) > 1e-9:
+            clean.append(p)
+    if len(clean) < 2:
+        return
+    ends_meet = len(clean) > 2 and abs(clean[0][0] - clean[-1][0]) < 1e-9 and abs(
+        clean[0][1] - clean[-1][1]) < 1e-9
+    if ends_meet:
+        clean.pop()
+        closed = True
+    n = len(clean)
+    for k in range(n if closed else n - 1):
+        drawing.add_segment(clean[k], clean[(k + 1) % n], handle, layer)
+    if closed and n >= 3:
+        drawing.outlines.append(Outline(np.array(clean, dtype=float), handle, layer))
+    elif not closed and n >= 3:
+        drawing.open_polylines.append(OpenPolyline(np.array(clean, dtype=float), handle, layer))
