@@ -1,0 +1,123 @@
+"""`framewright state` and `framewright eval pss` (heavy modules are imported inside func)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+
+def _design(path: str) -> Any:
+    """A components.json (or a DXF, imported on the fly)."""
+    if path.lower().endswith(".dxf"):
+        from appliance.design.importer import import_design
+
+        return import_design(path)
+    from appliance.design.model import load_design
+
+    return load_design(path)
+
+
+def _config(path: str | None) -> Any:
+    from appliance.config import AppConfig, load_config
+
+    if path is None:
+        return AppConfig()
+    return load_config(Path(path))[0]
+
+
+def _chain(config: Any) -> Any:
+    """The configured back-end chain; back-ends that cannot start are left out (logged)."""
+    import logging
+
+    from appliance.agents.base import AgentChain
+    from appliance.agents.geometric import GeometricBackend
+    from appliance.state.evaluate import backend_for
+
+    backends = []
+    for settings in config.agents.chain:
+        backend, why = backend_for(settings.type, config)
+        if backend is None:
+            logging.getLogger(__name__).warning("agent back-end %s left out: %s", settings.type, why)
+            continue
+        backends.append(backend)
+    if not backends:
+        backends = [GeometricBackend()]
+    return AgentChain(backends, invalid_retries=config.agents.invalid_retries)
+
+
+def cmd_state(args: argparse.Namespace) -> int:
+    """Perceive one frame folder and write state.json, rectangles.json, perception.png."""
+    import cv2
+
+    from appliance.camera.frame import read_frame_dir
+    from appliance.perception.image import render_perception_image
+    from appliance.perception.pipeline import perceive
+    from appliance.state.synthesis import synthesize
+
+    design = _design(args.design)
+    config = _config(args.config)
+    frame = read_frame_dir(args.frame)
+    perception = perceive(frame, design, config.perception, profile=args.profile)
+    chain = _chain(config)
+    try:
+        state = synthesize(design, frame, perception, chain, use_filter=config.agents.use_filter,
+                           settings=config.state.reconcile)
+    finally:
+        chain.close()
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    state.save(out / "state.json")
+    perception.save(out / "rectangles.json")
+    image = render_perception_image(design, perception)
+    cv2.imwrite(str(out / "perception.png"), image[:, :, ::-1])
+    if args.json:
+        print(json.dumps(state.model_dump(mode="json")))
+    else:
+        print(f"{design.frame_id}: {len(state.installed)} installed, "
+              f"{len(state.uninstalled)} uninstalled (profile {perception.profile}, "
+              f"back-end {state.backend}, {len(state.audit)} reconciliation changes)")
+        print(f"wrote {out / 'state.json'}, {out / 'rectangles.json'}, {out / 'perception.png'}")
+    return 0
+
+
+def cmd_eval_pss(args: argparse.Namespace) -> int:
+    """Table III over a dataset folder."""
+    from appliance.state.evaluate import evaluate, format_table
+
+    design = _design(args.design)
+    config = _config(args.config)
+    names = [n.strip() for n in args.backends.split(",") if n.strip()]
+    result = evaluate(design, Path(args.dataset), names, config, max_frames=args.max_frames)
+    if args.json:
+        print(json.dumps(result.as_dict()))
+    else:
+        print(format_table(result))
+    sys.stdout.flush()
+    return 0
+
+
+def register(sub: Any) -> None:
+    """Add `state` and `eval pss` to the CLI."""
+    p = sub.add_parser("state", help="symbolic state of one captured frame (state.json)")
+    p.add_argument("--design", required=True, help="components.json (or a DXF)")
+    p.add_argument("--frame", required=True, help="frame folder: color.png, depth.png, camera.json")
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--profile", choices=["auto", "indoor", "outdoor"], default="auto")
+    p.add_argument("--config", default=None, help="site.yaml (default: built-in settings)")
+    p.add_argument("--json", action="store_true", help="print state.json to stdout")
+    p.set_defaults(func=cmd_state)
+
+    ev = sub.add_parser("eval", help="evaluations over datasets")
+    evsub = ev.add_subparsers(dest="eval_command", metavar="EVAL")
+    pss = evsub.add_parser("pss", help="state-synthesis accuracy table (paper Table III)")
+    pss.add_argument("--design", required=True, help="components.json (or a DXF)")
+    pss.add_argument("--dataset", required=True, help="folder of frame folders with truth.json")
+    pss.add_argument("--backends", default="geometric,llama_cpp,openai",
+                     help="comma-separated back-end names (rows of the table)")
+    pss.add_argument("--config", default=None, help="site.yaml (default: built-in settings)")
+    pss.add_argument("--max-frames", type=int, default=None, help="only the first N frames")
+    pss.add_argument("--json", action="store_true", help="print the table as JSON")
+    pss.set_defaults(func=cmd_eval_pss)

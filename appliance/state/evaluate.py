@@ -1,0 +1,217 @@
+"""`framewright eval pss`: the accuracy table of the paper's Table III over a dataset folder.
+
+Accuracy is the share of design components whose installed/uninstalled status is right,
+per frame, averaged over frames; also the share of frames entirely right and the counts of
+false installed and false uninstalled. A back-end that cannot run is reported with the
+reason, never as a number.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from appliance.agents.base import AgentBackend, AgentChain, AgentError, create_backend
+from appliance.camera.frame import read_frame_dir
+from appliance.config import AppConfig
+from appliance.design.model import Design
+from appliance.errors import BadInputError
+from appliance.state.rules import build_rules
+from appliance.state.synthesis import synthesize
+
+log = logging.getLogger(__name__)
+
+#: Table III's columns: (label, mode, use_filter)
+COLUMNS: tuple[tuple[str, str, bool], ...] = (
+    ("Base", "base", False), ("M", "design_aligned", False), ("M+F", "design_aligned", True))
+SETTINGS = ("indoor", "outdoor")
+
+
+@dataclass
+class Cell:
+    """One back-end x configuration x setting: running sums over frames."""
+
+    frames: int = 0
+    accuracy_sum: float = 0.0
+    exact: int = 0
+    false_installed: int = 0
+    false_uninstalled: int = 0
+    failed: int = 0
+    reason: str = ""
+
+    def add(self, truth: set[str], installed: set[str], ids: list[str]) -> None:
+        """Score one frame."""
+        fi = len(installed - truth)
+        fu = len((truth - installed) & set(ids))
+        self.frames += 1
+        self.accuracy_sum += 1.0 - (fi + fu) / len(ids)
+        self.exact += int(fi + fu == 0)
+        self.false_installed += fi
+        self.false_uninstalled += fu
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON form; accuracy is None when the cell did not run."""
+        ran = self.frames > 0 and not self.failed
+        return {
+            "frames": self.frames, "failed_frames": self.failed,
+            "accuracy": round(self.accuracy_sum / self.frames, 6) if ran else None,
+            "exact_frames": round(self.exact / self.frames, 6) if ran else None,
+            "false_installed": self.false_installed if ran else None,
+            "false_uninstalled": self.false_uninstalled if ran else None,
+            "reason": self.reason or None,
+        }
+
+
+@dataclass
+class EvalResult:
+    """cells[backend][column][setting], plus a not-run reason per back-end."""
+
+    cells: dict[str, dict[str, dict[str, Cell]]] = field(default_factory=dict)
+    not_run: dict[str, str] = field(default_factory=dict)
+    frames: dict[str, int] = field(default_factory=dict)
+    synth_ms: list[float] = field(default_factory=list)
+    perceive_ms: list[float] = field(default_factory=list)
+
+    def as_dict(self) -> dict[str, Any]:
+        """The whole table as one JSON document."""
+        return {
+            "frames": self.frames,
+            "backends": {
+                name: ({"not_run": self.not_run[name]} if name in self.not_run else {
+                    col: {s: cell.as_dict() for s, cell in by_set.items()}
+                    for col, by_set in self.cells[name].items()})
+                for name in list(self.cells) + [n for n in self.not_run if n not in self.cells]
+            },
+        }
+
+
+def dataset_frames(root: Path) -> list[Path]:
+    """Every frame folder under ``root`` that has a truth.json, in name order."""
+    if not root.is_dir():
+        raise BadInputError(root, "not a dataset folder")
+    frames = sorted(p.parent for p in root.rglob("truth.json") if (p.parent / "camera.json").is_file())
+    if not frames:
+        raise BadInputError(root, "no frame folder with a truth.json under it")
+    return frames
+
+
+def backend_for(name: str, config: AppConfig) -> tuple[AgentBackend | None, str]:
+    """The named back-end from the configuration (or its defaults), or why it cannot run."""
+    from pydantic import TypeAdapter, ValidationError
+
+    from appliance.agents.base import BACKENDS
+    from appliance.agents.settings import BackendSettings
+
+    if name not in BACKENDS:
+        return None, f"unknown back-end (known: {', '.join(sorted(BACKENDS))})"
+    settings = next((s for s in config.agents.chain if s.type == name), None)
+    if settings is None:
+        try:
+            settings = TypeAdapter(BackendSettings).validate_python({"type": name})
+        except ValidationError as exc:
+            missing = ", ".join(str(e["loc"][-1]) for e in exc.errors())
+            return None, f"not configured (agents.chain needs a {name} entry with {missing})"
+    try:
+        backend = create_backend(settings)
+    except (ImportError, OSError, AgentError) as exc:
+        return None, f"cannot start: {exc}"
+    ok, why = backend.available()
+    if not ok:
+        backend.close()
+        return None, why or "unavailable"
+    return backend, ""
+
+
+def evaluate(design: Design, dataset: Path, backends: list[str], config: AppConfig,
+             max_frames: int | None = None) -> EvalResult:
+    """Run every back-end in every configuration on every frame of the dataset."""
+    from appliance.perception.pipeline import perceive
+
+    frames = dataset_frames(dataset)[:max_frames]
+    result = EvalResult()
+    chains: dict[str, AgentChain] = {}
+    for name in backends:
+        backend, why = backend_for(name, config)
+        if backend is None:
+            result.not_run[name] = why
+            continue
+        chains[name] = AgentChain([backend], invalid_retries=config.agents.invalid_retries)
+        result.cells[name] = {col: {s: Cell() for s in SETTINGS} for col, _, _ in COLUMNS}
+    rules = build_rules(design)
+    ids = design.ids()
+    try:
+        for path in frames:
+            frame = read_frame_dir(path)
+            truth = frame.truth or {}
+            setting = str(truth.get("setting", "indoor"))
+            setting = setting if setting in SETTINGS else "indoor"
+            result.frames[setting] = result.frames.get(setting, 0) + 1
+            truth_set = set(truth.get("installed", []))
+            t0 = time.perf_counter()
+            perception = perceive(frame, design, config.perception)
+            result.perceive_ms.append((time.perf_counter() - t0) * 1000)
+            for name, chain in chains.items():
+                for col, mode, use_filter in COLUMNS:
+                    cell = result.cells[name][col][setting]
+                    t1 = time.perf_counter()
+                    try:
+                        state = synthesize(design, frame, perception, chain, use_filter=use_filter,
+                                           mode=mode, settings=config.state.reconcile,  # type: ignore[arg-type]
+                                           rules=rules)
+                    except AgentError as exc:
+                        cell.failed += 1
+                        cell.reason = str(exc)[:200]
+                        continue
+                    if name == "geometric" and col == "M+F":
+                        result.synth_ms.append((time.perf_counter() - t1) * 1000)
+                    cell.add(truth_set, set(state.installed), ids)
+    finally:
+        for chain in chains.values():
+            chain.close()
+    return result
+
+
+def _pct(cell: Cell) -> str:
+    d = cell.as_dict()
+    if cell.frames == 0:
+        return "-"
+    if d["accuracy"] is None:
+        return f"failed {cell.failed}/{cell.frames + cell.failed}"
+    return f"{100 * d['accuracy']:.2f}%"
+
+
+def format_table(result: EvalResult) -> str:
+    """Table III's form, then exact-frame accuracy and error counts per cell."""
+    lines = [f"frames: indoor {result.frames.get('indoor', 0)}, "
+             f"outdoor {result.frames.get('outdoor', 0)}", ""]
+    head = ["back-end"] + [f"{s} {c}" for s in SETTINGS for c, _, _ in COLUMNS]
+    rows = [head]
+    for name in list(result.cells) + [n for n in result.not_run if n not in result.cells]:
+        if name in result.not_run:
+            rows.append([name, f"not run ({result.not_run[name]})"])
+            continue
+        rows.append([name] + [_pct(result.cells[name][c][s]) for s in SETTINGS
+                              for c, _, _ in COLUMNS])
+    widths = [max(len(r[i]) for r in rows if len(r) > i and len(r) == len(head))
+              for i in range(len(head))]
+    for r in rows:
+        if len(r) != len(head):
+            lines.append(f"{r[0]:<{widths[0]}}  {r[1]}")
+        else:
+            lines.append("  ".join(v.ljust(w) for v, w in zip(r, widths, strict=True)))
+    lines += ["", "exact frames / false installed / false uninstalled:"]
+    for name, cols in result.cells.items():
+        for s in SETTINGS:
+            parts = []
+            for c, _, _ in COLUMNS:
+                d = cols[c][s].as_dict()
+                if d["accuracy"] is None:
+                    parts.append(f"{c}: -")
+                else:
+                    parts.append(f"{c}: {100 * d['exact_frames']:.1f}% / {d['false_installed']}"
+                                 f" / {d['false_uninstalled']}")
+            lines.append(f"  {name} {s}: " + ", ".join(parts))
+    return "\n".join(lines)
