@@ -97,7 +97,8 @@ def component_evidence(design: Design, raster: DesignRaster, height_m: np.ndarra
         sample_parts.append(idx[np.isfinite(hv) & (np.abs(np.nan_to_num(hv, nan=-9) - top)
                                                    <= tols[c.component_id])])
     sample = np.unique(np.concatenate(sample_parts)) if sample_parts else np.zeros(0, int)
-    lumber = lumber_pixels(lab, lumber_model(lab, sample))
+    model = lumber_model(lab, sample)
+    flat_lab = lab.reshape(-1, 3)
     table_tol = settings.table_tol_in * INCH
     out = []
     for c in design.components:
@@ -122,7 +123,7 @@ def component_evidence(design: Design, raster: DesignRaster, height_m: np.ndarra
             at_table=round(float(at_table.sum()) / n, 4),
             occluded=round(float(occluded.sum()) / n, 4),
             no_depth=round(float((~ok).sum()) / n, 4),
-            lumber_color=round(float(lumber[idx].sum()) / n, 4),
+            lumber_color=round(float(lumber_pixels(flat_lab[idx], model).sum()) / n, 4),
             height_in=None if med is None else round(med, 2),
         ))
     return out

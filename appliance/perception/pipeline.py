@@ -116,7 +116,7 @@ def rectangles_from_mask(mask: np.ndarray, design: Design, raster: geo.DesignRas
     widths = [shape_of(np.asarray(c.geometry.corners)).width for c in design.components]
     edges = prim.edge_map(mask)
     segs = prim.hough_segments(edges, min_length_px=3.0 * ppi, max_gap_px=2.5 * ppi,
-                               threshold=int(max(10, 2 * ppi)), polarity=prim.edge_polarity(mask))
+                               threshold=int(max(10, 2 * ppi)), polarity=prim.edge_polarity(mask, edges))
     # In the raster, image rows run down: a design angle a is the raster angle -a.
     angles = sorted({round(-shape_of(np.asarray(c.geometry.corners)).angle % 180.0, 2)
                      for c in design.components})
@@ -160,9 +160,8 @@ def _rect_stats(corners: np.ndarray, obs: Observation) -> dict:
     return stats
 
 
-def _occluded_share(corners: np.ndarray, obs: Observation, top_m: float) -> float:
+def _occluded_share(corners: np.ndarray, obs: Observation, high: np.ndarray) -> float:
     """Share of a polygon whose height is well above the member tops (a person, an arm)."""
-    high = np.nan_to_num(obs.height, nan=0.0) > top_m + 0.1
     return prim.polygon_coverage(high, obs.raster.to_px(corners))
 
 
@@ -219,7 +218,8 @@ def perceive(frame: Frame, design: Design, settings: PerceptionSettings | None =
     times["primitives_refinement"] = (time.perf_counter() - t) * 1000
     t = time.perf_counter()
     if tracker is not None:
-        occl = [_occluded_share(tr.corners, obs, max(tops)) > 0.3 for tr in tracker.tracks]
+        high = np.nan_to_num(obs.height, nan=0.0) > max(tops) + 0.1
+        occl = [_occluded_share(tr.corners, obs, high) > 0.3 for tr in tracker.tracks]
         tracked = tracker.update(rects, occl)
     else:
         order = sorted(rects, key=lambda r: (round(r[:, 0].mean()), r[:, 1].mean()))

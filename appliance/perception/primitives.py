@@ -10,23 +10,41 @@ import numpy as np
 
 
 def edge_map(mask: np.ndarray) -> np.ndarray:
-    """Morphological gradient of the lumber mask, then Canny: the member boundaries."""
+    """The member boundaries: morphological gradient of the lumber mask, thinned to one pixel.
+
+    The paper runs Canny on the gradient; on members only a few pixels wide Canny's
+    non-maximum suppression merges the two borders of the gradient band and drops a side,
+    so the band's inner border is used: on a binary mask it is the edge set Canny aims for,
+    one pixel per boundary, on the member's own border pixels.
+    """
     import cv2
 
     m = mask.astype(np.uint8) * 255
-    grad = cv2.morphologyEx(m, cv2.MORPH_GRADIENT, np.ones((3, 3), np.uint8))
-    return cv2.Canny(grad, 50, 150)
+    kernel = np.ones((3, 3), np.uint8)
+    grad = cv2.morphologyEx(m, cv2.MORPH_GRADIENT, kernel)
+    inner = (grad > 0) & (m > 0)
+    return (inner * 255).astype(np.uint8)
 
 
-def edge_polarity(mask: np.ndarray) -> np.ndarray:
-    """Direction of the mask's outward normal at every pixel, in 8 sectors of 45 degrees."""
+def edge_polarity(mask: np.ndarray, edges: np.ndarray | None = None) -> np.ndarray:
+    """Direction of the mask's outward normal, in 8 sectors of 45 degrees (255: not computed).
+
+    With ``edges`` only the edge pixels are evaluated (the rest is never looked at).
+    """
     import cv2
 
-    m = cv2.GaussianBlur(mask.astype(np.float32), (5, 5), 1.0)
-    gx = cv2.Sobel(m, cv2.CV_32F, 1, 0, ksize=3)
-    gy = cv2.Sobel(m, cv2.CV_32F, 0, 1, ksize=3)
-    ang = np.degrees(np.arctan2(gy, gx)) % 360.0
-    return (np.floor((ang + 22.5) / 45.0).astype(np.int32) % 8).astype(np.uint8)
+    m = mask.astype(np.uint8)
+    gx = cv2.Sobel(m, cv2.CV_16S, 1, 0, ksize=5)
+    gy = cv2.Sobel(m, cv2.CV_16S, 0, 1, ksize=5)
+    out = np.full(mask.shape, 255, np.uint8)
+    sel = (edges > 0) if edges is not None else np.ones(mask.shape, bool)
+    # Outward normal = minus the gradient of the mask (the mask falls off going out).
+    ang = np.degrees(np.arctan2(-gy[sel].astype(np.float32), -gx[sel].astype(np.float32))) % 360
+    sectors = (np.floor((ang + 22.5) / 45.0).astype(np.int32) % 8).astype(np.uint8)
+    flat = (gx[sel] == 0) & (gy[sel] == 0)
+    sectors[flat] = 255
+    out[sel] = sectors
+    return out
 
 
 def hough_segments(edges: np.ndarray, min_length_px: float, max_gap_px: float,
@@ -34,13 +52,13 @@ def hough_segments(edges: np.ndarray, min_length_px: float, max_gap_px: float,
     """Probabilistic Hough line segments of an edge map, (N, 4) float.
 
     With ``polarity`` (see :func:`edge_polarity`) the transform runs once per pair of
-    neighbouring normal directions, so a line never joins the two opposite edges of a thin
+    normal window, so a line never joins the two opposite edges of a thin
     member (a long, slightly slanted "line" across a plate).
     """
     import cv2
 
     def run(img: np.ndarray) -> np.ndarray:
-        lines = cv2.HoughLinesP(img, 1, np.pi / 360, threshold, minLineLength=min_length_px,
+        lines = cv2.HoughLinesP(img, 1, np.pi / 180, threshold, minLineLength=min_length_px,
                                 maxLineGap=max_gap_px)
         return np.zeros((0, 4)) if lines is None else lines.reshape(-1, 4).astype(float)
 
@@ -48,8 +66,8 @@ def hough_segments(edges: np.ndarray, min_length_px: float, max_gap_px: float,
         return run(edges)
     on = edges > 0
     parts = []
-    for s in range(8):
-        sel = on & ((polarity == s) | (polarity == (s + 1) % 8))
+    for s in (0, 2, 4, 6):  # normal windows of 135 degrees centred on the axes
+        sel = on & ((polarity == s) | (polarity == (s + 1) % 8) | (polarity == (s + 7) % 8))
         if sel.sum() >= threshold:
             parts.append(run(sel.astype(np.uint8) * 255))
     return np.concatenate(parts) if parts else np.zeros((0, 4))
@@ -140,7 +158,10 @@ def merge_collinear(segs: np.ndarray, angle_tol_deg: float = 3.0, offset_px: flo
         t = pts @ d
         off = float(centre @ nrm)
         a, b = t.min() * d + off * nrm, t.max() * d + off * nrm
-        out.append([a[0], a[1], b[0], b[1]])
+        # Edge pixels are the member's border pixels: the true edge is half a pixel outward.
+        shift = -0.5 * float(np.sign(np.mean(side[members] * np.sign(
+            np.stack([-np.sin(ang[members]), np.cos(ang[members])], axis=1) @ nrm)))) * nrm
+        out.append([a[0] + shift[0], a[1] + shift[1], b[0] + shift[0], b[1] + shift[1]])
     return np.array(out, dtype=float)
 
 

@@ -44,8 +44,9 @@ def shape_of(corners: np.ndarray) -> Shape:
 
 def polygon_area(c: np.ndarray) -> float:
     """Area of a simple polygon (shoelace)."""
-    x, y = c[:, 0], c[:, 1]
-    return float(abs(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))) / 2)
+    import cv2
+
+    return float(cv2.contourArea(np.asarray(c, dtype=np.float32).reshape(-1, 1, 2)))
 
 
 def intersection(a: np.ndarray, b: np.ndarray) -> tuple[float, np.ndarray | None]:
@@ -60,6 +61,9 @@ def intersection(a: np.ndarray, b: np.ndarray) -> tuple[float, np.ndarray | None
 
 def iou(a: np.ndarray, b: np.ndarray) -> float:
     """Intersection over union of two convex polygons."""
+    if (a[:, 0].max() < b[:, 0].min() or b[:, 0].max() < a[:, 0].min()
+            or a[:, 1].max() < b[:, 1].min() or b[:, 1].max() < a[:, 1].min()):
+        return 0.0
     inter, _ = intersection(a, b)
     union = polygon_area(a) + polygon_area(b) - inter
     return inter / union if union > 0 else 0.0
@@ -70,14 +74,23 @@ def _angle_gap(a: float, b: float) -> float:
     return min(d, 180.0 - d)
 
 
+_FOOTPRINTS: dict[tuple, list[tuple[str, np.ndarray]]] = {}
+
+
 def footprints(design: Design) -> list[tuple[str, np.ndarray]]:
     """Design footprints (id, corners), one per distinct footprint (stacked layers share one)."""
+    key = (id(design), tuple(design.ids()))
+    if key in _FOOTPRINTS:
+        return _FOOTPRINTS[key]
     out: list[tuple[str, np.ndarray]] = []
     for comp in design.components:
         poly = np.asarray(comp.geometry.corners, dtype=float)
         if any(iou(poly, other) > 0.9 for _, other in out):
             continue
         out.append((comp.component_id, poly))
+    if len(_FOOTPRINTS) > 8:
+        _FOOTPRINTS.clear()
+    _FOOTPRINTS[key] = out
     return out
 
 

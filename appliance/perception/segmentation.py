@@ -152,17 +152,20 @@ def segment(rgb: np.ndarray, height_m: np.ndarray, region: np.ndarray, on_design
         rng = np.random.default_rng(seed)
         fit = rng.choice(idx, samples, replace=False)
     centres = kmeans(feats[fit], k, init=init, seed=seed)
-    labels = assign(feats[idx], centres)
-    lumber = lumber_like(lab).ravel()[idx].astype(float)
-    score, depth_share = score_clusters(labels, k, at_height.ravel()[idx].astype(float), lumber,
-                                        on_design.ravel()[idx].astype(float), w)
+    # Scoring needs the clusters' make-up, which the fit sample gives; labels are needed
+    # only where the mask can end up (member height or no depth): the output is the same.
+    fit_labels = assign(feats[fit], centres)
+    lumber = lumber_like(lab.reshape(-1, 3)[fit]).astype(float)
+    score, depth_share = score_clusters(fit_labels, k, at_height.ravel()[fit].astype(float),
+                                        lumber, on_design.ravel()[fit].astype(float), w)
     best = int(np.argmax(score))
     selected = [c for c in range(k) if depth_share[c] >= 0.5 and score[c] >= 0.4]
     if not selected and depth_share[best] >= 0.3:
         selected = [best]
-    chosen = np.isin(labels, selected)
+    cand = idx[(at_height | ~valid).ravel()[idx]]
+    chosen = np.isin(assign(feats[cand], centres), selected)
     mask = np.zeros(keep.size, bool)
-    mask[idx[chosen]] = True
+    mask[cand[chosen]] = True
     mask = mask.reshape(keep.shape)
     # A member top is at a member height wherever depth is valid; holes keep the cluster's word.
     mask &= at_height | ~valid
