@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import itertools
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -12,9 +12,11 @@ from py_trees.common import Status
 
 from appliance.design.model import Design
 from appliance.execution.behaviours import RobotQueue, TaskContext
-from appliance.execution.driver import CobotDriver
+from appliance.execution.driver import CobotDriver, open_driver
+from appliance.execution.settings import ExecutionSettings
 from appliance.execution.trees import build_branch
 from appliance.planning.planner import Plan
+from appliance.planning.settings import TeamSettings
 from appliance.state.events import RobotFailure
 
 
@@ -68,6 +70,31 @@ class Executor:
                 self.targets[comp.component_id] = (float(cx), float(cy))
         self.tick_count = 0
         self._starts = itertools.count()
+
+    @classmethod
+    def from_settings(
+        cls,
+        team: TeamSettings,
+        settings: ExecutionSettings,
+        design: Design | None = None,
+        clock: Callable[[], float] | None = None,
+        seed: int = 0,
+    ) -> Executor:
+        """An executor with the configured driver for every robot of the team (not yet connected)."""
+        drivers = {r.name: open_driver(r, settings, clock, seed) for r in team.robots}
+        return cls(drivers, design)
+
+    def connect(self, timeout_s: float = 2.0) -> None:
+        """Connect every driver (raises the driver's CobotError on failure)."""
+        for driver in self.drivers.values():
+            driver.connect(timeout_s)
+
+    def close(self) -> None:
+        """Halt every task (cancelling running motions) and close the drivers."""
+        for cid in list(self.tasks):
+            self._drop(cid)
+        for driver in self.drivers.values():
+            driver.close()
 
     def update(self, plan: Plan) -> UpdateReport:
         """BT_Update: halt removed or reassigned tasks, retry failed ones, build only new ones."""
