@@ -41,7 +41,12 @@ class RecordingSummary:
 
 
 def record_frames(
-    frames: Iterable[Frame], out: str | Path, *, fps: int = 30, source: str = ""
+    frames: Iterable[Frame],
+    out: str | Path,
+    *,
+    fps: int = 30,
+    source: str = "",
+    compress: bool = False,
 ) -> RecordingSummary:
     """Record every frame to `out` (.db3) and write its sidecar; returns a summary."""
     out = Path(out)
@@ -56,7 +61,9 @@ def record_frames(
         raise BadInputError(source or None, "no frames to record")
     camera_info = first[0].camera
     software = SoftwareCamera(camera_info, fps=fps, serial="FW-RECORDER-0")
-    recorder = rs.recorder(str(out), software.device)
+    # Uncompressed: librealsense's frame compression costs ~0.1 s per 1280x720 frame to
+    # decode on playback (below the 30 fps target on one core); disk is cheap.
+    recorder = rs.recorder(str(out), software.device, compress)
     written: list[SidecarFrame] = []
     software.start()
     try:
