@@ -1,0 +1,79 @@
+"""State synthesis benchmark: time per frame (perception included) and the accuracy table.
+
+The full figure is measured on 300-frame datasets (see the README); here a smaller dataset
+keeps `make bench` short: FRAMEWRIGHT_BENCH_STATE_FRAMES (default 24: 16 indoor, 8 outdoor).
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def _design():
+    from appliance.config import REPO_ROOT
+
+    dxf = REPO_ROOT / "configs" / "designs" / "reference-frame.dxf"
+    try:
+        from appliance.design.importer import import_design
+
+        return import_design(dxf)
+    except ImportError:
+        from tests.fixtures.reference_frame import provisional_design
+
+        return provisional_design()
+
+
+def main() -> None:
+    """Print the state-synthesis figures."""
+    from appliance.agents.base import AgentChain
+    from appliance.agents.geometric import GeometricBackend
+    from appliance.camera.frame import read_frame_dir
+    from appliance.config import AppConfig
+    from appliance.perception.pipeline import perceive
+    from appliance.sim.dataset import make_dataset
+    from appliance.state.evaluate import COLUMNS, dataset_frames, evaluate
+    from appliance.state.rules import build_rules
+    from appliance.state.synthesis import synthesize
+
+    total = int(os.environ.get("FRAMEWRIGHT_BENCH_STATE_FRAMES", "24"))
+    indoor, outdoor = max(1, total * 2 // 3), max(1, total - total * 2 // 3)
+    design = _design()
+    with tempfile.TemporaryDirectory() as tmp:
+        make_dataset(design, Path(tmp), indoor=indoor, outdoor=outdoor, seed=7)
+        chain = AgentChain([GeometricBackend()])
+        rules = build_rules(design)
+        times, synth = [], []
+        for path in dataset_frames(Path(tmp)):
+            frame = read_frame_dir(path)
+            t0 = time.perf_counter()
+            perception = perceive(frame, design)
+            t1 = time.perf_counter()
+            synthesize(design, frame, perception, chain, rules=rules)
+            t2 = time.perf_counter()
+            times.append((t2 - t0) * 1000)
+            synth.append((t2 - t1) * 1000)
+        print(f"state_frame_p50: {np.percentile(times, 50):.1f} ms (target < 200 ms, perception "
+              f"included, {len(times)} frames)")
+        print(f"state_frame_p90: {np.percentile(times, 90):.1f} ms (target none)")
+        print(f"state_agents_reconcile_p50: {np.percentile(synth, 50):.1f} ms (target none; "
+              f"filter + match + reconciliation only)")
+        result = evaluate(design, Path(tmp), ["geometric"], AppConfig())
+        for col, _, _ in COLUMNS:
+            for setting in ("indoor", "outdoor"):
+                d = result.cells["geometric"][col][setting].as_dict()
+                if d["accuracy"] is None:
+                    continue
+                target = "(target >= 99.5 %)" if col == "M+F" else "(target none)"
+                print(f"pss_geometric_{col}_{setting}: {100 * d['accuracy']:.2f} % {target}")
+                print(f"pss_geometric_{col}_{setting}_exact_frames: "
+                      f"{100 * d['exact_frames']:.1f} % (target none; false installed "
+                      f"{d['false_installed']}, false uninstalled {d['false_uninstalled']})")
+
+
+if __name__ == "__main__":
+    main()
