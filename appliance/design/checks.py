@@ -83,8 +83,9 @@ def open_polylines(drawing: Drawing, lines: list[Line], scale: float, members: l
         if len(pts) != 4:
             continue
         gap = float(np.hypot(*(pts[0] - pts[-1])))
-        if gap > max(settings.lumber_dims_in) * 2 + tol:
-            continue
+        edges = np.hypot(*(np.roll(pts, -1, axis=0) - pts).T)
+        if edges.min() > 1.5 * max(settings.lumber_dims_in) + tol:
+            continue  # closing it would not make a lumber-sized quadrilateral
         inside = (pts[:, 0].min() >= x0 - tol and pts[:, 0].max() <= x1 + tol
                   and pts[:, 1].min() >= y0 - tol and pts[:, 1].max() <= y1 + tol)
         if inside and not _covered(pts[-1], pts[0], lines, tol):

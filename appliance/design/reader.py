@@ -81,6 +81,8 @@ def read_drawing(path: str | Path) -> Drawing:
     except (UnicodeDecodeError, ValueError, IndexError, KeyError, EOFError) as exc:
         raise BadInputError(path, f"not a readable DXF file ({_short(exc)})") from None
     except OSError as exc:
+        if exc.strerror is None and "not a DXF" in str(exc):
+            raise BadInputError(path, "not a DXF file") from None
         raise BadInputError(path, f"cannot read: {exc.strerror or exc}") from None
     drawing = Drawing(source=str(path), insunits=int(doc.header.get("$INSUNITS", 0) or 0))
     for entity in doc.modelspace():
