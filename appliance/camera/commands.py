@@ -48,7 +48,7 @@ def _design(path: Path) -> Any:
 def build_order(design: Any) -> list[str]:
     """A valid build order: every component after its prerequisites, ties in design order."""
     ids = list(design.ids())
-    pending = {c.component_id: set(c.prerequisites()) & set(ids) for c in design.components}
+    pending = {c.component_id: set(c.prerequisites) & set(ids) for c in design.components}
     order: list[str] = []
     while pending:
         ready = [i for i in ids if i in pending and not pending[i]]
