@@ -67,33 +67,45 @@ def footprints(design: Design) -> list[_Footprint]:
     return out
 
 
-def measure_height(frame: Frame, rect: Rectangle, samples: int,
-                   tolerance: float = 1.0) -> tuple[float, float] | None:
-    """(median height, rise along the long axis) of a rectangle from the raw depth, inches.
+def measure_heights(frame: Frame, rects: list[Rectangle], samples: int,
+                    tolerance: float = 1.0) -> dict[str, tuple[float, float] | None]:
+    """(median height, rise along the long axis) of each rectangle from the raw depth, inches.
 
     The true height is unknown, and a raised board seen off-axis projects elsewhere than
     the same board on the table (parallax), so heights are swept: at each position along
-    the rectangle the highest height hypothesis that the measured depth confirms wins.
+    a rectangle the highest height hypothesis that the measured depth confirms wins.
     """
-    centre, axis, length, width = rect_axis(np.asarray(rect.corners))
-    normal = np.array([-axis[1], axis[0]])
-    t = np.linspace(-0.42, 0.42, samples) * length
-    s = np.array([-0.25, 0.0, 0.25]) * width
-    pts = (centre[None, None, :] + t[:, None, None] * axis + s[None, :, None] * normal)
-    pts = pts.reshape(-1, 2)
+    if not rects:
+        return {}
+    across = np.array([-0.25, 0.0, 0.25])
+    t_unit = np.linspace(-0.42, 0.42, samples)
+    pts, ts, lengths = [], [], []
+    for r in rects:
+        centre, axis, length, width = rect_axis(np.asarray(r.corners))
+        normal = np.array([-axis[1], axis[0]])
+        t = t_unit * length
+        p = centre + t[:, None, None] * axis + (across * width)[None, :, None] * normal
+        pts.append(p.reshape(-1, 2))
+        ts.append(t)
+        lengths.append(length)
+    flat = np.concatenate(pts)  # (R * samples * 3, 2)
     zs = SWEEP_IN
-    measured = np.stack([heights_at(frame, pts, float(z)) for z in zs])  # (Z, N)
-    hits = np.abs(measured - zs[:, None]) < tolerance
-    hits = hits.reshape(len(zs), samples, len(s)).sum(axis=2)  # (Z, samples)
-    good = hits >= 2  # the surface at a position is the highest hypothesis depth confirms
-    best = len(zs) - 1 - np.argmax(good[::-1], axis=0)
+    n = len(flat)
+    measured = heights_at(frame, np.tile(flat, (len(zs), 1)), np.repeat(zs, n)).reshape(len(zs), n)
+    hits = (np.abs(measured - zs[:, None]) < tolerance).reshape(len(zs), len(rects), samples, 3)
+    good = hits.sum(axis=3) >= 2  # (Z, R, samples)
+    best = len(zs) - 1 - np.argmax(good[::-1], axis=0)  # highest confirmed hypothesis
     ok = good.any(axis=0)
-    if ok.sum() < max(4, samples // 3):
-        return None
-    prof = zs[best][ok]
-    med = float(np.median(prof))
-    slope = np.polyfit(t[ok], prof, 1)[0] if np.ptp(t[ok]) > 1e-6 else 0.0
-    return med, float(abs(slope) * length * 0.84)
+    out: dict[str, tuple[float, float] | None] = {}
+    for i, r in enumerate(rects):
+        if ok[i].sum() < max(4, samples // 3):
+            out[r.id] = None
+            continue
+        prof = zs[best[i]][ok[i]]
+        t = ts[i][ok[i]]
+        slope = np.polyfit(t, prof, 1)[0] if np.ptp(t) > 1e-6 else 0.0
+        out[r.id] = (float(np.median(prof)), float(abs(slope) * lengths[i] * 0.84))
+    return out
 
 
 def filter_rectangles(design: Design, rects: list[Rectangle], frame: Frame | None,
@@ -107,6 +119,7 @@ def filter_rectangles(design: Design, rects: list[Rectangle], frame: Frame | Non
                               [x0 - m, y1 + m]]))
     max_top = max(f.top for f in prints)
     rejected: dict[str, str] = {}
+    heights = measure_heights(frame, rects, params.samples) if use_depth and frame else {}
     scores: dict[str, float] = {}
     hulls: dict[str, np.ndarray] = {}
     for r in rects:
@@ -133,7 +146,7 @@ def filter_rectangles(design: Design, rects: list[Rectangle], frame: Frame | Non
             continue
         measured = None
         if use_depth and frame is not None:
-            measured = measure_height(frame, r, params.samples)
+            measured = heights.get(r.id)
         if use_depth and measured is None and r.height_in is not None:
             measured = (float(r.height_in), 0.0)
         if measured is not None:

@@ -14,8 +14,7 @@ INCH = 0.0254
 
 def poly_area(pts: np.ndarray) -> float:
     """Area of a simple polygon (shoelace), square inches."""
-    x, y = pts[:, 0], pts[:, 1]
-    return float(abs(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))) / 2.0)
+    return float(abs(cv2.contourArea(np.asarray(pts, dtype=np.float32))))
 
 
 def convex(pts: np.ndarray) -> np.ndarray:
@@ -57,7 +56,7 @@ def project(camera: CameraInfo, pts_in: np.ndarray, z_in: float | np.ndarray) ->
     return np.column_stack([u, v])
 
 
-def heights_at(frame: Frame, pts_in: np.ndarray, z_in: float) -> np.ndarray:
+def heights_at(frame: Frame, pts_in: np.ndarray, z_in: float | np.ndarray) -> np.ndarray:
     """Measured height above the table (inches) at design points; NaN without depth."""
     cam = frame.camera
     px = project(cam, pts_in, z_in)
