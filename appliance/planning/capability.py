@@ -83,13 +83,15 @@ class Capability:
         self.eligible: dict[str, tuple[str, ...]] = {}
         self.out_of_reach: dict[str, tuple[str, ...]] = {}
         for comp in design.components:
-            ok, far = [], []
+            ok: list[str] = []
+            far: list[str] = []
             for robot in team.robots:
                 if comp.type not in robot.end_effector.handles:
                     continue
                 (ok if reaches(robot, comp) else far).append(robot.name)
             self.eligible[comp.component_id] = tuple(ok)
             self.out_of_reach[comp.component_id] = tuple(far)
+        self.eligible_set = {cid: frozenset(r) for cid, r in self.eligible.items()}
         self._cache: dict[tuple[tuple[str, ...], float], tuple[Coalition, ...]] = {}
 
     def zone_regions(self, zones: Iterable[str | Region]) -> list[Region]:
@@ -138,12 +140,10 @@ class Capability:
 
     def feasible(self, cid: str, coalition: Coalition, available: frozenset[str]) -> bool:
         """Whether this coalition can install the component (people are checked separately)."""
-        if not coalition or not coalition <= available:
+        if not coalition or not coalition <= available or not coalition <= self.eligible_set[cid]:
             return False
-        eligible = self.eligible[cid]
-        if any(r not in eligible for r in coalition):
-            return False
-        return sum(self.payload[r] for r in coalition) >= self.mass[cid]
+        payload = self.payload
+        return sum([payload[r] for r in coalition]) >= self.mass[cid]
 
     def why_infeasible(self, cid: str, available: frozenset[str], blocked: frozenset[str]) -> str:
         """Why no coalition can install the component now (one plain sentence)."""

@@ -19,6 +19,9 @@ class FrontierDelta:
         return bool(self.added or self.removed)
 
 
+NO_CHANGE = FrontierDelta()
+
+
 def prerequisites_of(design: Design) -> dict[str, tuple[str, ...]]:
     """Pre(v_i) for every component, from the SCM's topology.prerequisites."""
     return {c.component_id: tuple(c.topology.prerequisites) for c in design.components}
@@ -34,6 +37,7 @@ class Frontier:
             for p in pre:
                 self.dependents[p].append(cid)
         self.missing = {cid: len(pre) for cid, pre in self.prerequisites.items()}
+        self.known = frozenset(self.prerequisites)
         self.installed: set[str] = set()
         self.members: set[str] = {cid for cid, n in self.missing.items() if n == 0}
 
@@ -45,10 +49,13 @@ class Frontier:
     def update(self, installed: Iterable[str]) -> FrontierDelta:
         """Bring T_t up to date with the full installed set I_t; return what changed."""
         now = installed if isinstance(installed, (set, frozenset)) else set(installed)
-        unknown = [c for c in now if c not in self.missing]
-        if unknown:
-            raise KeyError(f"unknown component id(s): {sorted(unknown)[:5]}")
-        return self.apply(now - self.installed, self.installed - now)
+        installs = now - self.installed
+        removals = self.installed - now
+        if not (installs or removals):
+            return NO_CHANGE
+        if not installs <= self.known:
+            raise KeyError(f"unknown component id(s): {sorted(installs - self.known)[:5]}")
+        return self.apply(installs, removals)
 
     def apply(self, installs: Iterable[str], removals: Iterable[str]) -> FrontierDelta:
         """Apply component changes directly (installs and removals since the last update)."""

@@ -125,6 +125,7 @@ class Planner:
             and available == self._available
         ):
             return prev  # eq. 2, E_t = None: P_t = P_{t-1}
+        same_feasibility = blocked == self._blocked and available == self._available
         self._blocked, self._available = blocked, available
         frontier = self.frontier.snapshot()
         replan = event is not None
@@ -132,14 +133,22 @@ class Planner:
         if not (replan and self.method == "full_replanning"):
             cap = self.capability
             for cid, coalition in prev.assignments.items():
-                if cid in frontier and cid not in blocked and cap.feasible(cid, coalition, available):
+                if cid not in frontier:
+                    continue
+                # Capabilities are static: with the same people and robots, P_{t-1} stays feasible.
+                if same_feasibility or (
+                    cid not in blocked and cap.feasible(cid, coalition, available)
+                ):
                     kept[cid] = coalition
         assignments, infeasible = self._assign(frontier, kept, blocked, available)
         order = {cid: self.rank[cid] for cid in assignments}
-        plan = Plan(self.t, assignments, order, frontier, infeasible, replan)
-        plan = Plan(
-            self.t, assignments, order, frontier, infeasible, replan, edit_distance(plan, prev)
+        empty: Coalition = frozenset()
+        changed = sum(
+            1
+            for cid in frontier & prev.frontier
+            if assignments.get(cid, empty) != prev.assignments.get(cid, empty)
         )
+        plan = Plan(self.t, assignments, order, frontier, infeasible, replan, changed)
         self.plan = plan
         return plan
 
