@@ -43,8 +43,8 @@ class SimulatedCamera(Camera):
 
         s = self.settings
         # One fixed scene (table, light, camera pose) for the whole stream, as on a real site.
-        self._scene = SceneSpec(
-            setting=s.setting, clutter=s.clutter, people=1 if s.people else 0, seed=s.seed
+        self._scene = SceneSpec.model_validate(
+            {"setting": s.setting, "clutter": s.clutter, "people": int(s.people), "seed": s.seed}
         )
         if self.workcell is None:
             from appliance.workcell import load_workcell

@@ -144,7 +144,9 @@ class RealSenseLiveCamera(Camera):
     def _camera_pose(self) -> list[list[float]]:
         if self._pose is None:
             path = self.settings.camera_json
-            self._pose = read_camera_pose(path) if path else CameraInfo().T_camera_design
+            self._pose = (
+                read_camera_pose(path) if path else CameraInfo.model_validate({}).T_camera_design
+            )
         return self._pose
 
     def _connect(self, budget_s: float, attempts: int) -> None:

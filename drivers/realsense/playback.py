@@ -78,7 +78,7 @@ class RealSensePlaybackCamera(Camera):
             return self._sidecar.T_camera_design
         if self.settings.camera_json is not None:
             return read_camera_pose(self.settings.camera_json)
-        return CameraInfo().T_camera_design
+        return CameraInfo.model_validate({}).T_camera_design
 
     def _read(self, timeout_s: float) -> Frame:
         assert self._reader is not None

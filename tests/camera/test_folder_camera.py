@@ -93,3 +93,15 @@ def test_construction_does_no_io(tmp_path: Path) -> None:
 def test_sim_camera_without_a_design_is_unavailable() -> None:
     with pytest.raises(CameraUnavailableError, match="needs a design"):
         open_camera(SimCamera()).open()
+
+
+def test_core_camera_modules_never_import_the_realsense_sdk() -> None:
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, appliance.camera, appliance.camera.registry, appliance.camera.commands, "
+        "appliance.camera.folder, appliance.camera.sim, appliance.camera.recording; "
+        "sys.exit('pyrealsense2' in sys.modules)"
+    )
+    assert subprocess.run([sys.executable, "-c", code], check=False).returncode == 0
