@@ -64,8 +64,12 @@ def _cap(m: Member, top: bool) -> np.ndarray:
 
 def _nothing_above(k: int, members: list[Member], boxes: np.ndarray, tol: float) -> bool:
     m, box = members[k], boxes[k]
-    for j in range(len(members)):
-        if j == k or _x_overlap(box, boxes[j]) <= tol:
+    xov = np.minimum(boxes[:, 2], box[2]) - np.maximum(boxes[:, 0], box[0])
+    cand = np.nonzero((xov > tol) & (boxes[:, 3] > box[1]))[0]
+    if orientation(m) == "h":
+        return not any(j != k and boxes[j][1] >= box[3] - tol for j in cand)
+    for j in cand:
+        if j == k:
             continue
         x = float(np.clip((boxes[j][0] + boxes[j][2]) / 2, box[0] + tol, box[2] - tol))
         span = y_span_at(m.corners, x)

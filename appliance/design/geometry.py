@@ -18,25 +18,30 @@ def ccw(pts: np.ndarray) -> np.ndarray:
     return pts if signed >= 0 else pts[::-1].copy()
 
 
-def _axes(poly: np.ndarray) -> list[np.ndarray]:
+def _axes(poly: list) -> list[tuple[float, float]]:
     out = []
     n = len(poly)
     for k in range(n if n > 2 else 1):
-        e = poly[(k + 1) % n] - poly[k]
-        norm = float(np.hypot(e[0], e[1]))
+        ex = poly[(k + 1) % n][0] - poly[k][0]
+        ey = poly[(k + 1) % n][1] - poly[k][1]
+        norm = (ex * ex + ey * ey) ** 0.5
         if norm > 1e-12:
-            out.append(np.array([-e[1], e[0]]) / norm)
+            out.append((-ey / norm, ex / norm))
     return out
 
 
 def separation(a: np.ndarray, b: np.ndarray) -> float:
     """Signed SAT separation of two convex polygons (or segments): > 0 gap, < 0 penetration."""
-    best = -np.inf
-    for axis in _axes(a) + _axes(b):
-        pa, pb = a @ axis, b @ axis
-        gap = max(pb.min() - pa.max(), pa.min() - pb.max())
-        best = max(best, gap)
-    return float(best)
+    pa = a.tolist() if isinstance(a, np.ndarray) else a
+    pb = b.tolist() if isinstance(b, np.ndarray) else b
+    best = -float("inf")
+    for ax, ay in _axes(pa) + _axes(pb):
+        da = [x * ax + y * ay for x, y in pa]
+        db = [x * ax + y * ay for x, y in pb]
+        gap = max(min(db) - max(da), min(da) - max(db))
+        if gap > best:
+            best = gap
+    return best
 
 
 def touches(a: np.ndarray, b: np.ndarray, tol: float = 0.01) -> bool:

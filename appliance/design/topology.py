@@ -34,19 +34,18 @@ def connected(named: list[Named], members: list[Member], z: dict[str, tuple[floa
               tol: float) -> dict[str, list[str]]:
     """Components whose footprints touch or overlap and whose z ranges meet."""
     out: dict[str, list[str]] = {n.component_id: [] for n in named}
-    boxes = {n.component_id: np.r_[members[n.member].corners.min(0), members[n.member].corners.max(0)]
-             for n in named}
-    for i, a in enumerate(named):
-        for b in named[i + 1:]:
-            ba, bb = boxes[a.component_id], boxes[b.component_id]
-            if ba[0] > bb[2] + tol or bb[0] > ba[2] + tol or ba[1] > bb[3] + tol or bb[1] > ba[3] + tol:
-                continue
-            za, zb = z[a.component_id], z[b.component_id]
-            if za[0] > zb[1] + tol or zb[0] > za[1] + tol:
-                continue
-            if a.member == b.member or touches(members[a.member].corners, members[b.member].corners, tol):
-                out[a.component_id].append(b.component_id)
-                out[b.component_id].append(a.component_id)
+    boxes = np.array([np.r_[members[n.member].corners.min(0), members[n.member].corners.max(0)]
+                      for n in named])
+    near = ((boxes[:, None, 0] <= boxes[None, :, 2] + tol) & (boxes[None, :, 0] <= boxes[:, None, 2] + tol)
+            & (boxes[:, None, 1] <= boxes[None, :, 3] + tol) & (boxes[None, :, 1] <= boxes[:, None, 3] + tol))
+    for i, j in zip(*np.nonzero(np.triu(near, 1)), strict=True):
+        a, b = named[int(i)], named[int(j)]
+        za, zb = z[a.component_id], z[b.component_id]
+        if za[0] > zb[1] + tol or zb[0] > za[1] + tol:
+            continue
+        if a.member == b.member or touches(members[a.member].corners, members[b.member].corners, tol):
+            out[a.component_id].append(b.component_id)
+            out[b.component_id].append(a.component_id)
     return out
 
 

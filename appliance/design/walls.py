@@ -193,6 +193,6 @@ def long_wall(n_windows: int = 12) -> WallSpec:
     """A long synthetic wall (about 300 members for 12 windows) for the benchmark."""
     bay = 192.0
     openings = [Opening(i * bay + 56.5, i * bay + 135.5, 27.0, 60.875) for i in range(n_windows)]
-    braces = [Brace(3.0, 70.0), Brace(n_windows * bay - 3.0, n_windows * bay - 70.0)]
+    braces = [Brace(3.0, 44.0), Brace(n_windows * bay - 3.0, n_windows * bay - 44.0)]
     return WallSpec(length=n_windows * bay, height=97.125, spacing=16.0, openings=openings,
                     braces=braces)
