@@ -80,3 +80,40 @@ def ascii_trees(executor: Executor) -> str:
         for queue in executor.queues.values()
     ]
     return "\n".join(parts) + "\n"
+
+
+def render_trace(
+    trace: list[dict[str, str | None]],
+    type_of: dict[str, str],
+    colors: dict[str, tuple[int, int, int]],
+    marks: list[int] | None = None,
+    cell_px: int = 12,
+) -> Any:
+    """An execution trace as an RGB image: one row per robot, one column per cycle.
+
+    Cells are coloured by the member type being worked on (design colours); a red tick
+    above a column marks a replanning iteration (E_t != None).
+    """
+    import cv2
+    import numpy as np
+
+    robots = sorted({r for row in trace for r in row})
+    label_w, top = 90, 18
+    width = label_w + cell_px * max(len(trace), 1) + 10
+    height = top + (cell_px + 6) * len(robots) + 22
+    img = np.full((height, width, 3), 255, np.uint8)
+    for k, robot in enumerate(robots):
+        y = top + k * (cell_px + 6)
+        cv2.putText(img, robot, (4, y + cell_px - 2), cv2.FONT_HERSHEY_SIMPLEX, 0.38, (0, 0, 0), 1)
+        for t, row in enumerate(trace):
+            cid = row.get(robot)
+            x = label_w + t * cell_px
+            color = colors.get(type_of.get(cid, ""), (200, 200, 200)) if cid else (240, 240, 240)
+            cv2.rectangle(img, (x, y), (x + cell_px - 2, y + cell_px), color, -1)
+    for t in marks or []:
+        x = label_w + t * cell_px + cell_px // 2
+        cv2.line(img, (x, 4), (x, top - 4), (220, 0, 0), 2)
+    for t in range(0, len(trace), 10):
+        x = label_w + t * cell_px
+        cv2.putText(img, str(t), (x, height - 6), cv2.FONT_HERSHEY_SIMPLEX, 0.35, (0, 0, 0), 1)
+    return img

@@ -30,6 +30,8 @@ def register(sub: Any) -> None:
     )
     sim.add_argument("--config", type=Path, default=None, help="simulation settings YAML")
     sim.add_argument("--json", action="store_true", help="print the rows as one JSON document")
+    sim.add_argument("--trace", type=Path, default=None, metavar="PNG",
+                     help="also draw the first run of the (first) scenario as a Gantt image")
     sim.set_defaults(func=_simulate)
 
     nxt = plan_sub.add_parser("next", help="the plan for one state.json (no history)")
@@ -73,6 +75,8 @@ def _simulate(args: argparse.Namespace) -> int:
     design = load_any_design(args.design)
     ids = list(SCENARIOS) if args.scenario == "all" else [args.scenario]
     rows = [run_scenario(design, sid, args.runs, args.seed, settings)[0] for sid in ids]
+    if args.trace is not None:
+        _write_trace(design, ids[0], args.seed, settings, args.trace)
     if args.json:
         doc = {
             "design": design.frame_id,
@@ -87,6 +91,34 @@ def _simulate(args: argparse.Namespace) -> int:
               f"(mean ± sample std over runs; Bound = lower bound on cycles)")
         print(format_table(rows), end="")
     return 0
+
+
+def _write_trace(design: Any, sid: str, seed: int, settings: Any, path: Path) -> None:
+    """Draw one recorded run as a Gantt image (robots x cycles)."""
+    import random
+
+    import cv2
+
+    from appliance.design.model import TYPE_COLORS
+    from appliance.errors import BadInputError
+    from appliance.execution.show import render_trace
+    from appliance.planning.settings import load_team
+    from appliance.sim.humans import HumanSettings, make_policy
+    from appliance.sim.scenarios import SCENARIOS
+    from appliance.sim.taskloop import run_episode
+
+    scenario = SCENARIOS[sid]
+    run_seed = seed * 1_000_003
+    policy = make_policy(
+        scenario.policy, settings.humans.get(scenario.policy, HumanSettings()), random.Random(run_seed)
+    )
+    result = run_episode(design, load_team(scenario.team), policy, scenario.method,
+                         settings.durations, settings.failure_rate, run_seed, settings.max_cycles,
+                         record=True)
+    types = {c.component_id: c.type for c in design.components}
+    img = render_trace(result.trace, types, TYPE_COLORS, result.replan_cycles)
+    if not cv2.imwrite(str(path), cv2.cvtColor(img, cv2.COLOR_RGB2BGR)):
+        raise BadInputError(path, "cannot write the trace image")
 
 
 def _next(args: argparse.Namespace) -> int:

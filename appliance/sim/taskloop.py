@@ -32,6 +32,8 @@ class EpisodeResult:
     deviations: list[float] = field(default_factory=list)  # every planning iteration
     interventions: list[Intervention] = field(default_factory=list)
     robot_failures: int = 0
+    trace: list[dict[str, str | None]] = field(default_factory=list)  # per cycle: robot -> task
+    replan_cycles: list[int] = field(default_factory=list)
 
     @property
     def mean_edit_distance(self) -> float:
@@ -61,6 +63,7 @@ def run_episode(
     failure_rate: float = 0.0,
     seed: int = 0,
     max_cycles: int = 5000,
+    record: bool = False,
 ) -> EpisodeResult:
     """Run Algorithm 1 until the perceived state shows every member installed."""
     cycle = [0.0]
@@ -95,6 +98,7 @@ def run_episode(
         result.plan_times_ms.append((time.perf_counter() - start) * 1e3)
         if event is not None:
             result.edit_distances.append(plan.edit_distance)
+            result.replan_cycles.append(t)
         result.deviations.append(workload_deviation(plan, robots))
         executor.update(plan)
         report = executor.tick()
@@ -103,7 +107,13 @@ def run_episode(
         failures = report.failures
         result.robot_failures += len(failures)
         world.installed |= expected
-        busy = [c for c in executor.busy().values() if c is not None]
+        working = executor.busy()
+        if record:
+            result.trace.append(dict(working))
+            for done in report.completed:
+                for robot in done.robots:
+                    result.trace[-1][robot] = done.component_id
+        busy = [c for c in working.values() if c is not None]
         act = policy.act(t, world, plan.assignments, busy)
         if act is not None:
             result.interventions.append(act)

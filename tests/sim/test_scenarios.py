@@ -96,3 +96,15 @@ def test_cli_simulate_prints_json_rows_and_rejects_a_missing_design(tmp_path) ->
     assert doc["rows"][0]["scenario"] == "S6" and doc["rows"][0]["runs"] == 2
     bad = subprocess.run(cmd[:-1] + [str(tmp_path / "missing.json")], capture_output=True, text=True)
     assert bad.returncode == 2 and "Traceback" not in bad.stderr and len(bad.stderr.splitlines()) == 1
+
+
+def test_recorded_trace_has_one_column_per_cycle_and_draws() -> None:
+    from appliance.design.model import TYPE_COLORS
+    from appliance.execution.show import render_trace
+
+    team = load_team("homogeneous")
+    policy = make_policy("adversarial", HumanSettings(rate=0.5, budget=3), random.Random(1))
+    run = run_episode(DESIGN, team, policy, record=True)
+    assert len(run.trace) == run.cycles and run.trace[0] == {"cobot_1": "bottom_plate", "cobot_2": "bottom_plate"}
+    img = render_trace(run.trace, {c.component_id: c.type for c in DESIGN.components}, TYPE_COLORS, run.replan_cycles)
+    assert img.shape[1] > run.cycles * 12 and img.shape[2] == 3
