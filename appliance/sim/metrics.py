@@ -44,6 +44,7 @@ class ScenarioRow:
     time_ms: Stat
     edit_distance: Stat
     workload_deviation: Stat
+    cumulative_deviation: Stat
     interventions: Stat
     replanning_iterations: Stat
     lower_bound_cycles: int
@@ -73,6 +74,7 @@ def summarise(
         time_ms=Stat.of([r.mean_plan_time_ms for r in results]),
         edit_distance=Stat.of([r.mean_edit_distance for r in results]),
         workload_deviation=Stat.of([r.mean_deviation for r in results]),
+        cumulative_deviation=Stat.of([r.mean_cumulative_deviation for r in results]),
         interventions=Stat.of([len(r.interventions) for r in results]),
         replanning_iterations=Stat.of([len(r.edit_distances) for r in results]),
         lower_bound_cycles=lower_bound,
@@ -81,7 +83,7 @@ def summarise(
 
 HEADER = (
     f"{'ID':<4}{'Team':<15}{'Human':<17}{'Method':<17}{'Cycles':>15}{'Time (ms)':>17}"
-    f"{'Edit Distance':>17}{'Workload Dev.':>15}{'Bound':>7}"
+    f"{'Edit Distance':>17}{'Workload Dev.':>15}{'Cum. Dev.':>15}{'Bound':>7}"
 )
 
 
@@ -90,7 +92,8 @@ def format_row(row: ScenarioRow) -> str:
     return (
         f"{row.scenario:<4}{row.team:<15}{row.policy:<17}{row.method:<17}"
         f"{row.cycles.fmt(1):>15}{row.time_ms.fmt(3):>17}{row.edit_distance.fmt(3):>17}"
-        f"{row.workload_deviation.fmt(2):>15}{row.lower_bound_cycles:>7}"
+        f"{row.workload_deviation.fmt(2):>15}{row.cumulative_deviation.fmt(2):>15}"
+        f"{row.lower_bound_cycles:>7}"
     )
 
 

@@ -30,6 +30,7 @@ class EpisodeResult:
     plan_times_ms: list[float] = field(default_factory=list)
     edit_distances: list[int] = field(default_factory=list)  # replanning iterations only
     deviations: list[float] = field(default_factory=list)  # every planning iteration
+    cumulative_deviations: list[float] = field(default_factory=list)  # on installs so far
     interventions: list[Intervention] = field(default_factory=list)
     robot_failures: int = 0
     trace: list[dict[str, str | None]] = field(default_factory=list)  # per cycle: robot -> task
@@ -45,6 +46,12 @@ class EpisodeResult:
     def mean_deviation(self) -> float:
         """Eq. 5 averaged over all planning iterations."""
         d = self.deviations
+        return sum(d) / len(d) if d else 0.0
+
+    @property
+    def mean_cumulative_deviation(self) -> float:
+        """Eq. 5 with n_j^t = members robot j has installed so far, averaged over iterations."""
+        d = self.cumulative_deviations
         return sum(d) / len(d) if d else 0.0
 
     @property
@@ -83,6 +90,7 @@ def run_episode(
     prev_uninstalled: frozenset[str] = every  # U_{-1} = V
     expected: set[str] = set()
     failures: list[RobotFailure] = []
+    installs = dict.fromkeys(robots, 0)
     t = 0
     while t < max_cycles:
         installed = frozenset(world.installed)  # state update: O_t -> I_t, U_t
@@ -104,6 +112,10 @@ def run_episode(
         report = executor.tick()
         cycle[0] += 1.0
         expected = {c.component_id for c in report.completed}
+        for done in report.completed:
+            for robot in done.robots:
+                installs[robot] += 1
+        result.cumulative_deviations.append(_std(list(installs.values())))
         failures = report.failures
         result.robot_failures += len(failures)
         world.installed |= expected
@@ -125,3 +137,8 @@ def run_episode(
         t += 1
     result.cycles = t
     return result
+
+
+def _std(values: list[int]) -> float:
+    mean = sum(values) / len(values)
+    return (sum((v - mean) ** 2 for v in values) / len(values)) ** 0.5
