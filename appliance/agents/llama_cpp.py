@@ -48,6 +48,7 @@ class LlamaCppBackend(AgentBackend):
         self._lock = threading.Lock()  # one llama context is not safe to share across threads
         self.stats: Counter[str] = Counter()
         self.last_reply: str | None = None
+        self.last_infer_ms = 0
 
     def resolve(self) -> ResolvedModel:
         """The verified model (and projector) files; cached after the first success."""
@@ -112,7 +113,8 @@ class LlamaCppBackend(AgentBackend):
             except ValueError as exc:  # e.g. the prompt does not fit the context window
                 raise BackendUnavailableError(f"llama.cpp: {exc}") from None
         self.stats["calls"] += 1
-        self.stats["infer_ms_total"] += round((time.monotonic() - started) * 1000)
+        self.last_infer_ms = round((time.monotonic() - started) * 1000)
+        self.stats["infer_ms_total"] += self.last_infer_ms
         usage = out.get("usage") or {}
         self.stats["prompt_tokens"] += int(usage.get("prompt_tokens", 0))
         self.stats["completion_tokens"] += int(usage.get("completion_tokens", 0))

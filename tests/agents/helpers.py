@@ -42,6 +42,13 @@ def small_design() -> Design:
                          "components": comps}, "<small design>")
 
 
+def tiny_design() -> Design:
+    """Three members (bottom plate, two studs): the smallest prompt for the real-model test."""
+    data = small_design().model_dump(mode="json")
+    data["components"] = data["components"][:3]
+    return parse_design(data, "<tiny design>")
+
+
 def rectangles_for(design: Design, installed: list[str],
                    extra: list[tuple[float, float, float, float]] = ()) -> Perception:
     """Perception whose rectangles sit exactly on the installed members (plus extra boxes)."""
@@ -66,7 +73,7 @@ def frame(truth: list[str] | None = None, size: tuple[int, int] = (96, 160)) -> 
 
 
 def inputs(design: Design | None = None, installed: list[str] | None = None,
-           images: bool = False, **kw: object) -> AgentInputs:
+           images: bool = True, **kw: object) -> AgentInputs:
     """Agent inputs for a design with the given members installed (rectangles on them)."""
     design = design or small_design()
     installed = design.ids() if installed is None else installed
