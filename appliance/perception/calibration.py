@@ -33,6 +33,7 @@ class Calibration:
     marker_ids: list[int]
     depth_error_m: float | None
     dictionary: str
+    residual_in: float = 0.0
     layout: dict[int, np.ndarray] = field(repr=False, default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
@@ -41,6 +42,7 @@ class Calibration:
             "T_camera_design": [[round(float(v), 6) for v in row] for row in self.T_camera_design],
             "error_px": round(self.error_px, 3),
             "error_in": round(self.error_in, 4),
+            "residual_in": round(self.residual_in, 4),
             "markers": self.marker_ids,
             "depth_error_m": None if self.depth_error_m is None else round(self.depth_error_m, 4),
         }
@@ -181,7 +183,8 @@ def calibrate(frame: Frame, workcell: Any, settings: CalibrationSettings | None 
     T = _refine_with_depth(T, obj, img, K, centres, meas)
     error_px = _rms(project(obj, K, T), img)
     on_table = rays_to_plane(img, K, T, 0.0)[:, :2]
-    error_in = _rms(on_table, obj[:, :2]) / INCH
+    residual_in = _rms(on_table, obj[:, :2]) / INCH
+    error_in = _pose_error_in(T, obj, img, K, len(ids), residual_in)
     pred = (centres @ T[:3, :3].T + T[:3, 3])[:, 2]
     depth_error = float(np.nanmedian(np.abs(pred - meas))) if np.isfinite(meas).any() else None
     if error_px > settings.max_error_px:
@@ -191,7 +194,36 @@ def calibrate(frame: Frame, workcell: Any, settings: CalibrationSettings | None 
     if error_in > settings.max_error_in:
         raise CalibrationError(
             f"calibration error on the table {error_in:.3f} in exceeds {settings.max_error_in} in")
-    return Calibration(T, error_px, error_in, ids, depth_error, name, layout)
+    return Calibration(T, error_px, error_in, ids, depth_error, name, residual_in, layout)
+
+
+def _pose_error_in(T: np.ndarray, obj: np.ndarray, img: np.ndarray, K: np.ndarray,
+                   markers: int, residual_in: float) -> float:
+    """Estimated error of the pose on the table (inches), by leaving one marker out at a time.
+
+    Each marker's corners are dropped in turn, the pose re-solved, and table points inside
+    the marker layout mapped through both poses; the RMS displacement estimates how far the
+    solved design frame may be off (corner noise averages out over many markers).
+    """
+    if markers < 4:
+        return residual_in  # too few markers to cross-check: the corner residual it is
+    lo, hi = obj[:, :2].min(axis=0), obj[:, :2].max(axis=0)
+    gx, gy = np.meshgrid(np.linspace(lo[0], hi[0], 5), np.linspace(lo[1], hi[1], 4))
+    probe = np.c_[gx.ravel(), gy.ravel(), np.zeros(gx.size)]
+    pix = project(probe, K, T)
+    errs = []
+    for m in range(markers):
+        keep = np.ones(len(obj), bool)
+        keep[4 * m:4 * m + 4] = False
+        T_m = _pnp(obj[keep], img[keep], K)
+        if T_m is None:
+            continue
+        moved = rays_to_plane(pix, K, T_m, 0.0)[:, :2]
+        errs.append(np.mean(np.sum((moved - probe[:, :2]) ** 2, axis=1)))
+    if not errs:
+        return residual_in
+    # Leave-one-out solves use fewer markers than the full one: scale to the full set.
+    return float(np.sqrt(np.mean(errs) * (markers - 1) / markers)) / INCH
 
 
 def marker_shift(frame: Frame, calibration: Calibration, margin_px: int = 24) -> tuple[int, float]:

@@ -137,7 +137,8 @@ def merge_collinear(segs: np.ndarray, angle_tol_deg: float = 3.0, offset_px: flo
         off = np.abs(ends @ nrm).reshape(2, -1).max(axis=0)
         t = (ends @ d).reshape(2, -1)
         lo, hi = t.min(axis=0), t.max(axis=0)
-        gap = np.maximum(lo - length[i], -hi)
+        own = sorted([0.0, float((segs[i, 2:] - p) @ d)])  # d may point either way
+        gap = np.maximum(lo - own[1], own[0] - hi)
         nrm_o = np.stack([-np.sin(ang[others]), np.cos(ang[others])], axis=1)
         side_o = side[others] * np.sign(nrm_o @ nrm)  # normals flip across the 0/180 wrap
         ok &= (off <= offset_px) & (gap <= gap_px) & (side_o == side[i])

@@ -162,13 +162,17 @@ def segment(rgb: np.ndarray, height_m: np.ndarray, region: np.ndarray, on_design
     selected = [c for c in range(k) if depth_share[c] >= 0.5 and score[c] >= 0.4]
     if not selected and depth_share[best] >= 0.3:
         selected = [best]
-    cand = idx[(at_height | ~valid).ravel()[idx]]
+    near_top = cv2.dilate((at_height | ~valid).astype(np.uint8), np.ones((5, 5), np.uint8)) > 0
+    cand = idx[near_top.ravel()[idx]]
     chosen = np.isin(assign(feats[cand], centres), selected)
     mask = np.zeros(keep.size, bool)
     mask[cand[chosen]] = True
     mask = mask.reshape(keep.shape)
-    # A member top is at a member height wherever depth is valid; holes keep the cluster's word.
-    mask &= at_height | ~valid
-    mask = cv2.morphologyEx(mask.astype(np.uint8), cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8))
-    mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8)).astype(bool)
+    # A member's top face stands at its top height; its side faces (seen obliquely away from
+    # the image centre) and flying pixels do not. A strict height test keeps the top face
+    # only; closing and a majority vote then smooth the boundary that depth noise frays.
+    strict = member_height_mask(height_m, tops_m, min(tol_m, 0.6 * 0.0254))
+    mask = (mask & (strict | ~valid)).astype(np.uint8)
+    mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, np.ones((5, 5), np.uint8))
+    mask = cv2.medianBlur(mask * 255, 5) > 0
     return Segmentation(mask, centres, score, selected)

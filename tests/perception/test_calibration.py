@@ -1,0 +1,70 @@
+import json
+
+import numpy as np
+import pytest
+
+from appliance.camera.frame import write_frame_dir
+from appliance.cli import main
+from appliance.perception.calibration import CalibrationError, calibrate, markers_moved
+from appliance.perception.geometry import INCH, project, rays_to_plane
+from tests.perception.synth import LAYOUT, camera_pose, render
+
+
+def _table_error_in(T_est, T_true, K):
+    pts = np.array([[x, y, 0.0] for x in np.linspace(0, 6.1, 6) for y in np.linspace(0, 2.5, 4)])
+    px = project(pts, K, T_true)
+    return float(np.sqrt(np.mean(np.sum((rays_to_plane(px, K, T_est, 0)[:, :2] - pts[:, :2]) ** 2,
+                                        axis=1)))) / INCH
+
+
+def test_markers_give_the_true_pose_within_a_quarter_inch(frame):
+    cal = calibrate(frame, LAYOUT)
+    assert cal.marker_ids == [0, 1, 2, 3, 4, 5]
+    assert cal.error_px < 1.5
+    assert _table_error_in(cal.T_camera_design, frame.camera.T(), frame.camera.K()) < 0.25
+    assert cal.error_in < 0.25
+
+
+def test_calibration_refuses_too_few_markers(design):
+    few = dict(LAYOUT, markers=LAYOUT["markers"][:2])
+    f = render(design, set(), layout=few, seed=3)
+    with pytest.raises(CalibrationError, match="found 2 of the workcell's 6 markers"):
+        calibrate(f, LAYOUT)
+
+
+def test_calibration_refuses_a_layout_that_disagrees_with_the_table(frame):
+    moved = dict(LAYOUT, markers=[dict(m) for m in LAYOUT["markers"]])
+    moved["markers"][2]["center"] = [6.0, -0.05]  # the file says 0.3 m from where it lies
+    with pytest.raises(CalibrationError, match="reprojection error"):
+        calibrate(frame, moved)
+
+
+def test_markers_moved_detects_a_shifted_camera_but_not_a_still_one(design, frame):
+    cal = calibrate(frame, LAYOUT)
+    assert not markers_moved(frame, cal)
+    shifted = render(design, set(), T=camera_pose(3.7, target=(3.10, 1.2336), tilt_deg=3,
+                                                 yaw_deg=1.5), seed=4)
+    assert markers_moved(shifted, cal)
+
+
+def test_cli_calibrate_writes_camera_json_keeping_the_rest(tmp_path, frame, capsys):
+    f = render(frame_design := __import__("tests.fixtures.reference_frame", fromlist=["x"])
+               .provisional_design(), set(), T=camera_pose(3.75, tilt_deg=2), seed=5)
+    del frame_design
+    truth = f.camera.T()
+    f.camera.T_camera_design = np.eye(4).tolist()
+    write_frame_dir(f, tmp_path / "f")
+    wc = tmp_path / "workcell.yaml"
+    wc.write_text(json.dumps({k: LAYOUT[k] for k in ("aruco_dictionary", "marker_size_m",
+                                                     "markers")}))
+    assert main(["calibrate", "--frame", str(tmp_path / "f"), "--workcell", str(wc), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["written"] and out["error_in"] < 0.25
+    cam = json.loads((tmp_path / "f" / "camera.json").read_text())
+    assert cam["fx"] == 640.0 and cam["width"] == 1280
+    assert np.abs(np.array(cam["T_camera_design"]) - truth).max() < 0.01
+
+
+def test_cli_calibrate_bad_folder_exits_2(tmp_path, capsys):
+    assert main(["calibrate", "--frame", str(tmp_path / "nope")]) == 2
+    assert "not a frame folder" in capsys.readouterr().err
