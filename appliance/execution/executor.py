@@ -113,11 +113,11 @@ class Executor:
         self.awaiting = {k for k in self.awaiting if plan.assignments.get(k[0]) == k[1]}
         for cid, coalition in plan.assignments.items():
             order = plan.order[cid]
-            task = self.tasks.get(cid)
-            if task is not None:
-                if task.order != order:
-                    task.order = order
-                    for robot, branch in task.branches.items():
+            existing = self.tasks.get(cid)
+            if existing is not None:
+                if existing.order != order:
+                    existing.order = order
+                    for robot, branch in existing.branches.items():
                         self.queues[robot].set_order(branch, order)
                 report.kept.append(cid)
                 continue
@@ -180,6 +180,10 @@ class Executor:
             running = child is not None and child.status is Status.RUNNING
             out[robot] = _component_of(self, robot, child) if running else None
         return out
+
+    def unavailable(self) -> list[str]:
+        """Robots whose driver reports itself not ok (pass to Planner.update(unavailable=...))."""
+        return sorted(r for r, d in self.drivers.items() if not d.health().get("ok", False))
 
     def snapshot(self) -> dict[str, Any]:
         """The trees as JSON (schema 'framewright.execution/1', see show.py)."""

@@ -166,3 +166,20 @@ def test_human_install_cancels_only_that_task() -> None:
     assert taken not in executor.tasks
     assert executor.tasks[busy["cobot_2"]].branches["cobot_2"] is other
     assert [m.component_id for w, m in drivers["cobot_1"].history if w == "cancel"] == [taken]
+
+
+def test_robot_out_of_service_loses_its_tasks_to_the_others() -> None:
+    design = provisional_design()
+    planner = Planner(design, load_team("homogeneous"))
+    executor, drivers, clock = _setup(duration=2.0)
+    for driver in drivers.values():
+        driver.connect()
+    executor.update(planner.update({"bottom_plate"}))
+    _run(executor, clock, 1)
+    drivers["cobot_1"].close()
+    assert executor.unavailable() == ["cobot_1"]
+    plan = planner.update({"bottom_plate"}, DetectEvent(robot_failures=()), unavailable=executor.unavailable())
+    executor.update(plan)
+    assert all(co == {"cobot_2"} for co in plan.assignments.values())
+    assert executor.queues["cobot_1"].children == []
+    assert any(w == "cancel" for w, _ in drivers["cobot_1"].history)
