@@ -122,6 +122,12 @@ def validate_match(raw: Any, inputs: AgentInputs) -> MatchReply:
         seen.add(m.component_id)
         if m.matched_to is not None and m.matched_to not in rects:
             raise InvalidReplyError(f"{m.component_id}: matched_to {m.matched_to!r} is no rectangle")
+        if m.matched_to is not None and m.match_status in ("not_matched", "inferred_installed"):
+            raise InvalidReplyError(f"{m.component_id}: {m.match_status} but matched_to "
+                                    f"{m.matched_to!r} (Appendix A: matched_to must be null)")
+        if (m.inference_type is None) != (m.match_status != "inferred_installed"):
+            raise InvalidReplyError(f"{m.component_id}: inference_type {m.inference_type!r} "
+                                    f"does not fit match_status {m.match_status!r}")
     missing = ids - seen
     if missing:
         raise InvalidReplyError(f"no decision for {len(missing)} components, e.g. {min(missing)!r}")

@@ -86,3 +86,18 @@ def test_scripted_backend_is_chosen_by_name_in_configuration():
     backend = create_backend(settings.chain[0])
     assert isinstance(backend, ScriptedBackend) and backend.behaviour == "wrong_ids"
     assert set(BEHAVIOURS) >= {"good", "oracle"}
+
+
+@pytest.mark.parametrize("change", [
+    {"match_status": "not_matched", "matched_to": "P0"},
+    {"match_status": "inferred_installed", "matched_to": "P0",
+     "inference_type": "dependency_inference"},
+    {"match_status": "inferred_installed", "matched_to": None, "inference_type": None},
+    {"match_status": "partial_match", "inference_type": "multi_layer_inference"},
+])
+def test_replies_contradicting_appendix_a_output_rules_are_invalid(change):
+    reply = json.loads(behaviour_reply("match", "good", inputs()))
+    reply["component_matches"][0].update(change)
+    chain = AgentChain([ScriptedBackend(match=[reply, reply]), ScriptedBackend(name="spare")])
+    assert chain.match(inputs())[1] == "spare"
+    assert chain.counters["scripted.match.invalid"] == 2
