@@ -37,4 +37,5 @@ def detect_profile(lab: np.ndarray, height: np.ndarray, background: np.ndarray) 
     votes += c["bg_chroma"] > 18.0
     votes += c["no_depth"] > 0.06
     votes += c["bright"] > 72.0
+    votes += c["bg_uniform"] < 9.0  # one tarp colour, not stained concrete and plywood
     return "outdoor" if votes >= 2 else "indoor"
