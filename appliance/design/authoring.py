@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import ezdxf
 import numpy as np
@@ -53,7 +54,7 @@ def write_drawing(members: list[WallMember], path: str | Path, style: DrawingSty
             doc.layers.add(name)
     msp = doc.modelspace()
     if style.nest:
-        target = doc.blocks.new("WALL_FRAME")
+        target: Any = doc.blocks.new("WALL_FRAME")
         scale, offset = factor, np.array(style.origin)
         to_units = lambda p: (p[0], p[1])  # noqa: E731 - the wall block is drawn in inches
     else:

@@ -7,7 +7,7 @@ import logging
 import numpy as np
 
 from appliance.design.classify import orientation
-from appliance.design.geometry import overlaps, same_polygon, touches
+from appliance.design.geometry import overlaps, polygon_area, same_polygon, touches
 from appliance.design.members import Member
 from appliance.design.reader import Drawing
 from appliance.design.segments import Line
@@ -94,7 +94,15 @@ def open_polylines(drawing: Drawing, lines: list[Line], scale: float, members: l
                 f"outline has a gap of {gap:.3g} in between its first and last vertex"))
 
 
-def assign_plies(drawing: Drawing, scale: float, members: list[Member], tol: float) -> None:
+def _lumber_like(pts: np.ndarray, dims: tuple[float, ...], tol: float) -> bool:
+    """A quadrilateral whose width across its longest edge is a lumber dimension."""
+    edges = np.hypot(*(np.roll(pts, -1, axis=0) - pts).T)
+    width = polygon_area(pts) / max(float(edges.max()), 1e-9)
+    return bool(np.min(np.abs(np.array(dims) - width)) <= 5 * tol)
+
+
+def assign_plies(drawing: Drawing, scale: float, members: list[Member], tol: float,
+                 dims: tuple[float, ...] = (1.5, 3.5, 5.5, 7.25, 9.25, 11.25)) -> None:
     """Coincident closed outlines on different layers are plies; on one layer, duplicates."""
     if not drawing.outlines:
         return
@@ -114,7 +122,11 @@ def assign_plies(drawing: Drawing, scale: float, members: list[Member], tol: flo
             continue
         lo, hi = pts.min(axis=0), pts.max(axis=0)
         inside = lo[0] >= x0 - tol and lo[1] >= y0 - tol and hi[0] <= x1 + tol and hi[1] <= y1 + tol
-        if inside and len(pts) == 4 and float(np.prod(hi - lo)) <= 2 * max_area:
+        if (inside and len(pts) == 4 and float(np.prod(hi - lo)) <= 2 * max_area
+                and _lumber_like(pts, dims, tol)
+                and (any(overlaps(members[k].corners, pts, 2 * tol) for k in range(len(members)))
+                     or any(o is not outline and len(o.points) == 4
+                            and overlaps(o.points * scale, pts, 2 * tol) for o in drawing.outlines))):
             raise BadInputError(drawing.source, (
                 f"outline (handle {outline.handle}, layer {outline.layer}) overlaps other members "
                 f"and forms no member near ({c[0]:.2f}, {c[1]:.2f}) in (duplicate or misdrawn)"))

@@ -112,9 +112,9 @@ def classify(members: list[Member], tol: float) -> FrameRoles:
             types[op.sill] = "sill_plate"
         for k in op.trimmers_left + op.trimmers_right:
             types[k] = "trimmer"
-        for k in (op.king_left, op.king_right):
-            if k is not None:
-                types[k] = "king_stud"
+        for king in (op.king_left, op.king_right):
+            if king is not None:
+                types[king] = "king_stud"
         for k in op.cripples_up + op.cripples_down:
             types[k] = "cripple"
     studs = []

@@ -64,7 +64,7 @@ def reconstruct(drawing: Drawing, settings: DesignSettings) -> tuple[list[Member
                                  "closed lumber-sized rectangle")
     members = checks.largest_cluster(members, settings.tolerance_in)
     checks.open_polylines(drawing, lines, s, members, settings)
-    checks.assign_plies(drawing, s, members, settings.tolerance_in)
+    checks.assign_plies(drawing, s, members, settings.tolerance_in, settings.lumber_dims_in)
     checks.no_overlaps(members, src, settings.tolerance_in)
     origin = np.concatenate([m.corners for m in members]).min(axis=0)
     for m in members:

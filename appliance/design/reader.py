@@ -20,6 +20,7 @@ ANNOTATION = {"TEXT", "MTEXT", "DIMENSION", "ARC_DIMENSION", "LARGE_RADIAL_DIMEN
               "LEADER", "MLEADER", "MULTILEADER", "ATTRIB", "ATTDEF", "TOLERANCE", "SOLID",
               "POINT", "VIEWPORT", "IMAGE", "WIPEOUT", "ACAD_TABLE"}
 MAX_DEPTH = 16
+SOLID_LINETYPES = {"CONTINUOUS", ""}
 
 
 @dataclass
@@ -54,6 +55,7 @@ class Drawing:
     open_polylines: list[OpenPolyline] = field(default_factory=list)
     texts: list[tuple[str, float]] = field(default_factory=list)  # (text, height)
     skipped: dict[str, int] = field(default_factory=dict)
+    dashed_layers: set[str] = field(default_factory=set)
 
     def add_segment(self, p, q, handle: str, layer: str) -> None:
         """Record one straight piece (zero-length pieces are dropped)."""
@@ -85,8 +87,13 @@ def read_drawing(path: str | Path) -> Drawing:
             raise BadInputError(path, "not a DXF file") from None
         raise BadInputError(path, f"cannot read: {exc.strerror or exc}") from None
     drawing = Drawing(source=str(path), insunits=int(doc.header.get("$INSUNITS", 0) or 0))
+    drawing.dashed_layers = {layer.dxf.name for layer in doc.layers
+                             if layer.dxf.get("linetype", "").upper() not in SOLID_LINETYPES}
     for entity in doc.modelspace():
         _flatten(entity, drawing, entity.dxf.handle, "0", 0)
+    if drawing.skipped.get("dashed"):
+        log.info("%s: ignored %d centre/hidden (non-continuous) entities", path,
+                 drawing.skipped["dashed"])
     return drawing
 
 
@@ -99,10 +106,25 @@ def _layer(entity, parent_layer: str) -> str:
     return parent_layer if layer == "0" else layer
 
 
-def _flatten(entity, drawing: Drawing, handle: str, parent_layer: str, depth: int) -> None:
+def _dashed(entity, layer: str, drawing: Drawing, parent_dashed: bool) -> bool:
+    """Drawn with a centre / hidden / dashed linetype (grids, axes): not a member outline."""
+    linetype = str(entity.dxf.get("linetype", "BYLAYER")).upper()
+    if linetype == "BYLAYER":
+        return layer in drawing.dashed_layers
+    if linetype == "BYBLOCK":
+        return parent_dashed
+    return linetype not in SOLID_LINETYPES
+
+
+def _flatten(entity, drawing: Drawing, handle: str, parent_layer: str, depth: int,
+             parent_dashed: bool = False) -> None:
     """Add one entity (recursing into block references) to the drawing."""
     kind = entity.dxftype()
     layer = _layer(entity, parent_layer)
+    dashed = _dashed(entity, layer, drawing, parent_dashed)
+    if dashed and kind in {"LINE", "LWPOLYLINE", "POLYLINE"}:
+        drawing.skipped["dashed"] = drawing.skipped.get("dashed", 0) + 1
+        return
     if kind == "LINE":
         drawing.add_segment(entity.dxf.start, entity.dxf.end, handle, layer)
     elif kind == "LWPOLYLINE":
@@ -120,7 +142,7 @@ def _flatten(entity, drawing: Drawing, handle: str, parent_layer: str, depth: in
         for grid_index, insert in enumerate(entity.multi_insert()):
             for k, child in enumerate(insert.virtual_entities()):
                 _flatten(child, drawing, f"{handle}:{grid_index}.{k}" if entity.mcount > 1
-                         else f"{handle}:{k}", layer, depth + 1)
+                         else f"{handle}:{k}", layer, depth + 1, dashed)
     elif kind == "TEXT":
         drawing.texts.append((entity.dxf.get("text", ""), float(entity.dxf.get("height", 0) or 0)))
     elif kind == "MTEXT":
@@ -143,6 +165,8 @@ def _add_polyline(drawing: Drawing, pts: list[tuple[float, float]], closed: bool
     if ends_meet:
         clean.pop()
         closed = True
+    if closed:
+        clean = _drop_collinear(clean)
     n = len(clean)
     for k in range(n if closed else n - 1):
         drawing.add_segment(clean[k], clean[(k + 1) % n], handle, layer)
@@ -150,3 +174,20 @@ def _add_polyline(drawing: Drawing, pts: list[tuple[float, float]], closed: bool
         drawing.outlines.append(Outline(np.array(clean, dtype=float), handle, layer))
     elif not closed and n >= 3:
         drawing.open_polylines.append(OpenPolyline(np.array(clean, dtype=float), handle, layer))
+
+
+def _drop_collinear(pts: list[tuple[float, float]]) -> list[tuple[float, float]]:
+    """Remove vertices that lie on the straight edge between their neighbours."""
+    changed = True
+    while changed and len(pts) > 3:
+        changed = False
+        n = len(pts)
+        for k in range(n):
+            (ax, ay), (bx, by), (cx, cy) = pts[k - 1], pts[k], pts[(k + 1) % n]
+            cross = (bx - ax) * (cy - ay) - (by - ay) * (cx - ax)
+            scale = max(abs(cx - ax), abs(cy - ay), 1e-12)
+            if abs(cross) <= 1e-9 * scale * scale:
+                pts = pts[:k] + pts[k + 1:]
+                changed = True
+                break
+    return pts
