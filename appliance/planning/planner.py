@@ -159,7 +159,7 @@ class Planner:
         blocked: frozenset[str],
         available: frozenset[str],
     ) -> tuple[dict[str, Coalition], dict[str, str]]:
-        """Keep `kept`; give every other task the smallest coalition with the lowest workload."""
+        """Keep `kept`; give every other task a smallest feasible coalition, balancing workloads."""
         load = dict.fromkeys(self.robots, 0)
         for coalition in kept.values():
             for r in coalition:
@@ -167,16 +167,55 @@ class Planner:
         assignments = dict(kept)
         infeasible: dict[str, str] = {}
         cap = self.capability
-        for cid in sorted((c for c in frontier if c not in kept), key=self.priority.__getitem__):
-            options = () if cid in blocked else cap.smallest_coalitions(cid, available)
-            if not options:
-                infeasible[cid] = cap.why_infeasible(cid, available, blocked)
+        choices: dict[str, tuple[Coalition, ...]] = {}
+        for cid in frontier:
+            if cid in kept:
                 continue
-            best = min(options, key=lambda co: _balance_key(co, load))
+            options = () if cid in blocked else cap.smallest_coalitions(cid, available)
+            if options:
+                choices[cid] = options
+            else:
+                infeasible[cid] = cap.why_infeasible(cid, available, blocked)
+        # Most constrained first, then by priority: the greedy then rarely has to undo itself.
+        for cid in sorted(choices, key=lambda c: (len(choices[c]), self.priority[c])):
+            best = min(choices[cid], key=lambda co: _balance_key(co, load))
             assignments[cid] = best
             for r in best:
                 load[r] += 1
+        _improve_balance(assignments, choices, load, available)
         return assignments, infeasible
+
+
+def _improve_balance(
+    assignments: dict[str, Coalition],
+    choices: Mapping[str, tuple[Coalition, ...]],
+    load: dict[str, int],
+    available: frozenset[str],
+) -> None:
+    """Move free tasks to other smallest coalitions while that lowers the sum of squared loads."""
+    loads = [load[r] for r in available]
+    if not loads or max(loads) - min(loads) <= 1:
+        return  # already as even as the total work allows
+    movable = [c for c in sorted(choices) if len(choices[c]) > 1]
+    for _ in range(len(movable) + 1):  # every pass lowers the sum of squares or ends
+        improved = False
+        for cid in movable:
+            current = assignments[cid]
+            for option in choices[cid]:
+                if option == current:
+                    continue
+                leave, join = current - option, option - current
+                # sum of squares change: -(2n-1) for each robot left, +(2n+1) for each joined
+                delta = sum(2 * load[r] + 1 for r in join) - sum(2 * load[r] - 1 for r in leave)
+                if delta < 0:
+                    for r in leave:
+                        load[r] -= 1
+                    for r in join:
+                        load[r] += 1
+                    assignments[cid] = current = option
+                    improved = True
+        if not improved:
+            return
 
 
 def _balance_key(coalition: Coalition, load: Mapping[str, int]) -> tuple[int, int, tuple[str, ...]]:

@@ -148,3 +148,25 @@ def test_failed_robot_tasks_move_to_the_robots_still_in_service() -> None:
     planner.update(set())
     plan = planner.update(set(), DetectEvent(unexplained=frozenset({"c0"})), unavailable=["cobot_1"])
     assert set(plan.assignments.values()) == {frozenset({"cobot_2"})}
+
+
+@settings(max_examples=150, deadline=None)
+@given(replanning_cases())
+def test_no_single_reassignment_of_a_free_task_balances_the_workload_better(case) -> None:  # type: ignore[no-untyped-def]
+    masses, prereq, payloads, first, second, down, person = case
+    planner = Planner(make_design(masses, prereq), make_team(payloads))
+    prev = planner.update(first)
+    plan = planner.update(second, HUMAN, unavailable=down)
+    available = frozenset(planner.robots) - frozenset(down)
+    load = plan.workload(planner.robots)
+    squares = sum(n * n for n in load.values())
+    for cid, coalition in plan.assignments.items():
+        if prev.assignments.get(cid) == coalition and cid in prev.frontier:
+            continue  # kept: moving it would cost edit distance
+        for option in planner.capability.smallest_coalitions(cid, available):
+            moved = dict(load)
+            for r in coalition:
+                moved[r] -= 1
+            for r in option:
+                moved[r] += 1
+            assert sum(n * n for n in moved.values()) >= squares
