@@ -72,7 +72,7 @@ def write_drawing(members: list[WallMember], path: str | Path, style: DrawingSty
         for ply in range(member.plies):
             layer = ROLE_LAYERS[member.role] if ply == 0 else f"HEADER_PLY{ply + 1}"
             pts = [to_units(p) for p in member.corners]
-            if kind == "lines" and member.plies == 1:
+            if kind == "lines":
                 _add_lines(target, pts, layer, edges, index)
             elif kind == "polyline":
                 target.add_polyline2d(pts, close=True, dxfattribs={"layer": layer})

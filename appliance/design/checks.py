@@ -148,6 +148,25 @@ def assign_plies(drawing: Drawing, scale: float, members: list[Member], tol: flo
             members[k].ply_handles = [{o.handle} for o in outs]
 
 
+def line_plies(members: list[Member], lines: list[Line]) -> None:
+    """LINE-drawn built-up members: both long sides drawn again on another layer are plies."""
+    for m in members:
+        if m.plies > 1 or orientation(m) != "h" or m.width <= 1.5 + 1e-6:
+            continue
+        lo, hi = m.span
+        need = 0.95 * (hi - lo)
+        a = lines[m.low].layer_coverage(lo, hi)
+        b = lines[m.high].layer_coverage(lo, hi)
+        layers = sorted(k for k in a if a[k] >= need and b.get(k, 0.0) >= need)
+        if len(layers) > 1:
+            m.plies = len(layers)
+            m.ply_layers = layers
+            m.ply_handles = [{h for ln in (lines[m.low], lines[m.high]) for p0, p1, h, lay in ln.pieces
+                              if lay == layer and min(p1, hi) - max(p0, lo) > 0} for layer in layers]
+            log.info("member at y=%.3f drawn on %d layers: %d plies", m.corners[:, 1].min(),
+                     len(layers), len(layers))
+
+
 def no_overlaps(members: list[Member], source: str, tol: float) -> None:
     """Square-cut members may touch but never share area (braces are let in, so exempt)."""
     boxes = _boxes(members)

@@ -57,7 +57,8 @@ def reconstruct(drawing: Drawing, settings: DesignSettings) -> tuple[list[Member
         raise BadInputError(src, f"no framing member found: {len(starts)} line segments form no "
                                  "pair of parallel edges a lumber thickness apart")
     s = decision.inches_per_unit
-    lines = merge_lines(starts * s, ends * s, drawing.handles, settings.merge_tolerance_in)
+    lines = merge_lines(starts * s, ends * s, drawing.handles, settings.merge_tolerance_in,
+                        drawing.layers)
     members = pair_members(lines, settings.lumber_dims_in, settings.tolerance_in)
     if not members:
         raise BadInputError(src, f"no framing member found: {len(starts)} line segments form no "
@@ -65,6 +66,7 @@ def reconstruct(drawing: Drawing, settings: DesignSettings) -> tuple[list[Member
     members = checks.largest_cluster(members, settings.tolerance_in)
     checks.open_polylines(drawing, lines, s, members, settings)
     checks.assign_plies(drawing, s, members, settings.tolerance_in, settings.lumber_dims_in)
+    checks.line_plies(members, lines)
     checks.no_overlaps(members, src, settings.tolerance_in)
     origin = np.concatenate([m.corners for m in members]).min(axis=0)
     for m in members:

@@ -17,6 +17,8 @@ def _r(v: float) -> float:
 def geometry(m: Member, z: tuple[float, float]) -> dict:
     """A^geo: bounding box, corners, z range, length, width, orientation, centre."""
     c = m.corners
+    start = min(range(len(c)), key=lambda k: (round(float(c[k][1]), 6), round(float(c[k][0]), 6)))
+    c = np.roll(c, -start, axis=0)  # counter-clockwise from the lowest, leftmost corner
     ang = m.angle
     if ang >= 180.0 - 1e-6:
         ang = 0.0

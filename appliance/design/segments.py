@@ -19,7 +19,7 @@ class Line:
     offset: float  # signed distance along n from the origin
     u0: float
     u1: float
-    pieces: list[tuple[float, float, str]] = field(default_factory=list)  # (u0, u1, handle)
+    pieces: list[tuple[float, float, str, str]] = field(default_factory=list)  # u0, u1, handle, layer
 
     def point(self, u: float) -> np.ndarray:
         """The point at parameter u along the line."""
@@ -27,7 +27,27 @@ class Line:
 
     def handles_within(self, a: float, b: float, tol: float) -> set[str]:
         """Handles of the drawn pieces that overlap [a, b]."""
-        return {h for p0, p1, h in self.pieces if min(p1, b) - max(p0, a) > tol}
+        return {h for p0, p1, h, _ in self.pieces if min(p1, b) - max(p0, a) > tol}
+
+    def layer_coverage(self, a: float, b: float) -> dict[str, float]:
+        """Length of [a, b] covered by the pieces of each drawing layer."""
+        spans: dict[str, list[tuple[float, float]]] = {}
+        for p0, p1, _, layer in self.pieces:
+            lo, hi = max(p0, a), min(p1, b)
+            if hi > lo:
+                spans.setdefault(layer, []).append((lo, hi))
+        out = {}
+        for layer, items in spans.items():
+            items.sort()
+            total, cur0, cur1 = 0.0, items[0][0], items[0][1]
+            for lo, hi in items[1:]:
+                if lo > cur1:
+                    total += cur1 - cur0
+                    cur0, cur1 = lo, hi
+                else:
+                    cur1 = max(cur1, hi)
+            out[layer] = total + cur1 - cur0
+        return out
 
 
 def direction_groups(angles: np.ndarray, tol_deg: float = ANGLE_TOL_DEG) -> np.ndarray:
@@ -50,10 +70,12 @@ def direction_groups(angles: np.ndarray, tol_deg: float = ANGLE_TOL_DEG) -> np.n
     return groups
 
 
-def merge_lines(starts: np.ndarray, ends: np.ndarray, handles: list[str], tol: float) -> list[Line]:
+def merge_lines(starts: np.ndarray, ends: np.ndarray, handles: list[str], tol: float,
+                layers: list[str] | None = None) -> list[Line]:
     """Merge collinear, overlapping or touching segments (offset and gap within tol)."""
     if len(starts) == 0:
         return []
+    tags = list(zip(handles, layers or [""] * len(handles), strict=True))
     v = ends - starts
     angles = np.degrees(np.arctan2(v[:, 1], v[:, 0])) % 180.0
     groups = direction_groups(angles)
@@ -76,11 +98,11 @@ def merge_lines(starts: np.ndarray, ends: np.ndarray, handles: list[str], tol: f
         last_off = None
         for k in order:
             if last_off is not None and offs[k] - last_off > tol:
-                lines.extend(_merge_cluster(cluster, offs, lo, hi, idx, handles, len(lines), d, n, tol))
+                lines.extend(_merge_cluster(cluster, offs, lo, hi, idx, tags, d, n, tol))
                 cluster = []
             cluster.append(k)
             last_off = offs[k]
-        lines.extend(_merge_cluster(cluster, offs, lo, hi, idx, handles, 0, d, n, tol))
+        lines.extend(_merge_cluster(cluster, offs, lo, hi, idx, tags, d, n, tol))
     _renumber_groups(lines)
     return lines
 
@@ -96,7 +118,7 @@ def _renumber_groups(lines: list[Line]) -> None:
         line.group = keys.setdefault(key, len(keys))
 
 
-def _merge_cluster(cluster, offs, lo, hi, idx, handles, _base, d, n, tol) -> list[Line]:
+def _merge_cluster(cluster, offs, lo, hi, idx, tags, d, n, tol) -> list[Line]:
     if not cluster:
         return []
     off = float(np.mean(offs[cluster]))
@@ -104,11 +126,11 @@ def _merge_cluster(cluster, offs, lo, hi, idx, handles, _base, d, n, tol) -> lis
     out: list[Line] = []
     cur: Line | None = None
     for k in items:
-        h = handles[idx[k]]
+        h, layer = tags[idx[k]]
         if cur is not None and lo[k] <= cur.u1 + tol:
             cur.u1 = max(cur.u1, float(hi[k]))
-            cur.pieces.append((float(lo[k]), float(hi[k]), h))
+            cur.pieces.append((float(lo[k]), float(hi[k]), h, layer))
         else:
-            cur = Line(0, d, n, off, float(lo[k]), float(hi[k]), [(float(lo[k]), float(hi[k]), h)])
+            cur = Line(0, d, n, off, float(lo[k]), float(hi[k]), [(float(lo[k]), float(hi[k]), h, layer)])
             out.append(cur)
     return out

@@ -69,8 +69,7 @@ def test_nested_blocks_inside_a_scaled_wall_block_import_identically(tmp_path, r
 
 
 def test_everything_as_split_lines_imports_identically(tmp_path, reference):
-    kinds = dict(ALL_LINES, header="lwpolyline")  # plies need one closed outline per ply
-    style = DrawingStyle(kinds=kinds, split_lines=True)
+    style = DrawingStyle(kinds=ALL_LINES, split_lines=True)  # header plies: lines on two layers
     _same_frame(import_design(draw(tmp_path, reference_wall(), style)), reference)
 
 
