@@ -84,18 +84,15 @@ def render_frame(design: Design, installed: Iterable[str], scene: SceneSpec,
     }
     return Frame(color=color, depth=depth, camera=cam, truth=truth,
                  meta={"true_depth_m": np.where(np.isfinite(raster.z), raster.z, 0).astype(np.float32),
-                       "ids": raster.ids, "prims": prims})
+                       "ids": raster.ids, "prims": prims, "raster": raster})
 
 
 def _visible_shares(raster: Raster, prims: list[Prim], installed: set[str]) -> dict[str, float]:
     """Visible share of each installed member's top face (occlusion and image border)."""
-    counts = np.bincount(raster.ids[raster.ids >= 0].ravel(), minlength=len(prims))
     out: dict[str, float] = {}
     for pid, prim in enumerate(prims):
         if prim.top and prim.component in installed:
-            area = raster.areas.get(pid, 0.0)
-            share = float(counts[pid]) / area if area > 0 else 0.0
-            out[prim.component] = round(min(share, 1.0), 4)
+            out[prim.component] = round(min(raster.visible_share(pid), 1.0), 4)
     return out
 
 
@@ -127,7 +124,7 @@ def _light(scene: SceneSpec, rng: np.random.Generator, view: View, raster: Raste
         lamp_col = np.array([1.0 + 0.06 * warm, 1.0, 1.0 - 0.10 * warm], np.float32)
         ambient = float(rng.uniform(0.25, 0.4))
         mult += ambient * lamp_col
-        for _ in range(lamps):
+        for k in range(lamps):
             pos = focus + np.array([rng.uniform(-3.5, 3.5), rng.uniform(-2.0, 2.0), rng.uniform(4.2, 6.0)])
             light = shading.Light(pos, lamp_col, float(rng.uniform(0.6, 1.0)) * 1.1 / lamps ** 0.5,
                                   softness_px=float(rng.uniform(4, 9)))
@@ -135,7 +132,10 @@ def _light(scene: SceneSpec, rng: np.random.Generator, view: View, raster: Raste
             dist = np.sqrt(_dot(d, d))
             ndl = np.clip(_dot(n_world, d) / (dist + 1e-6), 0, 1)
             fall = (pos[2] ** 2) / (dist ** 2 + 1e-6)
-            sh = _half_res_shadow(light, prims, world, valid, focus, 256)
+            if k < 2:  # the two nearest lamps cast the visible soft shadows
+                sh = _half_res_shadow(light, prims, world, valid, focus, 256, tops_only=True)
+            else:
+                sh = np.ones_like(ndl)
             mult += (light.strength * ndl * fall * (0.35 + 0.65 * sh))[..., None] * lamp_col
         return (mult, add), None
     az = np.radians(L.sun_azimuth_deg if L.sun_azimuth_deg is not None else rng.uniform(-180, 180))
@@ -166,11 +166,12 @@ def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def _half_res_shadow(light: shading.Light, prims: list[Prim], world: np.ndarray, valid: np.ndarray,
-                     focus: np.ndarray, res: int) -> np.ndarray:
+                     focus: np.ndarray, res: int, tops_only: bool = False) -> np.ndarray:
     """Shadow factor computed on every other pixel and upsampled (shadows are smooth anyway)."""
     h, w = valid.shape
     light.softness_px /= 2
-    sh = shading.shadow_factor(light, prims, world[::2, ::2], valid[::2, ::2], focus, 12.0, res)
+    sh = shading.shadow_factor(light, prims, world[::2, ::2], valid[::2, ::2], focus, 12.0, res,
+                               tops_only)
     return cv2.resize(sh, (w, h), interpolation=cv2.INTER_LINEAR)
 
 

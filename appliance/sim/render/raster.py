@@ -68,7 +68,7 @@ class Raster:
         self.z = np.full((h, w), np.inf, dtype=np.float32)
         self.ids = np.full((h, w), -1, dtype=np.int32)
         self.n = np.zeros((h, w, 3), dtype=np.float32) if normals else None
-        self.areas: dict[int, float] = {}
+        self.covers: dict[int, tuple[int, int, int, np.ndarray, np.ndarray]] = {}
         self.bboxes: dict[int, tuple[int, int, int, int]] = {}
 
     def draw(self, pid: int, prim: Prim) -> None:
@@ -104,9 +104,7 @@ class Raster:
             return
         px = v.project(pc)
         if prim.top:
-            x, y = px[:, 0], px[:, 1]
-            self.areas[pid] = 0.5 * abs(float(x[:-1] @ y[1:] - y[:-1] @ x[1:]
-                                              + x[-1] * y[0] - y[-1] * x[0]))
+            self._cover(pid, px, nc, d)
         c0 = max(int(np.floor(px[:, 0].min())), 0)
         c1 = min(int(np.ceil(px[:, 0].max())) + 1, v.width)
         r0 = max(int(np.floor(px[:, 1].min())), 0)
@@ -119,7 +117,49 @@ class Raster:
         denom = nc[0] * v.rx[c0:c1][None, :] + nc[1] * v.ry[r0:r1][:, None] + np.float32(nc[2])
         with np.errstate(divide="ignore", invalid="ignore"):
             z = (np.float32(d) / denom).astype(np.float32)
-        self._commit(pid, r0, c0, z, mask.astype(bool), nc.astype(np.float32))
+        inside = mask.astype(bool)
+        if abs(prim.normal[2]) < 0.2:
+            # A wall's edge pixels must not poke above its top: clip by world height.
+            R, t = v.R, v.t
+            z = np.where(np.isfinite(z), z, np.float32(-1.0))
+            xs = v.rx[c0:c1][None, :] * z - np.float32(t[0])
+            ys = v.ry[r0:r1][:, None] * z - np.float32(t[1])
+            zw = np.float32(R[0, 2]) * xs + np.float32(R[1, 2]) * ys + np.float32(R[2, 2]) * (z - np.float32(t[2]))
+            lo, hi = prim.verts[:, 2].min() - 1e-3, prim.verts[:, 2].max() + 1e-3
+            inside &= (zw >= lo) & (zw <= hi)
+        self._commit(pid, r0, c0, z, inside, nc.astype(np.float32))
+
+    def _cover(self, pid: int, px: np.ndarray, nc: np.ndarray, d: float) -> None:
+        """Remember a top face's own pixels and depth (unclipped count) for visibility shares."""
+        v = self.view
+        c0, r0 = int(np.floor(px[:, 0].min())), int(np.floor(px[:, 1].min()))
+        c1, r1 = int(np.ceil(px[:, 0].max())) + 1, int(np.ceil(px[:, 1].max())) + 1
+        if (c1 - c0) * (r1 - r0) > 4 * v.width * v.height:
+            return
+        mask = np.zeros((r1 - r0, c1 - c0), dtype=np.uint8)
+        cv2.fillConvexPoly(mask, np.round((px - [c0, r0]) * 16).astype(np.int32), 1, shift=4)
+        total = int(mask.sum())
+        a0, a1 = max(c0, 0), min(c1, v.width)
+        b0, b1 = max(r0, 0), min(r1, v.height)
+        if total == 0 or a1 <= a0 or b1 <= b0:
+            self.covers[pid] = (total, 0, 0, np.zeros((0, 0), bool), np.zeros((0, 0), np.float32))
+            return
+        inside = mask[b0 - r0:b1 - r0, a0 - c0:a1 - c0].astype(bool)
+        denom = nc[0] * v.rx[a0:a1][None, :] + nc[1] * v.ry[b0:b1][:, None] + np.float32(nc[2])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            z = (np.float32(d) / denom).astype(np.float32)
+        self.covers[pid] = (total, b0, a0, inside, z)
+
+    def visible_share(self, pid: int, tol: float = 5e-4) -> float:
+        """Share of a top face's pixels not hidden by anything nearer (ties are not occlusion)."""
+        if pid not in self.covers:
+            return 0.0
+        total, r0, c0, inside, z = self.covers[pid]
+        if total == 0 or inside.size == 0:
+            return 0.0
+        h, w = inside.shape
+        seen = inside & (z <= self.z[r0:r0 + h, c0:c0 + w] + tol)
+        return float(seen.sum()) / total
 
     def _ellipsoid(self, pid: int, prim: Prim) -> None:
         v = self.view
@@ -150,7 +190,6 @@ class Raster:
         inside = disc > 0
         t = (-b - np.sqrt(np.maximum(disc, 0))) / (2 * a)
         z = t.astype(np.float32)
-        self.areas[pid] = float(inside.sum())
         X = np.stack([rx * t, ry * t + 0 * rx, t], axis=-1) - c
         n = X @ M.T
         n /= np.linalg.norm(n, axis=-1, keepdims=True) + 1e-12

@@ -62,7 +62,9 @@ def depth_pipeline(z: np.ndarray, rng: np.random.Generator, fx: float, setting: 
     # Stereo occlusion band: background just left of a nearer object is unseen by one imager.
     invalid = np.zeros((h, w), bool)
     disp = np.where(zt > 0, fx * baseline / np.maximum(zt, 1e-3), 0)
-    for s in range(1, 12):
+    seen = disp[disp > 0]
+    span = float(seen.max() - seen.min()) if seen.size else 0.0
+    for s in range(1, min(int(np.ceil(span)), 12)):
         right = np.empty_like(disp)
         right[:, :-s] = disp[:, s:]
         right[:, -s:] = 0

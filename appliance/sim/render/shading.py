@@ -113,13 +113,16 @@ def shadow_view(light: Light, focus: np.ndarray, span_m: float, res: int) -> Vie
 
 
 def shadow_factor(light: Light, prims: list[Prim], world: np.ndarray, valid: np.ndarray,
-                  focus: np.ndarray, span_m: float, res: int) -> np.ndarray:
+                  focus: np.ndarray, span_m: float, res: int, tops_only: bool = False) -> np.ndarray:
     """1 where a world point (H, W, 3) sees the light, 0 in shadow (shadow-map test)."""
     sv = shadow_view(light, focus, span_m, res)
     sr = Raster(sv, normals=False)
     for i, prim in enumerate(prims):
-        if prim.caster:
-            sr.draw(i, prim)
+        if not prim.caster:
+            continue
+        if tops_only and prim.kind == "poly" and prim.normal is not None and prim.normal[2] < 0.5:
+            continue  # near-overhead lamps: tops and people carry the silhouette
+        sr.draw(i, prim)
     zmap = np.where(np.isfinite(sr.z), sr.z, 1e6).astype(np.float32)
     zmap = cv2.erode(zmap, np.ones((2, 2), np.uint8))  # conservative: hide acne at edges
     pc = transform(world, sv.R, sv.t)

@@ -139,12 +139,14 @@ def steel(variant: int) -> np.ndarray:
     g = rng.uniform(0.45, 0.62)
     img = np.full((h, w, 3), g, np.float32) * (1 + 0.03 * brush + 0.06 * blot)[..., None]
     img *= np.array([1.0, 1.0, 1.03], np.float32)
-    for _ in range(int(rng.integers(60, 160))):
+    scratches = np.zeros((h, w), np.float32)
+    for _ in range(int(rng.integers(25, 70))):
         p = np.array([rng.uniform(0, w), rng.uniform(0, h)])
-        q = p + rng.normal(0, 40, 2)
-        cv2.line(img, tuple(map(int, p)), tuple(map(int, q)), (g * 1.25,) * 3, 1, cv2.LINE_AA)
-    rust = np.clip(periodic_noise(rng, (h, w), beta=2.6) - 1.5, 0, None)[..., None]
-    img = img * (1 - 0.5 * rust) + np.array([0.45, 0.25, 0.12], np.float32) * 0.5 * rust
+        q = p + rng.normal(0, 25, 2)
+        cv2.line(scratches, tuple(map(int, p)), tuple(map(int, q)), float(rng.uniform(0.05, 0.15)), 1, cv2.LINE_AA)
+    img *= (1 + scratches)[..., None]
+    rust = np.clip(periodic_noise(rng, (h, w), beta=2.6) - 2.0, 0, None)[..., None] * 0.6
+    img = img * (1 - 0.5 * rust) + np.array([0.40, 0.27, 0.16], np.float32) * 0.5 * rust
     return np.clip(img, 0, 1).astype(np.float32)
 
 
