@@ -62,7 +62,9 @@ class Executor:
         self.drivers = dict(drivers)
         self.queues = {robot: RobotQueue(robot) for robot in self.drivers}
         self.tasks: dict[str, _Task] = {}
-        self.awaiting: set[tuple[str, frozenset[str]]] = set()  # done, not yet perceived
+        # done by the robots, not yet perceived: (component, coalition) -> plan t at completion
+        self.awaiting: dict[tuple[str, frozenset[str]], int] = {}
+        self._plan_t = -1
         self.targets: dict[str, tuple[float, float]] = {}
         if design is not None:
             for comp in design.components:
@@ -110,7 +112,10 @@ class Executor:
                     branch.stop(Status.INVALID)
                 task.ctx.reset()
                 report.retried.append(cid)
-        self.awaiting = {k for k in self.awaiting if plan.assignments.get(k[0]) == k[1]}
+        self._plan_t = plan.t
+        self.awaiting = {
+            k: t for k, t in self.awaiting.items() if plan.assignments.get(k[0]) == k[1]
+        }
         for cid, coalition in plan.assignments.items():
             order = plan.order[cid]
             existing = self.tasks.get(cid)
@@ -121,9 +126,10 @@ class Executor:
                         self.queues[robot].set_order(branch, order)
                 report.kept.append(cid)
                 continue
-            if (cid, coalition) in self.awaiting and not plan.replanned:
+            done_at = self.awaiting.get((cid, coalition))
+            if done_at is not None and not (plan.replanned and plan.t > done_at):
                 continue  # installed by the robots; the state has not caught up yet
-            self.awaiting.discard((cid, coalition))
+            self.awaiting.pop((cid, coalition), None)
             self._build(cid, coalition, order)
             report.built.append(cid)
         return report
@@ -164,7 +170,7 @@ class Executor:
             if all(s is Status.SUCCESS for s in statuses):
                 report.completed.append(Completed(cid, robots, self.tick_count))
                 self._drop(cid)
-                self.awaiting.add((cid, task.ctx.coalition))
+                self.awaiting[(cid, task.ctx.coalition)] = self._plan_t
             elif task.ctx.failure is not None and not task.ctx.reported:
                 if Status.RUNNING not in statuses:
                     task.ctx.reported = True

@@ -183,3 +183,17 @@ def test_robot_out_of_service_loses_its_tasks_to_the_others() -> None:
     assert all(co == {"cobot_2"} for co in plan.assignments.values())
     assert executor.queues["cobot_1"].children == []
     assert any(w == "cancel" for w, _ in drivers["cobot_1"].history)
+
+
+def test_finished_task_is_not_redone_while_the_state_catches_up() -> None:
+    executor, drivers, clock = _setup()
+    plan = _plan({"stud_1": {"cobot_1"}}, replanned=True)
+    executor.update(plan)
+    assert [c.component_id for c in _run(executor, clock, 4)] == ["stud_1"]
+    for _ in range(3):  # the same plan again: perception has not seen the install yet
+        executor.update(plan)
+        _run(executor, clock, 1)
+    starts = [m.kind for w, m in drivers["cobot_1"].history if w == "start"]
+    assert starts == ["move", "pick", "install"]
+    later = Plan(5, plan.assignments, plan.order, plan.frontier, replanned=True)  # e.g. removed again
+    assert executor.update(later).built == ["stud_1"]
