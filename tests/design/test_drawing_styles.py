@@ -76,3 +76,24 @@ def test_everything_as_split_lines_imports_identically(tmp_path, reference):
 def test_old_style_polylines_without_annotation_import_identically(tmp_path, reference):
     style = DrawingStyle(kinds=ALL_POLY, annotate=False)
     _same_frame(import_design(draw(tmp_path, reference_wall(), style)), reference)
+
+
+def test_studs_as_one_minsert_array_import_as_separate_studs(tmp_path):
+    import ezdxf
+
+    doc = ezdxf.new()
+    doc.header["$INSUNITS"] = 1
+    msp = doc.modelspace()
+    msp.add_lwpolyline([(0, 0), (96, 0), (96, 1.5), (0, 1.5)], close=True)
+    msp.add_lwpolyline([(0, 94.125), (96, 94.125), (96, 95.625), (0, 95.625)], close=True)
+    block = doc.blocks.new("STUD")
+    block.add_lwpolyline([(0, 0), (1.5, 0), (1.5, 92.625), (0, 92.625)], close=True)
+    studs = msp.add_blockref("STUD", (0, 1.5))
+    studs.dxf.column_count = 6
+    studs.dxf.column_spacing = 16.0
+    msp.add_blockref("STUD", (94.5, 1.5))
+    doc.saveas(tmp_path / "minsert.dxf")
+    design = import_design(tmp_path / "minsert.dxf")
+    xs = [design.by_id()[f"stud_{i}"].geometry.bounding_box[0] for i in range(1, 8)]
+    assert xs == [0.0, 16.0, 32.0, 48.0, 64.0, 80.0, 94.5]
+    assert len(design.components) == 9
