@@ -61,6 +61,11 @@ class CircuitBreaker:
                 return True
             return False
 
+    def release(self) -> None:
+        """An admitted call was never made: a half-open breaker may probe again."""
+        with self._lock:
+            self._probing = False
+
     def record_success(self) -> None:
         """A call succeeded: close the breaker."""
         with self._lock:

@@ -114,12 +114,25 @@ class OpenAIBackend(AgentBackend):
     def complete(self, messages: list[dict[str, Any]], schema: dict[str, Any],
                  schema_name: str) -> str:
         """One chat completion's reply text, through retries and the breaker."""
+        return self._ask(lambda: messages, schema, schema_name)
+
+    def _ask(self, build: Callable[[], list[dict[str, Any]]], schema: dict[str, Any],
+             schema_name: str) -> str:
+        """Pass the breaker first, so an open one costs no prompt or image encoding."""
         if not self.breaker.allow():
             self.stats["breaker_rejected"] += 1
             raise BackendUnavailableError(
                 f"circuit breaker open after repeated failures of {self.settings.base_url}; "
                 f"next probe in {self.breaker.retry_in():.0f} s")
-        client, body = self._http(), self._body(messages, schema, schema_name)
+        try:
+            messages = build()
+            client = self._http()
+        except BaseException:
+            self.breaker.release()  # admitted but never sent: give a probe slot back
+            raise
+        return self._post(client, self._body(messages, schema, schema_name))
+
+    def _post(self, client: httpx.Client, body: dict[str, Any]) -> str:
         problem = ""
         for attempt in range(self.settings.retries + 1):
             if attempt:
@@ -174,13 +187,13 @@ class OpenAIBackend(AgentBackend):
 
     def match(self, inputs: AgentInputs) -> str:
         """The server's Match reply text."""
-        messages = match_messages(inputs, vision=self.settings.vision)
-        return self.complete(messages, match_schema(inputs), "match_reply")
+        return self._ask(lambda: match_messages(inputs, vision=self.settings.vision),
+                         match_schema(inputs), "match_reply")
 
     def filter(self, inputs: AgentInputs) -> str:
         """The server's Filter reply text."""
-        messages = filter_messages(inputs, vision=self.settings.vision)
-        return self.complete(messages, filter_schema(inputs), "filter_reply")
+        return self._ask(lambda: filter_messages(inputs, vision=self.settings.vision),
+                         filter_schema(inputs), "filter_reply")
 
     def close(self) -> None:
         """Close the HTTP connection pool."""

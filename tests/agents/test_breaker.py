@@ -59,3 +59,13 @@ def test_a_failed_probe_opens_the_breaker_again_for_a_full_period():
 def test_breaker_rejects_nonsense_limits():
     with pytest.raises(ValueError):
         CircuitBreaker(failures=0)
+
+
+def test_a_probe_that_was_never_sent_is_given_back():
+    clock = Clock()
+    b = CircuitBreaker(failures=1, reset_s=10, clock=clock)
+    b.record_failure()
+    clock.t += 10
+    assert b.allow() and not b.allow()
+    b.release()
+    assert b.allow()

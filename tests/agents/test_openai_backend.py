@@ -172,3 +172,17 @@ def test_non_chat_completion_body_is_an_invalid_reply(server):
     server.default = "bad_envelope"
     with pytest.raises(InvalidReplyError, match="not a chat-completion"):
         backend(server.base_url).filter(inputs())
+
+
+def test_a_prompt_that_cannot_be_built_does_not_use_up_the_half_open_probe(server):
+    from appliance.agents.base import AgentInputs
+
+    clock = Clock()
+    b = backend(server.base_url, clock=clock, breaker_failures=1, breaker_reset_s=5)
+    b.breaker.record_failure()
+    clock.t += 5
+    good = inputs()
+    no_frame = AgentInputs(design=good.design, perception=good.perception, frame=None)
+    with pytest.raises(BackendUnavailableError, match="RGB frame"):
+        b.filter(no_frame)  # vision prompt needs the frame; nothing was sent
+    assert b.filter(good) and b.breaker.state == "closed" and len(server.requests) == 1
