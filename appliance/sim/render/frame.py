@@ -65,7 +65,7 @@ def render_frame(design: Design, installed: Iterable[str], scene: SceneSpec,
     alb, spec = shading.albedo(raster, prims, world)
     lit, glare = _light(scene, rng, view, raster, prims, world, spec, design)
     linear = alb * lit[0] + lit[1]
-    exposure = scene.light.exposure or float(rng.uniform(0.85, 1.15) if not outdoor else rng.uniform(0.8, 1.05))
+    exposure = scene.light.exposure or float(rng.uniform(0.85, 1.15) if not outdoor else rng.uniform(0.95, 1.3))
     wb = np.array(scene.light.white_balance or (rng.normal(1.0, 0.025, 3) if not outdoor
                                                 else rng.normal(1.0, 0.05, 3)), np.float32)
     srng = np.random.default_rng([scene.seed, 5])
@@ -84,7 +84,7 @@ def render_frame(design: Design, installed: Iterable[str], scene: SceneSpec,
     }
     return Frame(color=color, depth=depth, camera=cam, truth=truth,
                  meta={"true_depth_m": np.where(np.isfinite(raster.z), raster.z, 0).astype(np.float32),
-                       "ids": raster.ids, "prims": prims, "raster": raster})
+                       "ids": raster.ids})
 
 
 def _visible_shares(raster: Raster, prims: list[Prim], installed: set[str]) -> dict[str, float]:
