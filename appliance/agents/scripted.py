@@ -51,7 +51,8 @@ def _best_rectangle(comp: dict[str, Any], rects: list[dict[str, Any]]) -> dict[s
 def overlap_match(scm: dict[str, Any], rects: list[dict[str, Any]],
                   installed: set[str] | None = None) -> dict[str, Any]:
     """A Match reply (dict) by footprint overlap; with `installed`, the truth decides status."""
-    matches, used_by_type = [], {}
+    matches: list[dict[str, Any]] = []
+    used_by_type: dict[str, str] = {}
     for comp in scm["components"]:
         rect = _best_rectangle(comp, rects)
         if rect is not None and used_by_type.setdefault(rect["id"], comp["type"]) != comp["type"]:

@@ -105,6 +105,7 @@ class VLMServer:
     def base_url(self) -> str:
         """`http://host:port/v1`."""
         host, port = self._httpd.server_address[:2]
+        host = host.decode() if isinstance(host, bytes) else host
         return f"http://{host}:{port}/v1"
 
     def next_behaviour(self) -> str:
@@ -116,8 +117,8 @@ class VLMServer:
 
     def start(self) -> VLMServer:
         """Serve in a daemon thread; returns self."""
-        self._thread = threading.Thread(target=self._httpd.serve_forever, name="vlm-server",
-                                        daemon=True)
+        self._thread = threading.Thread(target=self._httpd.serve_forever, args=(0.05,),
+                                        name="vlm-server", daemon=True)
         self._thread.start()
         return self
 
