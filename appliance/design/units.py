@@ -35,7 +35,7 @@ class ScaleDecision:
 
 
 def pair_separations(lines: list[Line], neighbours: int = 8) -> np.ndarray:
-    """Separations of parallel line pairs that overlap over at least 3x their distance."""
+    """Separations to the nearest parallel line that overlaps over at least 3x the distance."""
     seps: list[float] = []
     by_group: dict[int, list[Line]] = {}
     for line in lines:
@@ -50,6 +50,7 @@ def pair_separations(lines: list[Line], neighbours: int = 8) -> np.ndarray:
                 overlap = min(a.u1, b.u1) - max(a.u0, b.u0)
                 if overlap >= 3 * sep:
                     seps.append(sep)
+                    break
     return np.array(seps)
 
 

@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from appliance.design.authoring import DrawingStyle, write_drawing
+from appliance.design.geometry import same_polygon
 from appliance.design.model import Design
 from appliance.design.walls import WallSpec, build_wall
 
@@ -44,3 +45,20 @@ def max_corner_error(a: Design, b: Design) -> float:
         pb = np.array(sorted(map(tuple, bb[c.component_id].geometry.corners)))
         worst = max(worst, float(np.abs(pa - pb).max()))
     return worst
+
+
+def footprints_match(design: Design, spec: WallSpec, tol: float = 0.01) -> bool:
+    """Imported footprints equal the drawn ones one-to-one (plies counted), within tol."""
+    expected = []
+    for m in build_wall(spec):
+        expected.extend([np.array(m.corners, dtype=float)] * m.plies)
+    got = [np.array(c.geometry.corners, dtype=float) for c in design.components]
+    if len(got) != len(expected):
+        return False
+    used = [False] * len(got)
+    for e in expected:
+        hit = next((i for i, g in enumerate(got) if not used[i] and same_polygon(g, e, tol)), None)
+        if hit is None:
+            return False
+        used[hit] = True
+    return True

@@ -8,7 +8,7 @@ import pytest
 from appliance.design.authoring import DrawingStyle
 from appliance.design.importer import import_design
 from appliance.design.walls import reference_wall
-from tests.design.helpers import draw, expected_footprints, imported_footprints
+from tests.design.helpers import draw, footprints_match
 from tests.fixtures.reference_frame import PREREQUISITES
 
 
@@ -41,7 +41,7 @@ def messy(tmp_path):
 
 def test_grid_labels_symbols_and_title_rows_are_ignored(messy):
     design = import_design(messy)
-    assert imported_footprints(design) == expected_footprints(reference_wall())
+    assert footprints_match(design, reference_wall())
     for c in design.components:
         assert set(c.topology.prerequisites) == PREREQUISITES[c.component_id], c.component_id
 
@@ -56,4 +56,4 @@ def test_outline_with_extra_collinear_vertices_is_still_one_member(tmp_path):
     plate.closed = True
     doc.saveas(path)
     design = import_design(path)
-    assert imported_footprints(design) == expected_footprints(reference_wall())
+    assert footprints_match(design, reference_wall())

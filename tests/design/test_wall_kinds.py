@@ -7,7 +7,7 @@ import pytest
 from appliance.design.authoring import DrawingStyle
 from appliance.design.importer import import_design
 from appliance.design.walls import Brace, Opening, WallSpec
-from tests.design.helpers import draw, expected_footprints, imported_footprints
+from tests.design.helpers import draw, footprints_match
 
 DOOR = WallSpec(length=144, height=97.125, spacing=16, openings=[Opening(40, 78, 0, 82.0, header_depth=7.25)])
 TWO_WINDOWS = WallSpec(length=288, height=97.125, spacing=16, openings=[
@@ -18,7 +18,7 @@ GABLE = WallSpec(length=192, height=97.125, spacing=16, top_plies=1, peak_height
 
 def _import(tmp_path, spec, style=None):
     design = import_design(draw(tmp_path, spec, style))
-    assert imported_footprints(design) == expected_footprints(spec)  # nothing lost or invented
+    assert footprints_match(design, spec)  # nothing lost or invented
     return design
 
 
