@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import re
 
 import numpy as np
 
@@ -165,6 +166,29 @@ def line_plies(members: list[Member], lines: list[Line]) -> None:
                               if lay == layer and min(p1, hi) - max(p0, lo) > 0} for layer in layers]
             log.info("member at y=%.3f drawn on %d layers: %d plies", m.corners[:, 1].min(),
                      len(layers), len(layers))
+
+
+_PLY_NOTE = re.compile(r"\((\d)\)|\b(\d)\s*-?\s*PLY\b|\b(DOUBLE|TRIPLE)\b", re.IGNORECASE)
+
+
+def text_plies(members: list[Member], drawing: Drawing, scale: float) -> None:
+    """A single header outline labelled '(2) 2x10', '2-PLY' or 'DOUBLE' is built up in plies."""
+    for m in members:
+        if m.plies > 1 or orientation(m) != "h" or m.width <= 1.5 + 1e-6:
+            continue
+        (x0, y0), (x1, y1) = m.corners.min(axis=0) - 2.0, m.corners.max(axis=0) + 2.0
+        for (text, _), (px, py) in zip(drawing.texts, drawing.text_points, strict=True):
+            if not (x0 <= px * scale <= x1 and y0 <= py * scale <= y1):
+                continue
+            hit = _PLY_NOTE.search(text)
+            if hit:
+                word = (hit.group(3) or "").upper()
+                n = int(hit.group(1) or hit.group(2) or (2 if word == "DOUBLE" else 3))
+                if 1 < n <= 4:
+                    m.plies = n
+                    m.ply_handles = [set(m.handles) for _ in range(n)]
+                    log.info("header at y=%.3f labelled %r: %d plies", y0 + 2.0, text, n)
+                    break
 
 
 def no_overlaps(members: list[Member], source: str, tol: float) -> None:

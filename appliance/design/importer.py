@@ -67,6 +67,7 @@ def reconstruct(drawing: Drawing, settings: DesignSettings) -> tuple[list[Member
     checks.open_polylines(drawing, lines, s, members, settings)
     checks.assign_plies(drawing, s, members, settings.tolerance_in, settings.lumber_dims_in)
     checks.line_plies(members, lines)
+    checks.text_plies(members, drawing, s)
     checks.no_overlaps(members, src, settings.tolerance_in)
     origin = np.concatenate([m.corners for m in members]).min(axis=0)
     for m in members:

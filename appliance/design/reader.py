@@ -54,6 +54,7 @@ class Drawing:
     outlines: list[Outline] = field(default_factory=list)
     open_polylines: list[OpenPolyline] = field(default_factory=list)
     texts: list[tuple[str, float]] = field(default_factory=list)  # (text, height)
+    text_points: list[tuple[float, float]] = field(default_factory=list)  # insertion points
     skipped: dict[str, int] = field(default_factory=dict)
     dashed_layers: set[str] = field(default_factory=set)
 
@@ -145,8 +146,10 @@ def _flatten(entity, drawing: Drawing, handle: str, parent_layer: str, depth: in
                          else f"{handle}:{k}", layer, depth + 1, dashed)
     elif kind == "TEXT":
         drawing.texts.append((entity.dxf.get("text", ""), float(entity.dxf.get("height", 0) or 0)))
+        drawing.text_points.append(_text_point(entity))
     elif kind == "MTEXT":
         drawing.texts.append((entity.plain_text(), float(entity.dxf.get("char_height", 0) or 0)))
+        drawing.text_points.append(_text_point(entity))
     else:
         drawing.skipped[kind] = drawing.skipped.get(kind, 0) + 1
 
@@ -191,3 +194,15 @@ def _drop_collinear(pts: list[tuple[float, float]]) -> list[tuple[float, float]]
                 changed = True
                 break
     return pts
+
+
+def _text_point(entity) -> tuple[float, float]:
+    """Where a TEXT / MTEXT sits (its alignment point when it has one), WCS."""
+    point = entity.dxf.get("align_point") if entity.dxftype() == "TEXT" else None
+    if point is None or (entity.dxf.get("halign", 0) == 0 and entity.dxf.get("valign", 0) == 0):
+        point = entity.dxf.get("insert", (0.0, 0.0))
+    try:
+        wcs = entity.ocs().to_wcs(point)
+        return (float(wcs[0]), float(wcs[1]))
+    except AttributeError:
+        return (float(point[0]), float(point[1]))

@@ -97,3 +97,18 @@ def test_studs_as_one_minsert_array_import_as_separate_studs(tmp_path):
     xs = [design.by_id()[f"stud_{i}"].geometry.bounding_box[0] for i in range(1, 8)]
     assert xs == [0.0, 16.0, 32.0, 48.0, 64.0, 80.0, 94.5]
     assert len(design.components) == 9
+
+
+def test_single_header_outline_labelled_two_ply_imports_as_two_layers(tmp_path, reference):
+    import ezdxf
+
+    path = draw(tmp_path, reference_wall(), DrawingStyle(annotate=False))
+    doc = ezdxf.readfile(path)
+    msp = doc.modelspace()
+    for e in list(msp.query("LWPOLYLINE[layer=='HEADER_PLY2']")):
+        msp.delete_entity(e)
+    msp.add_text("(2) 2x10 HEADER", height=1.2).set_placement((130, 65.5))
+    doc.saveas(path)
+    design = import_design(path)
+    assert sorted(design.ids()) == sorted(reference.ids())
+    assert design.by_id()["window_1_header_layer_2"].geometry.z_range == [1.5, 3.0]
