@@ -16,7 +16,7 @@ pytestmark = pytest.mark.skipif(not library_status()[0], reason=library_status()
 
 @pytest.mark.slow
 def test_gemma3_runs_in_process_and_its_reply_goes_through_validation():
-    settings = LlamaCppSettings(model="gemma3-270m-q4-k-m", n_ctx=4096, max_tokens=48,
+    settings = LlamaCppSettings(model="gemma3-270m-q4-k-m", n_ctx=4096, max_tokens=24,
                                 n_threads=2)
     llama = LlamaCppBackend(settings)
     assert llama.available() == (True, "") and not llama.vision
@@ -34,7 +34,7 @@ def test_gemma3_runs_in_process_and_its_reply_goes_through_validation():
     calls = chain.counters["llama_cpp.match.calls"]
     if chain.counters["llama_cpp.match.ok"]:
         assert name == "llama_cpp" and calls == 1 + chain.counters["llama_cpp.match.invalid"]
-    else:  # a 270M model truncated at 48 tokens: rejected, retried once, then the fallback
+    else:  # a 270M model truncated at 24 tokens: rejected, retried once, then the fallback
         assert calls == 2 and chain.counters["llama_cpp.match.invalid"] == 2
         assert name == "scripted" and chain.counters["scripted.fallback_in"] == 1
         assert "invalid reply" in chain.last_errors["llama_cpp"]
