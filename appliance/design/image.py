@@ -58,6 +58,30 @@ def _text(img: np.ndarray, text: str, center: tuple[float, float], color, scale:
     cv2.putText(img, text, org, FONT, scale, color, 1, cv2.LINE_AA)
 
 
+def _box(text: str, center: tuple[float, float], scale: float) -> tuple[float, float, float, float]:
+    (w, h), _ = cv2.getTextSize(text, FONT, scale, 1)
+    return (center[0] - w / 2 - 1, center[1] - h / 2 - 1, center[0] + w / 2 + 1, center[1] + h / 2 + 1)
+
+
+def _place(px: np.ndarray, label: str, kind: str | None, above: bool,
+           placed: list[tuple[float, float, float, float]], scale: float,
+           line_h: float) -> tuple[float, float]:
+    """Label centre inside the member's extent that does not collide with earlier labels."""
+    cx, cy = px.mean(axis=0)
+    lo, hi = px[:, 1].min() + line_h, px[:, 1].max() - line_h
+    for step in (0, 1, -1, 2, -2, 3, -3, 4, -4):
+        y = float(np.clip(cy + step * 2.5 * line_h, min(lo, cy), max(hi, cy)))
+        boxes = [_box(label, (cx, y), scale)]
+        if kind:
+            boxes.append(_box(kind, (cx, y - line_h if above else y + line_h), scale))
+        if not any(b[0] < p[2] and p[0] < b[2] and b[1] < p[3] and p[1] < b[3]
+                   for b in boxes for p in placed):
+            placed.extend(boxes)
+            return float(cx), y
+    placed.extend([_box(label, (cx, cy), scale)])
+    return float(cx), float(cy)
+
+
 def render_design_image(design: Design, transform: ImageTransform | None = None) -> np.ndarray:
     """RGB design image of every component in its type colour, labelled as in Appendix A."""
     t = transform or design_image_transform(design)
@@ -85,6 +109,7 @@ def render_design_image(design: Design, transform: ImageTransform | None = None)
         if c.layer.group_id:
             groups.setdefault(c.layer.group_id, []).append(c)
     done: set[str] = set()
+    placed: list[tuple[float, float, float, float]] = []
     line_h = 14 * scale / 0.4
     for i, c in enumerate(comps):
         if c.layer.group_id:
@@ -95,14 +120,13 @@ def render_design_image(design: Design, transform: ImageTransform | None = None)
             pts = np.concatenate([np.array(m.geometry.corners) for m in members])
         else:
             pts = np.array(c.geometry.corners)
-        center = t.to_px(pts.mean(axis=0, keepdims=True))[0]
-        _text(img, _label(c, i), (center[0], center[1]), (0, 0, 0), scale)
-        if c.type == "stud":
-            _text(img, "Stud", (center[0], center[1] - line_h), RED, scale)
-        elif c.type == "king_stud":
-            _text(img, "King Stud", (center[0], center[1] + line_h), RED, scale)
-        elif c.type == "trimmer":
-            _text(img, "Trimmer", (center[0], center[1] + line_h), RED, scale)
+        label = _label(c, i)
+        kind = {"stud": "Stud", "king_stud": "King Stud", "trimmer": "Trimmer"}.get(c.type)
+        px = t.to_px(pts)
+        cx, cy = _place(px, label, kind, c.type == "stud", placed, scale, line_h)
+        _text(img, label, (cx, cy), (0, 0, 0), scale)
+        if kind:
+            _text(img, kind, (cx, cy - line_h if c.type == "stud" else cy + line_h), RED, scale)
     title = f"{design.frame_id}_{len(comps)} components"
     _text(img, title, (t.width / 2, t.margin_px / 2), (0, 0, 0), scale)
     return img
