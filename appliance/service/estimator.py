@@ -42,7 +42,9 @@ class PipelineEstimator:
         self.last_key: tuple[Any, ...] | None = None
         self.last_state: StateResult | None = None
         self.last_backend: str | None = None
-        self.tracker: Any = None
+        from appliance.perception.tracking import Tracker
+
+        self.tracker = Tracker()
         self.fusion = self._fusion()
 
     def _fusion(self) -> Any:
@@ -51,7 +53,7 @@ class PipelineEstimator:
         except ImportError:
             log.warning("no temporal fusion available; states are used frame by frame")
             return None
-        return TemporalFusion(self.design)
+        return TemporalFusion(self.config.state.fusion)
 
     def set_calibration(self, t_camera_design: np.ndarray) -> None:
         """Use this T_camera_design for the frames from now on."""
@@ -66,14 +68,16 @@ class PipelineEstimator:
             frame.camera = frame.camera.model_copy(update={"T_camera_design": self.T.tolist()})
         timings: dict[str, float] = {}
         t0 = time.perf_counter()
-        perception = perceive(frame, self.design, settings=self.config.perception)
+        perception = perceive(frame, self.design, settings=self.config.perception,
+                              tracker=self.tracker)
         timings["perception"] = (time.perf_counter() - t0) * 1000
         key = evidence_key(perception)
         asked, fallback = False, None
         if key != self.last_key or self.last_state is None:
             t0 = time.perf_counter()
             state = synthesize(self.design, frame, perception, self.chain,
-                               use_filter=self.config.agents.use_filter)
+                               use_filter=self.config.agents.use_filter,
+                               settings=self.config.state.reconcile)
             timings["agents"] = (time.perf_counter() - t0) * 1000
             asked = True
             first = self.chain.backends[0].name
@@ -82,6 +86,6 @@ class PipelineEstimator:
             self.last_key, self.last_state, self.last_backend = key, state, state.backend
         state = self.last_state
         if self.fusion is not None:
-            state = self.fusion.update(state, perception)
+            state = self.fusion.update(state, perception.evidence)
         return Estimate(state=state, backend=self.last_backend, agents_asked=asked,
                         timings_ms=timings, fallback=fallback)

@@ -37,11 +37,17 @@ def _plan_key(plan_json: Any) -> Any:
 
 
 def _describe(event: Any) -> str:
-    """A short text for an event flag."""
-    for name in ("describe", "summary"):
-        method = getattr(event, name, None)
-        if callable(method):
-            return str(method())
+    """A short text for an event flag ('human_install: stud_7')."""
+    data = to_jsonable(event)
+    if isinstance(data, dict) and "kinds" in data:
+        parts = []
+        for kind in data["kinds"]:
+            key = {"human_install": "human_installs", "human_removal": "human_removals",
+                   "unexplained_change": "unexplained"}.get(kind)
+            ids = data.get(key, []) if key else [f["component_id"] for f in
+                                                 data.get("robot_failures", [])]
+            parts.append(f"{kind}: {', '.join(ids)}")
+        return "; ".join(parts) or "event"
     return str(event)[:200]
 
 

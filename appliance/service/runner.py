@@ -140,6 +140,13 @@ class Progress:
               f"  {loop.health.overall():9s} {busy}", file=self.out, flush=True)
 
 
+def bind_world(loop: ServiceLoop) -> None:
+    """The simulated crew confirms through the same path as the HTTP interface."""
+    world = loop.services.extra.get("world")
+    if world is not None:
+        world.confirm = loop.confirm
+
+
 def usb_watcher(config: Any, base: Path, build: BuildServices,
                 loop: ServiceLoop) -> Callable[[], None] | None:
     """The USB design-update check run between cycles (None when disabled)."""
@@ -150,6 +157,7 @@ def usb_watcher(config: Any, base: Path, build: BuildServices,
 
     def switch(design: Design, version: int) -> None:
         loop.switch_design(build(config, design, base), version)
+        bind_world(loop)
 
     watcher = DesignWatcher(usb.mount_dir, usb.poll_s, loop.store, read_design_file, switch,
                             loop.event)
@@ -163,8 +171,7 @@ def run_service(config: Any, base: Path, build: BuildServices, *, max_cycles: in
     settings = config.service
 
     def say(text: str) -> None:
-        if not quiet:
-            print(text, flush=True)
+        print(text, flush=True)  # the address, a run's PIN and the summary even with --quiet
 
     notifier = Notifier()
     led = open_led(settings.led)
@@ -180,6 +187,7 @@ def run_service(config: Any, base: Path, build: BuildServices, *, max_cycles: in
         raise
     loop = ServiceLoop(settings, store, services, version, led, notifier)
     loop.settings_site = config.site_name
+    bind_world(loop)
     loop.resume()
     auth = make_authenticator(settings.auth, say)
     app = create_app(config, AppServices(loop, auth))
@@ -203,5 +211,6 @@ def run_service(config: Any, base: Path, build: BuildServices, *, max_cycles: in
         for s, handler in previous.items():
             signal.signal(s, handler)
     say(f"stopped after cycle {loop.cycle_no}: {len(loop.installed)}/"
-        f"{len(services.design.ids())} installed")
+        f"{len(loop.services.design.ids())} installed; agents asked in "
+        f"{loop.counters['agent_runs']} cycles, {loop.counters['replans']} replans")
     return 0

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import logging
 import random
+import uuid
 from collections.abc import Callable, Mapping
 from typing import Any
 
@@ -130,4 +131,4 @@ class SimWorld:
         self.crew_installs.append(cid)
         log.info("simulated crew installed %s", cid)
         if self.confirm is not None and self.rng.random() < self.crew.confirm_share:
-            self.confirm(cid, "installed", f"crew-{cycle}-{cid}", "sim-crew")
+            self.confirm(cid, "installed", f"crew-{uuid.uuid4().hex[:16]}", "sim-crew")
