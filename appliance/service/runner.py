@@ -29,8 +29,9 @@ log = logging.getLogger(__name__)
 BuildServices = Callable[[Any, Design, Path], Services]
 
 
-def read_design_file(path: Path) -> Design:
+def read_design_file(path: str | Path) -> Design:
     """A design from a DXF (imported) or a components.json; bad files raise BadInputError."""
+    path = Path(path)
     if path.suffix.lower() == ".json":
         from appliance.design.model import load_design
 

@@ -19,6 +19,8 @@ from typing import Any, Literal
 from appliance.errors import BadInputError, FramewrightError
 
 SCHEMA_VERSION = 1
+#: design keys that say where a design came from, not what it is (ignored when comparing)
+PROVENANCE_KEYS = frozenset({"source_file", "source", "imported_at"})
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
@@ -152,9 +154,10 @@ class Store:
 
     # -- design versions ------------------------------------------------------------------
     def add_design(self, design_json: dict[str, Any], source: str) -> int:
-        """Store a design as a new version (or return the version of an identical one)."""
+        """Store a design as a new version (or return the latest version if it is the same)."""
         text = json.dumps(design_json, sort_keys=True)
-        digest = hashlib.sha256(text.encode()).hexdigest()
+        content = {k: v for k, v in design_json.items() if k not in PROVENANCE_KEYS}
+        digest = hashlib.sha256(json.dumps(content, sort_keys=True).encode()).hexdigest()
         latest = self._rows("SELECT version, sha256 FROM design_versions "
                             "ORDER BY version DESC LIMIT 1")
         if latest and latest[0][1] == digest:
