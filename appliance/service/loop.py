@@ -11,7 +11,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
-from collections import Counter
+from collections import Counter, defaultdict
 from collections.abc import Callable
 from typing import Any, Literal
 
@@ -71,7 +71,7 @@ class StageTimer:
 
     def __init__(self) -> None:
         self.count: Counter[str] = Counter()
-        self.total_s: Counter[str] = Counter()
+        self.total_s: defaultdict[str, float] = defaultdict(float)
         self.last_s: dict[str, float] = {}
 
     def add(self, stage: str, seconds: float) -> None:

@@ -162,7 +162,11 @@ def usb_watcher(config: Any, base: Path, build: BuildServices,
 
     watcher = DesignWatcher(usb.mount_dir, usb.poll_s, loop.store, read_design_file, switch,
                             loop.event)
-    return watcher.poll
+
+    def poll() -> None:
+        watcher.poll()
+
+    return poll
 
 
 def run_service(config: Any, base: Path, build: BuildServices, *, max_cycles: int | None = None,

@@ -95,3 +95,21 @@ def test_the_state_resumes_from_the_store_after_a_restart(tmp_path):
     assert "stud_9" in again.overlay.active
     again.cycle()
     assert "stud_9" in again.installed
+
+
+def test_shutdown_halts_the_robots_and_closes_the_store(tmp_path):
+    import sqlite3
+
+    import pytest
+
+    loop, _ = _loop(tmp_path)
+    loop.cycle()  # the bottom plate's co-pick/move starts on both cobots
+    drivers = loop.services.executor.drivers
+    assert any(d.history for d in drivers.values())
+    loop.shutdown()
+    cancelled = [m for d in drivers.values() for kind, m in d.history if kind == "cancel"]
+    assert cancelled, "running motions were cancelled"
+    assert not any(d.connected for d in drivers.values())
+    assert loop.led.pattern == "off"
+    with pytest.raises(sqlite3.ProgrammingError):
+        loop.store.events()
