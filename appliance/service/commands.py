@@ -20,6 +20,8 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--port", type=int, default=None, help="override service.http.port (0 = free)")
     p.add_argument("--store", type=Path, default=None, help="override service.store")
     p.add_argument("--loop-hz", type=float, default=None, help="override service.loop_hz")
+    p.add_argument("--fresh", action="store_true",
+                   help="start from an empty store (the old one is kept as *.bak-<time>)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.add_argument("--json", action="store_true", help="with --validate-config: print the config")
     p.set_defaults(func=_run)
@@ -41,8 +43,13 @@ def _run(args: argparse.Namespace) -> int:
         return 0
     logging.basicConfig(level=logging.WARNING if args.quiet else logging.INFO,
                         format="%(asctime)s %(levelname)s %(name)s: %(message)s")
-    from appliance.service.runner import run_service
+    from appliance.service.runner import run_service, set_store_aside, store_path
     from appliance.service.wiring import build_services
+
+    if args.fresh:
+        kept = set_store_aside(store_path(config.service.store, base))
+        if kept is not None:
+            print(f"previous store kept as {kept}")
 
     return run_service(config, base, build_services, max_cycles=args.max_cycles,
                        until_done=args.until_done, host=args.host, port=args.port,

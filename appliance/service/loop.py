@@ -125,6 +125,8 @@ class ServiceLoop:
                 self.perceived = set(found.installed) & set(self.services.design.ids())
                 self.installed = set(self.perceived)
             self.plan_json = found.plan
+            if self.services.restore is not None:
+                self.services.restore(set(self.installed))
         ids = set(self.services.design.ids())
         for conf in found.confirmations:
             if conf.component_id in ids:

@@ -79,8 +79,8 @@ class Services:
     before_cycle: Callable[[int], None] | None = None
     #: (re)open the camera after it failed
     reopen_camera: Callable[[], FrameSource] | None = None
-    #: the design image (RGB ndarray) used for /design.png and /state.png
-    design_image: Callable[[], Any] | None = None
+    #: after a restart, the installed set the store resumed (the simulator rebuilds its table)
+    restore: Callable[[set[str]], None] | None = None
     extra: dict[str, Any] = field(default_factory=dict)
 
     def close(self) -> None:

@@ -51,6 +51,19 @@ def store_path(configured: Path | None, base: Path) -> Path:
     return Path.home() / ".local" / "state" / "framewright" / "framewright.db"
 
 
+def set_store_aside(path: Path) -> Path | None:
+    """Rename a store (and its WAL files) so the next start begins empty; nothing is deleted."""
+    if not path.exists():
+        return None
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    kept = path.with_name(f"{path.name}.bak-{stamp}")
+    for suffix in ("", "-wal", "-shm"):
+        part = Path(str(path) + suffix)
+        if part.exists():
+            part.rename(Path(str(kept) + suffix))
+    return kept
+
+
 def open_led(settings: Any) -> StatusLed:
     """The configured LED; a missing device is logged and replaced by a virtual LED."""
     try:

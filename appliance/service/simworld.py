@@ -112,6 +112,10 @@ class SimWorld:
         """The installed source of the sim camera."""
         return set(self.built)
 
+    def restore(self, installed: set[str]) -> None:
+        """After a restart the table holds what the store last knew was installed."""
+        self.built = set(installed)
+
     def robot_installed(self, component_id: str) -> None:
         """A virtual cobot finished installing a member."""
         self.built.add(component_id)

@@ -96,7 +96,8 @@ def build_services(config: Any, design: Design, base: Path) -> Services:
         design=design, camera=make_camera(), estimator=estimator, planner=planner,
         executor=executor, detect_event=detect, frontier=frontier, calibrate=calibrate,
         before_cycle=world.before_cycle if world is not None else None,
-        reopen_camera=make_camera, extra={"chain": chain, "world": world},
+        reopen_camera=make_camera, restore=world.restore if world is not None else None,
+        extra={"chain": chain, "world": world},
     )
     if world is not None:
         world.executor = executor

@@ -93,4 +93,5 @@ def build_test_services(config: AppConfig, design: Design) -> Services:
                     detect_event=detect,
                     frontier=lambda inst: sorted(frontier_from_scratch(prereq, inst)),
                     before_cycle=world.before_cycle, reopen_camera=lambda: camera,
+                    restore=world.restore,
                     extra={"world": world})

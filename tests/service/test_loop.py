@@ -92,6 +92,7 @@ def test_the_state_resumes_from_the_store_after_a_restart(tmp_path):
                         loop.design_version, VirtualLed())
     again.resume()
     assert again.installed == installed and again.cycle_no == cycle
+    assert again.services.extra["world"].built == installed  # the sim table is rebuilt
     assert "stud_9" in again.overlay.active
     again.cycle()
     assert "stud_9" in again.installed
