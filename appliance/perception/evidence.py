@@ -13,8 +13,9 @@ import numpy as np
 from appliance.design.model import Design
 from appliance.perception.geometry import INCH, DesignRaster
 from appliance.perception.model import ComponentEvidence
-from appliance.perception.segmentation import level_tolerances, lumber_like
+from appliance.perception.segmentation import lumber_like
 from appliance.perception.settings import PerceptionSettings
+from appliance.perception.surface import Surface, level_tolerance
 
 _INDEX_CACHE: dict[tuple, dict[str, np.ndarray]] = {}
 
@@ -79,23 +80,29 @@ def lumber_pixels(lab: np.ndarray, model: tuple[np.ndarray, np.ndarray] | None) 
     return (z.max(axis=1) <= 3.5) & (flat[:, 0] > 20)
 
 
-def component_evidence(design: Design, raster: DesignRaster, height_m: np.ndarray,
+def component_evidence(design: Design, raster: DesignRaster, surf: Surface,
                        lab: np.ndarray, settings: PerceptionSettings) -> list[ComponentEvidence]:
-    """Per-component shares at top / table / occluded / no depth / lumber-coloured."""
+    """Per-component shares at top / table / occluded / no depth / lumber-coloured.
+
+    Each share is measured where the camera sees the footprint at the height it is about:
+    "at top" and "occluded" on the member's own top level, "at table" on the table plane.
+    """
     pix = footprint_pixels(design, raster)
-    h = height_m.ravel()
-    valid = np.isfinite(h)
-    tops = [c.geometry.z_range[1] * INCH for c in design.components]
-    tols = dict(zip([c.component_id for c in design.components],
-                    level_tolerances(tops, settings.height_tol_in * INCH), strict=True))
-    # Learn the lumber colour from footprint pixels that stand at a member's top height.
+    table = surf.heights[0.0].ravel()
+    by_level = {lv: surf.heights[lv].ravel() for lv in surf.levels}
+
+    def level_of(top: float) -> float:
+        return min(surf.levels, key=lambda lv: abs(lv - top))
+
+    tol_cap = settings.height_tol_in * INCH
     sample_parts = []
     for c in design.components:
-        idx = pix[c.component_id]
         top = c.geometry.z_range[1] * INCH
-        hv = h[idx]
-        sample_parts.append(idx[np.isfinite(hv) & (np.abs(np.nan_to_num(hv, nan=-9) - top)
-                                                   <= tols[c.component_id])])
+        lv = level_of(top)
+        idx = pix[c.component_id]
+        hv = by_level[lv][idx]
+        tol = level_tolerance(lv, surf.levels, tol_cap)
+        sample_parts.append(idx[np.abs(np.nan_to_num(hv, nan=-9.0) - top) <= tol])
     sample = np.unique(np.concatenate(sample_parts)) if sample_parts else np.zeros(0, int)
     model = lumber_model(lab, sample)
     flat_lab = lab.reshape(-1, 3)
@@ -108,15 +115,16 @@ def component_evidence(design: Design, raster: DesignRaster, height_m: np.ndarra
             out.append(ComponentEvidence(component_id=c.component_id))
             continue
         top = c.geometry.z_range[1] * INCH
-        hv = h[idx]
-        ok = valid[idx]
-        hv0 = np.where(ok, hv, np.nan)
-        tol = tols[c.component_id]
+        lv = level_of(top)
+        hv = by_level[lv][idx]
+        ok = np.isfinite(hv)
+        tol = level_tolerance(lv, surf.levels, tol_cap)
+        ht = table[idx]
         with np.errstate(invalid="ignore"):
-            at_top = np.abs(hv0 - top) <= tol
-            at_table = hv0 <= min(table_tol, 0.5 * top)
-            occluded = hv0 > top + max(tol, settings.occluder_margin_in * INCH)
-        med = float(np.nanmedian(hv0)) / INCH if ok.any() else None
+            at_top = np.abs(hv - top) <= tol
+            at_table = (ht <= min(table_tol, 0.5 * top)) & ~at_top
+            occluded = hv > top + max(tol, settings.occluder_margin_in * INCH)
+        med = float(np.nanmedian(hv)) / INCH if ok.any() else None
         out.append(ComponentEvidence(
             component_id=c.component_id, pixels=n,
             at_top=round(float(at_top.sum()) / n, 4),

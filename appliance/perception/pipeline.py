@@ -19,6 +19,7 @@ import numpy as np
 from appliance.camera.frame import Frame
 from appliance.design.model import Design
 from appliance.perception import geometry as geo
+from appliance.perception import partition as part
 from appliance.perception import primitives as prim
 from appliance.perception.evidence import component_evidence
 from appliance.perception.model import Perception, Rectangle
@@ -26,6 +27,7 @@ from appliance.perception.profile import detect_profile
 from appliance.perception.refinement import refine, shape_of
 from appliance.perception.segmentation import fill_holes, lab_image, segment
 from appliance.perception.settings import PerceptionSettings
+from appliance.perception.surface import Surface, level_maps, measure_surface
 from appliance.perception.tracking import Tracker
 
 INCH = geo.INCH
@@ -176,58 +178,94 @@ def _to_rectangle(number: int, corners: np.ndarray, obs: Observation, held: bool
         color=stats["color"], held=held)
 
 
+def _product_rectangles(design: Design, surf: Surface, raster: geo.DesignRaster,
+                        region: np.ndarray, settings: PerceptionSettings) -> list[np.ndarray]:
+    """Design-partition rectangles of members plus member-like foreign blobs."""
+    import cv2
+
+    fps = part.footprints(design, raster, settings.core_in)
+    members = part.member_rectangles(fps, surf, settings.member_min_coverage,
+                                     settings.end_snap_in)
+    explained = np.zeros((raster.height, raster.width), np.uint8)
+    for _, corners in members:
+        cv2.fillPoly(explained, [np.round(raster.to_px(corners) * 16).astype(np.int32)], 1,
+                     shift=4)
+    g = int(round(settings.explain_grow_in * raster.px_per_inch))
+    explained = cv2.dilate(explained, np.ones((2 * g + 1, 2 * g + 1), np.uint8)).astype(bool)
+    foreign = part.foreign_rectangles(
+        surf, raster, explained, region, part.member_shapes(design),
+        table_tol_m=settings.table_tol_in * INCH, width_tol_in=settings.width_tol_in,
+        min_length_in=settings.min_member_in, tol_m=settings.height_tol_in * INCH)
+    return [c for _, c in members] + foreign
+
+
+def _table_region(design: Design, raster: geo.DesignRaster, workcell_margin_in: float) -> np.ndarray:
+    """Cells within the design extent grown by a margin (where members can lie)."""
+    x0, y0, x1, y1 = design.extent()
+    xs, ys = raster.cell_centres_in()
+    m = workcell_margin_in
+    return (xs >= x0 - m) & (xs <= x1 + m) & (ys >= y0 - m) & (ys <= y1 + m)
+
+
 def perceive(frame: Frame, design: Design, settings: PerceptionSettings | None = None,
              tracker: Tracker | None = None, profile: str = "auto",
              state: dict | None = None) -> Perception:
     """The whole perception stage for one frame; ``tracker`` keeps ids stable over frames.
 
-    ``state`` (default: the tracker's memory) carries the previous frame's K-means centres so
-    the next frame's clustering starts from them.
+    ``settings.fast`` (default) is the product pipeline (true-position heights per member
+    level, design-partition rectangles); ``fast=False`` is the paper's variant (full-image
+    6-D K-means, gradient/Canny/Hough primitives, topology-aware refinement). ``state``
+    (default: the tracker's memory) carries the previous frame's K-means centres.
     """
+    import cv2
+
     settings = settings or PerceptionSettings()
     if state is None and tracker is not None:
         state = tracker.memory
     times: dict[str, float] = {}
     t0 = time.perf_counter()
-    obs = observe(frame, design, settings)
+    K, T = frame.camera.K(), frame.camera.T()
+    raster = geo.DesignRaster.around(design.extent(), settings.margin_in, settings.px_per_inch)
+    tops = member_tops_m(design)
+    surf = measure_surface(frame.depth_m(), K, T, raster, tops, settings.height_tol_in * INCH)
+    m1, m2, _ = level_maps(raster, K, T, max(tops))
+    rgb = cv2.remap(frame.color, m1, m2, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT)
+    lab = lab_image(rgb)
+    region = surf.inside & _table_region(design, raster, settings.margin_in)
+    on_design = design_mask(design, raster)
     times["observe"] = (time.perf_counter() - t0) * 1000
     if profile == "auto":
-        profile = detect_profile(obs.lab, obs.height, obs.region & ~obs.on_design)
+        profile = detect_profile(lab, surf.heights[0.0], region & ~on_design)
     if profile not in ("indoor", "outdoor"):
         from appliance.errors import BadInputError
 
         raise BadInputError(None, f"unknown perception profile {profile!r} (auto|indoor|outdoor)")
     t = time.perf_counter()
-    tops = member_tops_m(design)
     if settings.fast:
-        init = None
-        if state is not None and settings.reuse_clusters:
-            init = state.get(f"centres_{profile}")
-        seg = segment(obs.rgb, obs.height, obs.region, obs.on_design, tops,
-                      settings.weights(profile), clusters=settings.clusters,
-                      samples=settings.kmeans_samples, tol_m=settings.height_tol_in * INCH,
-                      init=init, seed=frame.index)
-        mask = seg.mask
-        if state is not None:
-            state[f"centres_{profile}"] = seg.centres
+        rects = _product_rectangles(design, surf, raster, region, settings)
+        mask_share = float(np.mean([surf.at[lv].mean() for lv in surf.levels[1:]]))
+        times["segmentation_rectangles"] = (time.perf_counter() - t) * 1000
     else:
+        obs = observe(frame, design, settings)
         mask, _ = _paper_mask(frame, design, obs, settings, profile)
-    times["segmentation"] = (time.perf_counter() - t) * 1000
+        times["segmentation"] = (time.perf_counter() - t) * 1000
+        t = time.perf_counter()
+        rects = rectangles_from_mask(mask, design, obs.raster, settings)
+        mask_share = float(mask.mean())
+        times["primitives_refinement"] = (time.perf_counter() - t) * 1000
     t = time.perf_counter()
-    rects = rectangles_from_mask(mask, design, obs.raster, settings)
-    times["primitives_refinement"] = (time.perf_counter() - t) * 1000
-    t = time.perf_counter()
+    obs_out = Observation(raster, rgb, lab, surf.surface, region, on_design)
     if tracker is not None:
-        high = np.nan_to_num(obs.height, nan=0.0) > max(tops) + 0.1
-        occl = [_occluded_share(tr.corners, obs, high) > 0.3 for tr in tracker.tracks]
+        high = np.nan_to_num(surf.surface, nan=0.0) > max(tops) + 0.1
+        occl = [_occluded_share(tr.corners, obs_out, high) > 0.3 for tr in tracker.tracks]
         tracked = tracker.update(rects, occl)
     else:
         order = sorted(rects, key=lambda r: (round(r[:, 0].mean()), r[:, 1].mean()))
         tracked = [(i, r, False) for i, r in enumerate(order)]
-    rectangles = [_to_rectangle(n, r, obs, held) for n, r, held in tracked]
-    evidence = component_evidence(design, obs.raster, obs.height, obs.lab, settings)
+    rectangles = [_to_rectangle(n, r, obs_out, held) for n, r, held in tracked]
+    evidence = component_evidence(design, raster, surf, lab, settings)
     times["evidence"] = (time.perf_counter() - t) * 1000
     times["total"] = (time.perf_counter() - t0) * 1000
     return Perception(design=design.frame_id, profile=profile, rectangles=rectangles,
                       evidence=evidence, timings_ms={k: round(v, 2) for k, v in times.items()},
-                      mask_share=round(float(mask.mean()), 4))
+                      mask_share=round(mask_share, 4))

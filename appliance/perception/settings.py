@@ -60,6 +60,11 @@ class PerceptionSettings(_S):
     width_tol_in: float = Field(1.0, gt=0, le=12, description="width slack vs. design members")
     merge_gap_in: float = Field(8.0, ge=0, le=48, description="largest gap bridged between fragments")
     split_min_coverage: float = Field(0.6, gt=0, le=1, description="mask share a split piece needs")
+    core_in: float = Field(0.5, ge=0, le=3, description="footprint core: shrink from the edges, in")
+    member_min_coverage: float = Field(
+        0.5, gt=0, le=1, description="share of a footprint core at the member's top: detected")
+    end_snap_in: float = Field(1.5, ge=0, le=12, description="extent this near a design end: snap")
+    explain_grow_in: float = Field(1.5, ge=0, le=12, description="detected members explain this far")
     track_iou: float = Field(0.3, gt=0, le=1, description="IoU that links a rectangle to a track")
     track_keep_frames: int = Field(3, ge=0, le=100, description="frames an occluded track survives")
     track_smoothing: float = Field(0.5, ge=0, le=1, description="weight of the new corners (EMA)")

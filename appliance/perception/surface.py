@@ -1,0 +1,106 @@
+"""True-position heights: the camera's depth resampled onto the design raster per top level.
+
+A design cell (x, y) whose surface stands at height z is seen at the camera pixel where the
+point (x, y, z) projects. Far from the image centre the same cell is seen up to several
+inches apart at z = 0 and at z = 5.5 in, so one member-top plane is not enough: for every
+distinct member-top level L (and the table, L = 0) the height image is sampled where a
+surface at L would be seen. ``at[L]`` then says, per cell, "a surface stands here at L";
+the surface height of a cell is the one of the highest level that is consistent.
+
+The pose-dependent sampling maps are cached per camera pose (in a real cell the camera is
+fixed, so they are built once).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from appliance.perception.geometry import INCH, DesignRaster, height_above_table, project
+
+_MAPS: dict[tuple, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+
+
+def level_maps(raster: DesignRaster, K: np.ndarray, T: np.ndarray,
+               z_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Fixed-point cv2.remap maps (and the in-image mask) of the raster lifted to z = z_m."""
+    import cv2
+
+    key = (raster, np.asarray(K, float).tobytes(), np.asarray(T, float).tobytes(), round(z_m, 6))
+    hit = _MAPS.get(key)
+    if hit is not None:
+        return hit
+    xs = raster.x0 + (np.arange(raster.width) + 0.5) / raster.px_per_inch
+    ys = raster.y1 - (np.arange(raster.height) + 0.5) / raster.px_per_inch
+    gx, gy = np.meshgrid(xs * INCH, ys * INCH)
+    pts = np.stack([gx.ravel(), gy.ravel(), np.full(gx.size, z_m)], axis=1)
+    uv = project(pts, K, T).astype(np.float32)
+    mx = uv[:, 0].reshape(raster.height, raster.width)
+    my = uv[:, 1].reshape(raster.height, raster.width)
+    w, h = int(round(2 * K[0, 2])), int(round(2 * K[1, 2]))
+    inside = (mx >= 0) & (mx <= w - 1) & (my >= 0) & (my <= h - 1)
+    m1, m2 = cv2.convertMaps(mx, my, cv2.CV_16SC2, nninterpolation=True)
+    if len(_MAPS) > 32:
+        _MAPS.clear()
+    _MAPS[key] = (m1, m2, inside)
+    return _MAPS[key]
+
+
+def smoothed_height(depth_m: np.ndarray, K: np.ndarray, T: np.ndarray) -> np.ndarray:
+    """Height above the table (m) of every camera pixel, 5x5-median filtered; NaN = no depth.
+
+    The median removes white noise and flying pixels at member edges; holes do not spread.
+    """
+    import cv2
+
+    h = height_above_table(depth_m, K, T)
+    valid = np.isfinite(h)
+    # Fill holes with the 5x5 median of valid neighbours' stand-in (table height) so that
+    # the median is not pulled by a hole's fill value more than by one outlier.
+    filled = np.where(valid, h, np.float32(-0.05)).astype(np.float32)
+    med = cv2.medianBlur(filled, 5)
+    return np.where(valid, med, np.nan).astype(np.float32)
+
+
+@dataclass
+class Surface:
+    """Per-level height rasters (m) and the per-cell surface height of a frame."""
+
+    levels: list[float]  # metres, ascending, 0.0 first
+    heights: dict[float, np.ndarray]  # level -> height sampled where a surface at L is seen
+    at: dict[float, np.ndarray]  # level -> bool "a surface stands at L here"
+    surface: np.ndarray  # height of the highest consistent level, else the top-level sample
+    inside: np.ndarray  # cells the camera sees at all
+
+
+def level_tolerance(level: float, levels: list[float], tol_m: float) -> float:
+    """Half-gap tolerance around a level, at most ``tol_m``."""
+    gaps = [abs(level - o) for o in levels if abs(level - o) > 1e-9]
+    return min(tol_m, 0.5 * min(gaps)) if gaps else tol_m
+
+
+def measure_surface(depth_m: np.ndarray, K: np.ndarray, T: np.ndarray, raster: DesignRaster,
+                    tops_m: list[float], tol_m: float) -> Surface:
+    """Sample the smoothed height image at every level and decide each cell's surface."""
+    import cv2
+
+    h_cam = smoothed_height(depth_m, K, T)
+    levels = sorted({0.0} | {round(t, 5) for t in tops_m})
+    heights, at = {}, {}
+    surface = None
+    inside = None
+    for lv in levels:
+        m1, m2, ins = level_maps(raster, K, T, lv)
+        hl = cv2.remap(h_cam, m1, m2, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT,
+                       borderValue=float("nan"))
+        tol = level_tolerance(lv, levels, tol_m)
+        with np.errstate(invalid="ignore"):
+            ok = np.abs(hl - np.float32(lv)) <= tol
+        heights[lv], at[lv] = hl, ok
+        inside = ins if inside is None else inside | ins
+    top = levels[-1]
+    surface = heights[top].copy()
+    for lv in levels:
+        np.copyto(surface, heights[lv], where=at[lv])
+    return Surface(levels, heights, at, surface, inside)
