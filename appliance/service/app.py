@@ -135,11 +135,12 @@ def create_app(config: Any, services: AppServices) -> FastAPI:
             raise HttpError(404, f"no static file {name!r}")
         return FileResponse(STATIC / name, media_type=STATIC_FILES[name])
 
-    @app.get("/health", summary="Liveness and what is degraded")
-    def health() -> dict[str, Any]:
+    @app.get("/health", summary="Liveness and what is degraded (503 when it cannot work)")
+    def health() -> JSONResponse:
         out = loop.health.as_dict()
-        out.update(led=loop.led.pattern, cycle=loop.cycle_no, version=__version__)
-        return out
+        out.update(led=loop.led.pattern, cycle=loop.cycle_no, version=__version__,
+                   last_cycle_s=round(loop.timer.last_s.get("cycle", 0.0), 3))
+        return JSONResponse(out, status_code=503 if out["status"] == "fault" else 200)
 
     @app.get("/status", dependencies=read, summary="What the appliance is doing")
     def status() -> dict[str, Any]:

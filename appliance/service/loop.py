@@ -24,7 +24,7 @@ from appliance.service.notify import Notifier
 from appliance.service.overlay import ConfirmationOverlay
 from appliance.service.ports import Estimate, Services
 from appliance.service.settings import ServiceSettings
-from appliance.state.store import Confirmation, Severity, Store
+from appliance.state.store import Confirmation, Severity, Store, StoreError
 
 log = logging.getLogger(__name__)
 
@@ -332,8 +332,10 @@ class ServiceLoop:
         if installed != previous or self.state is not None and self.cycle_no == 1:
             self.store.add_state(self.cycle_no, sorted(installed), self.state or {},
                                  self.design_version)
+        self.store.mark_cycle(self.cycle_no)  # also proves the store is still writable
         self.health.booting = False
-        self.health.ok("store")
+        if self.health.ok("store"):
+            self.event("recovered", "info", "store writable again", {"part": "store"})
         self.led.show(self.health.led_pattern())
         self._timed("cycle", t_cycle)
         summary = {"cycle": self.cycle_no, "installed": len(installed),
@@ -397,7 +399,13 @@ class ServiceLoop:
         self.notifier.ready(f"running design version {self.design_version}")
         while not stop.is_set():
             start = time.monotonic()
-            self.cycle()
+            try:
+                self.cycle()
+            except StoreError as exc:  # disk full, read-only: nothing may be acted on unstored
+                self.health.failed("store", str(exc))
+                self.health.parts["store"].status = "down"  # critical at the first failure
+                self.led.show("fault")
+                self.event("fault", "fault", f"store not writable: {exc}", durable=False)
             ran += 1
             if after_cycle is not None:
                 after_cycle()

@@ -139,6 +139,10 @@ class Store:
         self._write("INSERT INTO meta (key, value) VALUES (?, ?) ON CONFLICT(key) "
                     "DO UPDATE SET value = excluded.value", (key, value))
 
+    def mark_cycle(self, cycle: int) -> None:
+        """Record the last finished loop cycle (resume carries on from it)."""
+        self._set_meta("last_cycle", str(cycle))
+
     def journal_mode(self) -> str:
         """The SQLite journal mode in force (``wal``)."""
         return str(self._rows("PRAGMA journal_mode")[0][0])
@@ -306,6 +310,9 @@ class Store:
         if rows:
             out.cycle = max(out.cycle, int(rows[0][0]))
             out.plan = json.loads(rows[0][1])
+        last = self._meta("last_cycle")
+        if last is not None and out.design_version is not None:
+            out.cycle = max(out.cycle, int(last))
         out.calibration = self.calibration()
         out.confirmations = [c for c in self.confirmations(active_only=True)
                              if c.design_version in (None, out.design_version)]

@@ -114,3 +114,15 @@ def test_shutdown_halts_the_robots_and_closes_the_store(tmp_path):
     assert loop.led.pattern == "off"
     with pytest.raises(sqlite3.ProgrammingError):
         loop.store.events()
+
+
+def test_unwritable_store_is_a_fault_on_the_led_and_the_loop_survives(tmp_path):
+    import threading
+
+    loop, _ = _loop(tmp_path)
+    loop.cycle()
+    loop.store._db.execute("PRAGMA query_only = ON")  # every write now fails, as on a full disk
+    stop = threading.Event()
+    assert loop.run(stop, max_cycles=2) == 2
+    assert loop.health.overall() == "fault" and loop.led.pattern == "fault"
+    assert loop.health.as_dict()["parts"]["store"]["status"] == "down"
