@@ -9,7 +9,7 @@ import numpy as np
 
 from appliance.camera.frame import CameraInfo, Frame
 from appliance.design.model import Design
-from appliance.sim.render import clutter, objects, sensor, shading
+from appliance.sim.render import clutter, objects, sensor, shading, static
 from appliance.sim.render.raster import Prim, Raster, View
 from appliance.sim.scene import SceneSpec
 from appliance.workcell import Workcell, camera_transform, load_workcell
@@ -45,7 +45,8 @@ def render_frame(design: Design, installed: Iterable[str], scene: SceneSpec,
     tarp_color = np.array(scene.tarp_color or TARP_COLORS[int(rng.integers(len(TARP_COLORS)))])
     tone = scene.lumber_tone if scene.lumber_tone is not None else float(rng.uniform(-0.8, 0.8))
 
-    prims: list[Prim] = objects.environment(workcell, scene.setting, table_kind, rng, tarp_color)
+    env: list[Prim] = objects.environment(workcell, scene.setting, table_kind, rng, tarp_color)
+    prims = list(env)
     prims += objects.design_prims(design, installed_set, np.random.default_rng([scene.seed, 2]), tone)
     crng = np.random.default_rng([scene.seed, 3])
     if scene.clutter:
@@ -56,23 +57,26 @@ def render_frame(design: Design, installed: Iterable[str], scene: SceneSpec,
     people = clutter.people(scene.people, design, workcell, np.random.default_rng([scene.seed, 4]))
     prims += people
 
-    raster = Raster(view)
-    for i, prim in enumerate(prims):
-        raster.draw(i, prim)
+    layer = static.static_layer(view, env)  # floor, table, markers: cached per scene
+    raster = layer.raster.copy()
+    for i in range(layer.count, len(prims)):
+        raster.draw(i, prims[i])
 
     visible = _visible_shares(raster, prims, installed_set)
-    world = _world_points(view, raster.z)
-    alb, spec = shading.albedo(raster, prims, world)
+    world = static.world_points(view, raster.z)
+    alb, spec = shading.albedo(raster, prims, world, start=layer.count, base=(layer.albedo, layer.spec))
+    planes = cv2.split(alb)
     lit, glare = _light(scene, rng, view, raster, prims, world, spec, design)
-    linear = alb * lit[0] + lit[1]
     exposure = scene.light.exposure or float(rng.uniform(0.85, 1.15) if not outdoor else rng.uniform(0.95, 1.3))
     wb = np.array(scene.light.white_balance or (rng.normal(1.0, 0.025, 3) if not outdoor
                                                 else rng.normal(1.0, 0.05, 3)), np.float32)
+    linear = _shade(planes, lit)
     srng = np.random.default_rng([scene.seed, 5])
     color = sensor.color_pipeline(linear, srng, exposure, wb, scene.sensor_effects)
-    lum = alb.mean(axis=2)
-    depth = sensor.depth_pipeline(raster.z, srng, cam.fx, scene.setting, cam.depth_scale,
-                                  scene.sensor_effects, glare=glare, dark=lum < 0.12)
+    dark = (planes[0] + planes[1] + planes[2]) < np.float32(3 * 0.12)
+    true_z = np.where(np.isfinite(raster.z), raster.z, np.float32(0))
+    depth = sensor.depth_pipeline(true_z, srng, cam.fx, scene.setting, cam.depth_scale,
+                                  scene.sensor_effects, glare=glare, dark=dark)
     truth = {
         "installed": sorted(installed_set, key=design.ids().index),
         "setting": scene.setting,
@@ -83,8 +87,7 @@ def render_frame(design: Design, installed: Iterable[str], scene: SceneSpec,
         "scene": scene.model_dump(mode="json"),
     }
     return Frame(color=color, depth=depth, camera=cam, truth=truth,
-                 meta={"true_depth_m": np.where(np.isfinite(raster.z), raster.z, 0).astype(np.float32),
-                       "ids": raster.ids})
+                 meta={"true_depth_m": true_z, "ids": raster.ids})
 
 
 def _visible_shares(raster: Raster, prims: list[Prim], installed: set[str]) -> dict[str, float]:
@@ -96,92 +99,140 @@ def _visible_shares(raster: Raster, prims: list[Prim], installed: set[str]) -> d
     return out
 
 
-def _world_points(view: View, z: np.ndarray) -> np.ndarray:
-    """World point (H, W, 3) of every pixel (float32)."""
-    zf = np.where(np.isfinite(z), z, 50.0).astype(np.float32)
-    pc = np.empty(z.shape + (3,), np.float32)
-    pc[..., 0] = view.rx[None, :] * zf
-    pc[..., 1] = view.ry[:, None] * zf
-    pc[..., 2] = zf
-    return shading.transform(pc, view.R.T, -view.R.T @ view.t)
+Lighting = tuple[np.ndarray, np.ndarray | None, np.ndarray, np.ndarray | None]
 
 
 def _light(scene: SceneSpec, rng: np.random.Generator, view: View, raster: Raster,
-           prims: list[Prim], world: np.ndarray, spec: np.ndarray,
-           design: Design) -> tuple[tuple[np.ndarray, np.ndarray], np.ndarray | None]:
-    """Irradiance (multiplier, additive highlight) per pixel and the glare mask outdoors."""
-    n_world = shading.transform(raster.n, view.R.T)  # normals are stored in camera frame
+           prims: list[Prim], world: shading.Planes, spec: np.ndarray,
+           design: Design) -> tuple[Lighting, np.ndarray | None]:
+    """Light as (constant colour, field, field colour, additive highlight) and the glare mask.
+
+    Pixel colour c is albedo_c * (constant_c + field * field_colour_c) + highlight * field_colour_c.
+    """
+    assert raster.n is not None
     valid = np.isfinite(raster.z)
     x0, y0, x1, y1 = (v * objects.INCH for v in design.extent())
     focus = np.array([(x0 + x1) / 2, (y0 + y1) / 2, 0.0])
-    h, w = raster.z.shape
-    mult = np.zeros((h, w, 3), np.float32)
-    add = np.zeros((h, w, 3), np.float32)
+    X, Y, Zw = world
+    nx, ny, nz = raster.n
     L = scene.light
     if scene.setting == "indoor":
         lamps = L.lamps or int(rng.integers(2, 5))
         warm = rng.uniform(-1, 1)
         lamp_col = np.array([1.0 + 0.06 * warm, 1.0, 1.0 - 0.10 * warm], np.float32)
         ambient = float(rng.uniform(0.25, 0.4))
-        mult += ambient * lamp_col
+        irradiance = np.full(X.shape, np.float32(ambient), np.float32)
         for k in range(lamps):
             pos = focus + np.array([rng.uniform(-3.5, 3.5), rng.uniform(-2.0, 2.0), rng.uniform(4.2, 6.0)])
             light = shading.Light(pos, lamp_col, float(rng.uniform(0.6, 1.0)) * 1.1 / lamps ** 0.5,
                                   softness_px=float(rng.uniform(4, 9)))
-            d = pos.astype(np.float32) - world
-            dist = np.sqrt(_dot(d, d))
-            ndl = np.clip(_dot(n_world, d) / (dist + 1e-6), 0, 1)
-            fall = (pos[2] ** 2) / (dist ** 2 + 1e-6)
+            term = _lamp_term(pos, X, Y, Zw, nx, ny, nz)  # n.l / dist^3 (n.l clipped at 0)
             if k < 2:  # the two nearest lamps cast the visible soft shadows
                 sh = _half_res_shadow(light, prims, world, valid, focus, 256, tops_only=True)
-            else:
-                sh = np.ones_like(ndl)
-            mult += (light.strength * ndl * fall * (0.35 + 0.65 * sh))[..., None] * lamp_col
-        return (mult, add), None
+                sh *= np.float32(0.65)
+                sh += np.float32(0.35)
+                term *= sh
+            # fall-off (pos_z / dist)^2 times n.l / dist, as for a small lamp at pos
+            cv2.scaleAdd(term, float(light.strength * pos[2] ** 2), irradiance, dst=irradiance)
+        return (np.zeros(3, np.float32), irradiance, lamp_col, None), None
     az = np.radians(L.sun_azimuth_deg if L.sun_azimuth_deg is not None else rng.uniform(-180, 180))
     el = np.radians(L.sun_elevation_deg if L.sun_elevation_deg is not None else rng.uniform(35, 75))
     cloud = L.cloud if L.cloud is not None else float(rng.beta(0.8, 1.6))
     sun_dir = np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
-    sun_col = np.array([1.0, 0.97, 0.9], np.float32) * (1.0 - 0.15 * cloud)
+    sun_col = np.array([1.0, 0.97, 0.9], np.float32) * np.float32(1.0 - 0.15 * cloud)
     sky = np.array([0.85, 0.92, 1.08], np.float32)
     light = shading.Light(focus + 60.0 * sun_dir, sun_col, 1.0, softness_px=0.8 + 2.0 * cloud)
     sh = _half_res_shadow(light, prims, world, valid, focus, 900)
-    ndl = np.clip(n_world @ sun_dir.astype(np.float32), 0, 1)
+    ndl = _ndot(nx, ny, nz, sun_dir)
+    np.clip(ndl, 0, 1, out=ndl)
     cloudmap = _cloud_shadow(rng, world, cloud)
-    direct = 1.05 * (1.0 - 0.75 * cloud) * ndl * sh * cloudmap
-    mult += (0.3 + 0.25 * cloud) * sky + direct[..., None] * sun_col
-    to_cam = view.centre_world.astype(np.float32) - world
-    to_cam /= np.sqrt(_dot(to_cam, to_cam))[..., None] + 1e-6
-    half = to_cam + sun_dir.astype(np.float32)
-    nh = np.clip(_dot(n_world, half) / (np.sqrt(_dot(half, half)) + 1e-6), 0, 1)
-    glint = spec * (nh ** 60) * sh * (1.0 - cloud) * float(rng.uniform(1.5, 4.0))
-    add += glint[..., None] * sun_col
+    direct = ndl
+    direct *= sh
+    if cloudmap is not None:
+        direct *= cloudmap
+    direct *= np.float32(1.05 * (1.0 - 0.75 * cloud))
+    hx, hy, hz = static.half_vectors(view, sun_dir)
+    nh = nx * hx
+    nh += ny * hy
+    nh += nz * hz
+    np.clip(nh, 0, 1, out=nh)
+    glint = cv2.pow(nh, 60)
+    glint *= spec
+    glint *= sh
+    glint *= np.float32((1.0 - cloud) * float(rng.uniform(1.5, 4.0)))
     glare = glint > 0.5
-    return (mult, add), glare
+    return ((0.3 + 0.25 * cloud) * sky, direct, sun_col, glint), glare
 
 
-def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Per-pixel dot product of two (H, W, 3) arrays."""
-    return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1] + a[..., 2] * b[..., 2]
+def _shade(albedo: tuple[np.ndarray, ...], lit: Lighting) -> list[np.ndarray]:
+    """Linear radiance planes (R, G, B) from albedo planes and the lighting terms."""
+    const, field, col, add = lit
+    out = []
+    for c, a in enumerate(albedo):
+        if field is not None:
+            t = field * col[c]
+            if const[c]:
+                t += const[c]
+        else:
+            t = np.full(a.shape, const[c], np.float32)
+        t *= a
+        if add is not None:
+            cv2.scaleAdd(add, float(col[c]), t, dst=t)
+        out.append(t)
+    return out
 
 
-def _half_res_shadow(light: shading.Light, prims: list[Prim], world: np.ndarray, valid: np.ndarray,
+def _ndot(nx: np.ndarray, ny: np.ndarray, nz: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """Per-pixel n . d for a constant direction d."""
+    out = nx * np.float32(d[0])
+    cv2.scaleAdd(ny, float(d[1]), out, dst=out)
+    cv2.scaleAdd(nz, float(d[2]), out, dst=out)
+    return out
+
+
+def _lamp_term(pos: np.ndarray, X: np.ndarray, Y: np.ndarray, Z: np.ndarray, nx: np.ndarray,
+               ny: np.ndarray, nz: np.ndarray) -> np.ndarray:
+    """max(n . (pos - P), 0) / |pos - P|^3 per pixel (float32)."""
+    dx = np.subtract(np.float32(pos[0]), X)
+    dy = np.subtract(np.float32(pos[1]), Y)
+    dz = np.subtract(np.float32(pos[2]), Z)
+    nd = nx * dx
+    nd += ny * dy
+    nd += nz * dz
+    np.maximum(nd, 0, out=nd)
+    np.multiply(dx, dx, out=dx)
+    dx += np.multiply(dy, dy, out=dy)
+    dx += np.multiply(dz, dz, out=dz)
+    dist = cv2.sqrt(dx)
+    dist *= dx
+    dist += np.float32(1e-6)
+    np.divide(nd, dist, out=nd)
+    return nd
+
+
+def _half_res_shadow(light: shading.Light, prims: list[Prim], world: shading.Planes, valid: np.ndarray,
                      focus: np.ndarray, res: int, tops_only: bool = False) -> np.ndarray:
     """Shadow factor computed on every other pixel and upsampled (shadows are smooth anyway)."""
     h, w = valid.shape
     light.softness_px /= 2
-    sh = shading.shadow_factor(light, prims, world[::2, ::2], valid[::2, ::2], focus, 12.0, res,
-                               tops_only)
+    half = (world[0][::2, ::2], world[1][::2, ::2], world[2][::2, ::2])
+    sh = shading.shadow_factor(light, prims, half, valid[::2, ::2], focus, 12.0, res, tops_only)
     return cv2.resize(sh, (w, h), interpolation=cv2.INTER_LINEAR)
 
 
-def _cloud_shadow(rng: np.random.Generator, world: np.ndarray, cloud: float) -> np.ndarray:
-    """Soft moving cloud shadows on the ground (low-frequency pattern over design x, y)."""
+def _cloud_shadow(rng: np.random.Generator, world: shading.Planes, cloud: float) -> np.ndarray | None:
+    """Soft moving cloud shadows on the ground (low-frequency pattern over design x, y); None = none."""
     if cloud < 0.15:
-        return np.ones(world.shape[:2], np.float32)
+        return None
     g = rng.standard_normal((6, 6)).astype(np.float32)
     g = cv2.resize(g, (64, 64), interpolation=cv2.INTER_CUBIC)
-    u = ((world[..., 0] + 6) / 24 * 63).astype(np.float32)
-    v = ((world[..., 1] + 6) / 24 * 63).astype(np.float32)
+    k = np.float32(63 / 24)
+    u = world[0] * k
+    u += np.float32(6 * 63 / 24)
+    v = world[1] * k
+    v += np.float32(6 * 63 / 24)
     m = cv2.remap(g, u, v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
-    return np.clip(1.0 - cloud * 0.6 * (m > 0.3 * 0).astype(np.float32) * np.clip(m, 0, 1), 0.3, 1.0)
+    np.clip(m, 0, 1, out=m)
+    m *= np.float32(-0.6 * cloud)
+    m += np.float32(1.0)
+    return np.clip(m, 0.3, 1.0, out=m)

@@ -58,7 +58,10 @@ class View:
 
 
 class Raster:
-    """Depth, primitive-id and normal buffers filled by z-test."""
+    """Depth, primitive-id and normal buffers filled by z-test.
+
+    ``n`` holds world-frame unit normals as three planes, shape (3, H, W).
+    """
 
     NEAR = 0.05
 
@@ -67,9 +70,18 @@ class Raster:
         h, w = view.height, view.width
         self.z = np.full((h, w), np.inf, dtype=np.float32)
         self.ids = np.full((h, w), -1, dtype=np.int32)
-        self.n = np.zeros((h, w, 3), dtype=np.float32) if normals else None
+        self.n = np.zeros((3, h, w), dtype=np.float32) if normals else None
         self.covers: dict[int, tuple[int, int, int, np.ndarray, np.ndarray]] = {}
         self.bboxes: dict[int, tuple[int, int, int, int]] = {}
+
+    def copy(self) -> Raster:
+        """An independent copy of the buffers (frames start from a cached static layer)."""
+        out = Raster.__new__(Raster)
+        out.view = self.view
+        out.z, out.ids = self.z.copy(), self.ids.copy()
+        out.n = None if self.n is None else self.n.copy()
+        out.covers, out.bboxes = dict(self.covers), dict(self.bboxes)
+        return out
 
     def draw(self, pid: int, prim: Prim) -> None:
         """Rasterise one primitive with id ``pid``."""
@@ -80,17 +92,24 @@ class Raster:
 
     def _commit(self, pid: int, r0: int, c0: int, z: np.ndarray, inside: np.ndarray,
                 normal: np.ndarray) -> None:
+        """Write the pixels of ``pid`` that pass the depth test; ``normal`` (3,) or (3, h, w) world."""
         h, w = z.shape
         zb = self.z[r0:r0 + h, c0:c0 + w]
-        win = inside & (z < zb) & (z > self.NEAR)
+        win = np.less(z, zb)
+        win &= inside
+        win &= z > self.NEAR
         if not win.any():
             return
-        zb[win] = z[win]
+        np.copyto(zb, z, where=win)
         self.bboxes[pid] = (r0, r0 + h, c0, c0 + w)
-        self.ids[r0:r0 + h, c0:c0 + w][win] = pid
+        np.copyto(self.ids[r0:r0 + h, c0:c0 + w], pid, where=win)
         if self.n is not None:
-            nb = self.n[r0:r0 + h, c0:c0 + w]
-            nb[win] = normal[win] if normal.ndim == 3 else normal
+            nb = self.n[:, r0:r0 + h, c0:c0 + w]
+            if normal.ndim == 1:
+                for i in range(3):
+                    np.copyto(nb[i], np.float32(normal[i]), where=win)
+            else:
+                np.copyto(nb, normal, where=win[None])
 
     def _poly(self, pid: int, prim: Prim) -> None:
         v = self.view
@@ -114,10 +133,10 @@ class Raster:
         mask = np.zeros((r1 - r0, c1 - c0), dtype=np.uint8)
         pts = np.round((px - [c0, r0]) * 16).astype(np.int32)
         cv2.fillConvexPoly(mask, pts, 1, lineType=cv2.LINE_8, shift=4)
-        denom = nc[0] * v.rx[c0:c1][None, :] + nc[1] * v.ry[r0:r1][:, None] + np.float32(nc[2])
+        denom = np.float32(nc[0]) * v.rx[c0:c1][None, :] + np.float32(nc[1]) * v.ry[r0:r1][:, None] + np.float32(nc[2])
         with np.errstate(divide="ignore", invalid="ignore"):
-            z = (np.float32(d) / denom).astype(np.float32)
-        inside = mask.astype(bool)
+            z = np.float32(d) / denom
+        inside = mask.view(bool)
         if abs(prim.normal[2]) < 0.2:
             # A wall's edge pixels must not poke above its top: clip by world height.
             R, t = v.R, v.t
@@ -127,7 +146,7 @@ class Raster:
             zw = np.float32(R[0, 2]) * xs + np.float32(R[1, 2]) * ys + np.float32(R[2, 2]) * (z - np.float32(t[2]))
             lo, hi = prim.verts[:, 2].min() - 1e-3, prim.verts[:, 2].max() + 1e-3
             inside &= (zw >= lo) & (zw <= hi)
-        self._commit(pid, r0, c0, z, inside, nc.astype(np.float32))
+        self._commit(pid, r0, c0, z, inside, prim.normal)
 
     def _cover(self, pid: int, px: np.ndarray, nc: np.ndarray, d: float) -> None:
         """Remember a top face's own pixels and depth (unclipped count) for visibility shares."""
@@ -145,9 +164,9 @@ class Raster:
             self.covers[pid] = (total, 0, 0, np.zeros((0, 0), bool), np.zeros((0, 0), np.float32))
             return
         inside = mask[b0 - r0:b1 - r0, a0 - c0:a1 - c0].astype(bool)
-        denom = nc[0] * v.rx[a0:a1][None, :] + nc[1] * v.ry[b0:b1][:, None] + np.float32(nc[2])
+        denom = np.float32(nc[0]) * v.rx[a0:a1][None, :] + np.float32(nc[1]) * v.ry[b0:b1][:, None] + np.float32(nc[2])
         with np.errstate(divide="ignore", invalid="ignore"):
-            z = (np.float32(d) / denom).astype(np.float32)
+            z = np.float32(d) / denom
         self.covers[pid] = (total, b0, a0, inside, z)
 
     def visible_share(self, pid: int, tol: float = 5e-4) -> float:
@@ -193,4 +212,5 @@ class Raster:
         X = np.stack([rx * t, ry * t + 0 * rx, t], axis=-1) - c
         n = X @ M.T
         n /= np.linalg.norm(n, axis=-1, keepdims=True) + 1e-12
-        self._commit(pid, r0, c0, z, inside, n.astype(np.float32))
+        n_world = np.ascontiguousarray((n @ v.R).transpose(2, 0, 1), dtype=np.float32)
+        self._commit(pid, r0, c0, z, inside, n_world)

@@ -12,14 +12,17 @@ from appliance.sim.render.raster import Prim, Raster, View  # noqa: F401
 
 
 def sample(tile: np.ndarray, tu: np.ndarray, tv: np.ndarray) -> np.ndarray:
-    """Bilinear, wrapping texture lookup at texel coordinates; returns (n, 3)."""
+    """Bilinear, wrapping texture lookup at texel coordinates: (h, w) maps -> (h, w, 3), (n,) -> (n, 3)."""
+    if tu.ndim == 2:
+        return cv2.remap(tile, tu, tv, cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
     n = tu.shape[0]
     w = 1024
     rows = (n + w - 1) // w
-    pad = rows * w - n
-    mu = np.pad(tu.astype(np.float32), (0, pad)).reshape(rows, w)
-    mv = np.pad(tv.astype(np.float32), (0, pad)).reshape(rows, w)
-    out = cv2.remap(tile, mu, mv, cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
+    mu = np.zeros(rows * w, np.float32)
+    mv = np.zeros(rows * w, np.float32)
+    mu[:n], mv[:n] = tu, tv
+    out = cv2.remap(tile, mu.reshape(rows, w), mv.reshape(rows, w), cv2.INTER_LINEAR,
+                    borderMode=cv2.BORDER_WRAP)
     return out.reshape(-1, 3)[:n]
 
 
@@ -32,53 +35,88 @@ def _tile(prim: Prim) -> np.ndarray:
     return fn(int(p.get("variant", 0)) % textures.VARIANTS)
 
 
-def transform(pts: np.ndarray, R: np.ndarray, t: np.ndarray | None = None) -> np.ndarray:
-    """Apply x -> R x + t to an (..., 3) float32 array channel by channel (fast for images)."""
+Planes = tuple[np.ndarray, np.ndarray, np.ndarray]
+
+
+def transform(pts: Planes, R: np.ndarray, t: np.ndarray | None = None) -> Planes:
+    """Apply x -> R x + t to points given as three float32 planes (x, y, z)."""
     R = np.asarray(R, np.float32)
-    out = np.empty_like(pts, dtype=np.float32)
-    x, y, z = pts[..., 0], pts[..., 1], pts[..., 2]
+    x, y, z = pts
+    out = []
     for i in range(3):
-        out[..., i] = R[i, 0] * x + R[i, 1] * y + R[i, 2] * z
+        o = R[i, 0] * x
+        o += R[i, 1] * y
+        o += R[i, 2] * z
         if t is not None:
-            out[..., i] += np.float32(t[i])
+            o += np.float32(t[i])
+        out.append(o)
+    return out[0], out[1], out[2]
+
+
+def _plane_coord(world: Planes, axis: np.ndarray, origin: np.ndarray, scale: float,
+                 offset: float, sel: tuple | np.ndarray) -> np.ndarray:
+    """(P - origin) . axis / scale + offset for the world points selected by ``sel`` (float32)."""
+    k = np.asarray(axis, np.float64) / scale
+    out = np.float32(k[0]) * world[0][sel]
+    out += np.float32(k[1]) * world[1][sel]
+    out += np.float32(k[2]) * world[2][sel]
+    out += np.float32(offset - float(np.dot(origin, k)))
     return out
 
 
-def albedo(raster: Raster, prims: list[Prim], world: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per-pixel albedo (H, W, 3) and specular strength (H, W) for the visible primitives."""
+def albedo(raster: Raster, prims: list[Prim], world: Planes, start: int = 0,
+           base: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Per-pixel albedo (H, W, 3) and specular strength (H, W) for the visible primitives.
+
+    With ``base`` (albedo, spec of a cached static layer whose ids are below ``start``) only
+    primitives from ``start`` on are shaded, on top of a copy of it.
+    """
     h, w = raster.ids.shape
-    out = np.zeros((h, w, 3), np.float32)
-    spec = np.zeros((h, w), np.float32)
+    if base is None:
+        out = np.zeros((h, w, 3), np.float32)
+        spec = np.zeros((h, w), np.float32)
+    else:
+        out, spec = base[0].copy(), base[1].copy()
     for pid, (r0, r1, c0, c1) in raster.bboxes.items():
+        if pid < start:
+            continue
         prim = prims[pid]
-        sub = raster.ids[r0:r1, c0:c1]
-        m = sub == pid
-        if not m.any():
+        m = raster.ids[r0:r1, c0:c1] == pid
+        count = int(np.count_nonzero(m))
+        if count == 0:
             continue
         p = prim.params
-        dense = m.mean() > 0.5
+        dense = count > 0.5 * m.size
         if prim.kind == "poly":
-            if dense:
-                P = world[r0:r1, c0:c1].reshape(-1, 3) - prim.uv_origin.astype(np.float32)
-            else:
-                P = world[r0:r1, c0:c1][m] - prim.uv_origin.astype(np.float32)
-            du = P @ prim.uv_u.astype(np.float32)
-            dv = P @ prim.uv_v.astype(np.float32)
+            box = np.s_[r0:r1, c0:c1]
+            sub = [a[box] for a in world]
+            sel = np.s_[...] if dense else m
             texel = float(p.get("texel", textures.TEXEL_M.get(prim.material, 0.005)))
             ou, ov = p.get("offset", (0.0, 0.0))
-            col = sample(_tile(prim), du / texel + ou, dv / texel + ov)
+            tu = _plane_coord(sub, prim.uv_u, prim.uv_origin, texel, ou, sel)
+            tv = _plane_coord(sub, prim.uv_v, prim.uv_origin, texel, ov, sel)
+            col = sample(_tile(prim), tu, tv)
+            tint = np.asarray(p.get("tint", (1.0, 1.0, 1.0)), np.float32)
             if prim.material == "wood" and prim.top and "width" in p:
-                edge = np.minimum(np.abs(dv), np.abs(p["width"] - dv))
-                col *= (1.0 - 0.45 * np.exp(-((edge / 0.004) ** 2)))[:, None]
+                dv = (tv - np.float32(ov)) * np.float32(texel)
+                edge = np.minimum(np.abs(dv), np.abs(np.float32(p["width"]) - dv))
+                edge *= np.float32(1 / 0.004)
+                np.square(edge, out=edge)
+                np.negative(edge, out=edge)
+                shade = np.exp(edge)
+                shade *= np.float32(-0.45)
+                shade += np.float32(1.0)
+                col *= shade[..., None]
+            col *= tint
         else:
             dense = False
-            col = np.ones((int(m.sum()), 3), np.float32)
-        col = col * np.asarray(p.get("tint", (1.0, 1.0, 1.0)), np.float32)
+            col = np.empty((count, 3), np.float32)
+            col[:] = np.asarray(p.get("tint", (1.0, 1.0, 1.0)), np.float32)
         if dense:
-            np.copyto(out[r0:r1, c0:c1], col.reshape(r1 - r0, c1 - c0, 3), where=m[..., None])
+            np.copyto(out[r0:r1, c0:c1], col, where=m[..., None])
         else:
             out[r0:r1, c0:c1][m] = col
-        spec[r0:r1, c0:c1][m] = float(p.get("spec", 0.05))
+        np.copyto(spec[r0:r1, c0:c1], np.float32(p.get("spec", 0.05)), where=m)
     return out, spec
 
 
@@ -112,9 +150,9 @@ def shadow_view(light: Light, focus: np.ndarray, span_m: float, res: int) -> Vie
     return View(K, T, res, res)
 
 
-def shadow_factor(light: Light, prims: list[Prim], world: np.ndarray, valid: np.ndarray,
+def shadow_factor(light: Light, prims: list[Prim], world: Planes, valid: np.ndarray,
                   focus: np.ndarray, span_m: float, res: int, tops_only: bool = False) -> np.ndarray:
-    """1 where a world point (H, W, 3) sees the light, 0 in shadow (shadow-map test)."""
+    """1 where a world point (three (H, W) planes) sees the light, 0 in shadow (shadow-map test)."""
     sv = shadow_view(light, focus, span_m, res)
     sr = Raster(sv, normals=False)
     for i, prim in enumerate(prims):
@@ -123,15 +161,21 @@ def shadow_factor(light: Light, prims: list[Prim], world: np.ndarray, valid: np.
         if tops_only and prim.kind == "poly" and prim.normal is not None and prim.normal[2] < 0.5:
             continue  # near-overhead lamps: tops and people carry the silhouette
         sr.draw(i, prim)
-    zmap = np.where(np.isfinite(sr.z), sr.z, 1e6).astype(np.float32)
+    zmap = np.where(np.isfinite(sr.z), sr.z, np.float32(1e6))
     zmap = cv2.erode(zmap, np.ones((2, 2), np.uint8))  # conservative: hide acne at edges
-    pc = transform(world, sv.R, sv.t)
+    x, y, z = transform(world, sv.R, sv.t)
     K = sv.K
-    u = (K[0, 0] * pc[..., 0] / pc[..., 2] + K[0, 2]).astype(np.float32)
-    v = (K[1, 1] * pc[..., 1] / pc[..., 2] + K[1, 2]).astype(np.float32)
+    inv = np.float32(1.0) / z
+    u = x * inv
+    u *= np.float32(K[0, 0])
+    u += np.float32(K[0, 2])
+    v = y * inv
+    v *= np.float32(K[1, 1])
+    v += np.float32(K[1, 2])
     ref = cv2.remap(zmap, u, v, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=1e6)
-    bias = 0.012
-    lit = (pc[..., 2] <= ref + bias).astype(np.float32)
+    bias = np.float32(0.012)
+    ref += bias
+    lit = np.less_equal(z, ref).view(np.uint8).astype(np.float32)
     lit[~valid] = 1.0
     if light.softness_px > 0.3:
         lit = cv2.GaussianBlur(lit, (0, 0), light.softness_px)
