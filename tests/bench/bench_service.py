@@ -39,23 +39,24 @@ def main(cycles: int = 20) -> None:
                            VirtualLed())
         bind_world(loop)
         loop.cycle()  # warm-up: first frame, first agent run, first plan
-        times = []
+        times, own = [], []
         for _ in range(cycles):
             t0 = time.perf_counter()
             loop.cycle()
             times.append(time.perf_counter() - t0)
+            own.append(times[-1] - loop.timer.last_s.get("camera", 0.0))
         timer = loop.timer
-        camera_ms = 1000 * timer.total_s["camera"] / max(1, timer.count["camera"])
         agent_runs = loop.counters["agent_runs"]
         loop.shutdown()
-    times.sort()
-    median = 1000 * statistics.median(times)
-    p95 = 1000 * times[int(0.95 * (len(times) - 1))]
-    print(f"service loop cycle (median, geometric back-end, sim camera): {median:.0f} ms "
-          f"(target < 500 ms per cycle at the default 2 Hz, on one core)")
-    print(f"service loop cycle (p95): {p95:.0f} ms (target < 1000 ms)")
-    print(f"service loop cycle without sim rendering (median): {median - camera_ms:.0f} ms "
+    own.sort()
+    median = 1000 * statistics.median(own)
+    p95 = 1000 * own[int(0.95 * (len(own) - 1))]
+    print(f"service loop cycle, geometric back-end (median, excl. rendering the sim frame): "
+          f"{median:.0f} ms (target < 500 ms: the default 2 Hz on one core)")
+    print(f"service loop cycle, geometric back-end (p95, excl. rendering): {p95:.0f} ms "
           f"(target < 500 ms)")
+    print(f"service loop cycle incl. the simulator rendering the frame (median): "
+          f"{1000 * statistics.median(times):.0f} ms (target: informational)")
     for stage in ("perception", "agents", "event", "plan", "execute"):
         if timer.count[stage]:
             avg = 1000 * timer.total_s[stage] / timer.count[stage]
