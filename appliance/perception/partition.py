@@ -95,6 +95,24 @@ def footprints(design: Design, raster: DesignRaster, core_in: float = 0.5) -> li
     return out
 
 
+_LEVEL_CACHE: dict[tuple, np.ndarray] = {}
+
+
+def level_mask(design: Design, raster: DesignRaster, top_m: float) -> np.ndarray:
+    """Union of the footprints of the members whose top is at ``top_m`` (cached)."""
+    key = (id(design), tuple(design.ids()), raster, round(top_m, 5))
+    hit = _LEVEL_CACHE.get(key)
+    if hit is None:
+        hit = np.zeros((raster.height, raster.width), bool)
+        for c in design.components:
+            if abs(c.geometry.z_range[1] * INCH - top_m) < 1e-4:
+                hit |= _fill(raster, np.asarray(c.geometry.corners, float)).astype(bool)
+        if len(_LEVEL_CACHE) > 8:
+            _LEVEL_CACHE.clear()
+        _LEVEL_CACHE[key] = hit
+    return hit
+
+
 def _clip_along(fp: Footprint, u0: float, u1: float) -> np.ndarray:
     """The footprint cut to the along-axis range [u0, u1] (a 4-corner rectangle)."""
     import cv2

@@ -227,7 +227,9 @@ def perceive(frame: Frame, design: Design, settings: PerceptionSettings | None =
     K, T = frame.camera.K(), frame.camera.T()
     raster = geo.DesignRaster.around(design.extent(), settings.margin_in, settings.px_per_inch)
     tops = member_tops_m(design)
-    surf = measure_surface(frame.depth_m(), K, T, raster, tops, settings.height_tol_in * INCH)
+    expected = part.level_mask(design, raster, max(tops)) if settings.depth_offset else None
+    surf = measure_surface(frame.depth_m(), K, T, raster, tops, settings.height_tol_in * INCH,
+                           expected, settings.low_tol_in * INCH)
     m1, m2, _ = level_maps(raster, K, T, max(tops))
     rgb = cv2.remap(frame.color, m1, m2, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT)
     lab = lab_image(rgb)
@@ -268,4 +270,4 @@ def perceive(frame: Frame, design: Design, settings: PerceptionSettings | None =
     times["total"] = (time.perf_counter() - t0) * 1000
     return Perception(design=design.frame_id, profile=profile, rectangles=rectangles,
                       evidence=evidence, timings_ms={k: round(v, 2) for k, v in times.items()},
-                      mask_share=round(mask_share, 4))
+                      mask_share=round(mask_share, 4), depth_offset_px=list(surf.offset))

@@ -60,6 +60,8 @@ class PerceptionSettings(_S):
     width_tol_in: float = Field(1.0, gt=0, le=12, description="width slack vs. design members")
     merge_gap_in: float = Field(8.0, ge=0, le=48, description="largest gap bridged between fragments")
     split_min_coverage: float = Field(0.6, gt=0, le=1, description="mask share a split piece needs")
+    low_tol_in: float = Field(0.8, gt=0, le=6, description="tolerance below a member top, in")
+    depth_offset: bool = Field(True, description="estimate and remove the depth-to-design shift")
     core_in: float = Field(0.5, ge=0, le=3, description="footprint core: shrink from the edges, in")
     member_min_coverage: float = Field(
         0.5, gt=0, le=1, description="share of a footprint core at the member's top: detected")

@@ -72,6 +72,7 @@ class Surface:
     at: dict[float, np.ndarray]  # level -> bool "a surface stands at L here"
     surface: np.ndarray  # height of the highest consistent level, else the top-level sample
     inside: np.ndarray  # cells the camera sees at all
+    offset: tuple[int, int] = (0, 0)  # depth-to-design shift removed, raster cells
 
 
 def level_tolerance(level: float, levels: list[float], tol_m: float) -> float:
@@ -80,27 +81,75 @@ def level_tolerance(level: float, levels: list[float], tol_m: float) -> float:
     return min(tol_m, 0.5 * min(gaps)) if gaps else tol_m
 
 
+def _shift(a: np.ndarray, dx: int, dy: int, fill: float) -> np.ndarray:
+    """out[y, x] = a[y + dy, x + dx] (fill outside)."""
+    if dx == 0 and dy == 0:
+        return a
+    out = np.full_like(a, fill)
+    h, w = a.shape
+    ys, yd = (slice(dy, h), slice(0, h - dy)) if dy >= 0 else (slice(0, h + dy), slice(-dy, h))
+    xs, xd = (slice(dx, w), slice(0, w - dx)) if dx >= 0 else (slice(0, w + dx), slice(-dx, w))
+    out[yd, xd] = a[ys, xs]
+    return out
+
+
+def depth_offset(at_top: np.ndarray, expected: np.ndarray, reach: int = 3) -> tuple[int, int]:
+    """The raster shift (dx, dy) that best lays the observed top-level cells on the design.
+
+    Depth and colour are registered to within a pixel or two (and the pose comes from the
+    colour image); the design's top-level footprints are the reference. Absent members add
+    the same to every shift, so the maximum of the overlap is set by the installed ones.
+    """
+    import cv2
+
+    if expected.sum() < 50 or at_top.sum() < 50:
+        return 0, 0
+    img = at_top.astype(np.float32)
+    tpl = expected[reach:-reach, reach:-reach].astype(np.float32)
+    score = cv2.matchTemplate(img, tpl, cv2.TM_CCORR)  # (2r+1, 2r+1)
+    yy, xx = np.mgrid[-reach:reach + 1, -reach:reach + 1]
+    score = score - 1e-3 * score.max() * (np.abs(xx) + np.abs(yy))  # ties: the smallest shift
+    iy, ix = np.unravel_index(int(np.argmax(score)), score.shape)
+    return int(ix) - reach, int(iy) - reach
+
+
 def measure_surface(depth_m: np.ndarray, K: np.ndarray, T: np.ndarray, raster: DesignRaster,
-                    tops_m: list[float], tol_m: float) -> Surface:
-    """Sample the smoothed height image at every level and decide each cell's surface."""
+                    tops_m: list[float], tol_m: float, expected_top: np.ndarray | None = None,
+                    low_tol_m: float | None = None) -> Surface:
+    """Sample the smoothed height image at every level and decide each cell's surface.
+
+    ``expected_top`` (the design's top-level footprints) lets the depth-to-design offset be
+    estimated and removed; ``low_tol_m`` caps the tolerance below a member level (a side
+    face seen obliquely stands just below the top, beside the member).
+    """
     import cv2
 
     h_cam = smoothed_height(depth_m, K, T)
     levels = sorted({0.0} | {round(t, 5) for t in tops_m})
-    heights, at = {}, {}
-    surface = None
+    raw = {}
     inside = None
     for lv in levels:
         m1, m2, ins = level_maps(raster, K, T, lv)
-        hl = cv2.remap(h_cam, m1, m2, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT,
-                       borderValue=float("nan"))
-        tol = level_tolerance(lv, levels, tol_m)
-        with np.errstate(invalid="ignore"):
-            ok = np.abs(hl - np.float32(lv)) <= tol
-        heights[lv], at[lv] = hl, ok
+        raw[lv] = cv2.remap(h_cam, m1, m2, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT,
+                            borderValue=float("nan"))
         inside = ins if inside is None else inside | ins
+    offset = (0, 0)
+    if expected_top is not None:
+        top = levels[-1]
+        tol = level_tolerance(top, levels, tol_m)
+        with np.errstate(invalid="ignore"):
+            offset = depth_offset(np.abs(raw[top] - np.float32(top)) <= tol, expected_top)
+    heights, at = {}, {}
+    for lv in levels:
+        hl = _shift(raw[lv], offset[0], offset[1], float("nan"))
+        tol = level_tolerance(lv, levels, tol_m)
+        lo = tol if low_tol_m is None or lv == 0.0 else min(tol, low_tol_m)
+        with np.errstate(invalid="ignore"):
+            d = hl - np.float32(lv)
+            ok = (d <= tol) & (d >= -lo)
+        heights[lv], at[lv] = hl, ok
     top = levels[-1]
     surface = heights[top].copy()
     for lv in levels:
         np.copyto(surface, heights[lv], where=at[lv])
-    return Surface(levels, heights, at, surface, inside)
+    return Surface(levels, heights, at, surface, inside, offset)
