@@ -11,7 +11,7 @@ from appliance.design.model import TYPE_COLORS, Design
 
 GREY = (205, 205, 205)
 DARK = (60, 60, 60)
-FRONTIER = (20, 20, 20)
+FRONTIER = (255, 214, 102)  # light amber: may be installed next
 
 
 class Canvas:
@@ -40,7 +40,7 @@ def _draw_order(design: Design) -> list[Any]:
 def render_state(design: Design, installed: set[str] | None = None,
                  frontier: set[str] | None = None, assigned: dict[str, str] | None = None,
                  confirmed: dict[str, str] | None = None) -> np.ndarray:
-    """RGB image: installed members in their type colour, the rest grey, the frontier outlined.
+    """RGB image: installed members in their type colour, the frontier amber, the rest grey.
 
     With `installed=None` every member is drawn in its type colour (the design image).
     """
@@ -51,10 +51,10 @@ def render_state(design: Design, installed: set[str] | None = None,
         cid = comp.component_id
         pts = canvas.to_px(np.asarray(comp.geometry.corners)).round().astype(np.int32)
         on = installed is None or cid in installed
-        fill = TYPE_COLORS.get(comp.type, (128, 128, 128)) if on else GREY
+        fill = TYPE_COLORS.get(comp.type, (128, 128, 128)) if on else (
+            FRONTIER if cid in frontier else GREY)
         cv2.fillPoly(img, [pts], fill, lineType=cv2.LINE_AA)
-        edge, thick = (FRONTIER, 4) if cid in frontier else (DARK, 1)
-        cv2.polylines(img, [pts], True, edge, thick, lineType=cv2.LINE_AA)
+        cv2.polylines(img, [pts], True, DARK, 2 if cid in frontier else 1, lineType=cv2.LINE_AA)
         if cid in assigned or cid in confirmed:
             cx, cy = pts.mean(axis=0).astype(int)
             label = assigned.get(cid, "")

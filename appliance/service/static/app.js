@@ -48,7 +48,10 @@ function renderRobots() {
 function renderComponents() {
   const list = $("components");
   const installed = new Set(status.installed);
-  const items = status.components.map((c) => {
+  const frontier = new Set(status.frontier);
+  const rank = (c) => frontier.has(c.component_id) ? 0 : installed.has(c.component_id) ? 2 : 1;
+  const ordered = status.components.slice().sort((a, b) => rank(a) - rank(b));
+  const items = ordered.map((c) => {
     const li = document.createElement("li");
     const on = installed.has(c.component_id);
     li.className = on ? "installed" : "";
