@@ -192,10 +192,12 @@ def _product_rectangles(design: Design, surf: Surface, raster: geo.DesignRaster,
                      shift=4)
     g = int(round(settings.explain_grow_in * raster.px_per_inch))
     explained = cv2.dilate(explained, np.ones((2 * g + 1, 2 * g + 1), np.uint8)).astype(bool)
+    shapes = part.member_shapes(design)
+    min_length = max(settings.min_member_in, settings.foreign_min_share * min(s.length for s in shapes))
     foreign = part.foreign_rectangles(
-        surf, raster, explained, region, part.member_shapes(design),
+        surf, raster, explained, region, shapes,
         table_tol_m=settings.table_tol_in * INCH, width_tol_in=settings.width_tol_in,
-        min_length_in=settings.min_member_in, tol_m=settings.height_tol_in * INCH)
+        min_length_in=min_length, tol_m=settings.height_tol_in * INCH)
     return [c for _, c in members] + foreign
 
 

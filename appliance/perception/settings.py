@@ -62,6 +62,8 @@ class PerceptionSettings(_S):
     split_min_coverage: float = Field(0.6, gt=0, le=1, description="mask share a split piece needs")
     low_tol_in: float = Field(0.8, gt=0, le=6, description="tolerance below a member top, in")
     depth_offset: bool = Field(True, description="estimate and remove the depth-to-design shift")
+    foreign_min_share: float = Field(
+        0.5, ge=0, le=1, description="a blob off the design: shortest member share it must reach")
     core_in: float = Field(0.5, ge=0, le=3, description="footprint core: shrink from the edges, in")
     member_min_coverage: float = Field(
         0.5, gt=0, le=1, description="share of a footprint core at the member's top: detected")

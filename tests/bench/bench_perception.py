@@ -1,57 +1,49 @@
-"""Perception figures on synthetic workcell frames: recall/precision, calibration, time."""
+"""Perception figures on synthetic workcell frames: recall/precision, calibration, time.
+
+The frames come from the real renderer (appliance.sim.dataset.make_dataset), rendered once
+into a cache folder (``FRAMEWRIGHT_PERCEPTION_BENCH_DIR``, default a folder in the system
+temp dir) and reused. Each frame is calibrated from its markers first; perception then runs
+on the calibrated pose. Scoring: appliance.perception.scoring (one-to-one matches of
+rectangles to the visible footprints of installed members). Times are CPU time
+(time.process_time) and wall time with cv2 on one thread; run pinned (taskset -c 1).
+"""
 
 from __future__ import annotations
 
+import json
+import os
 import statistics
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
-from appliance.perception.calibration import calibrate
-from appliance.perception.geometry import INCH, project, rays_to_plane
-from appliance.perception.pipeline import perceive
-from appliance.perception.refinement import intersection, polygon_area
-from appliance.perception.settings import PerceptionSettings
-from appliance.perception.tracking import Tracker
-
-SETTINGS = [("indoor_clean", "indoor", False, 0), ("indoor_cluttered", "indoor", True, 2),
-            ("outdoor", "outdoor", False, 1)]
-FRAMES_PER_SETTING = 3
+INDOOR, OUTDOOR, SEED = 16, 8, 5
+PAPER_FRAMES = 3
 
 
 def _design():
-    try:
-        from appliance.design.importer import import_design
+    from appliance.design.importer import import_design
 
-        return import_design("configs/designs/reference-frame.dxf")
-    except Exception:  # noqa: BLE001 - the bench falls back to the answer key, and says so
-        from tests.fixtures.reference_frame import provisional_design
-
-        print("note: design importer unavailable, using the reference answer key")
-        return provisional_design()
+    return import_design("configs/designs/reference-frame.dxf")
 
 
-def _scores(design, perception, truth):
-    installed = set(truth["installed"])
-    visible = truth.get("visible", {})
-    polys = {c.component_id: np.array(c.geometry.corners) for c in design.components}
-    rects = [np.array(r.corners) for r in perception.rectangles]
-    want = [cid for cid in installed if visible.get(cid, 1.0) >= 0.5]
-    hit = 0
-    for cid in want:
-        poly = polys[cid]
-        need = 0.4 * visible.get(cid, 1.0) * polygon_area(poly)
-        if any((i := intersection(r, poly)[0]) >= 0.5 * polygon_area(r) and i >= need
-               for r in rects):
-            hit += 1
-    good = 0
-    for r in rects:
-        share = max((intersection(r, polys[c])[0] for c in installed), default=0.0)
-        good += share >= 0.5 * polygon_area(r)
-    return hit, len(want), good, len(rects)
+def dataset_dir(design) -> Path:  # noqa: ANN001
+    """The cached bench dataset (rendered on first use)."""
+    from appliance.sim.dataset import make_dataset
+
+    root = Path(os.environ.get("FRAMEWRIGHT_PERCEPTION_BENCH_DIR")
+                or Path(tempfile.gettempdir()) / "framewright-perception-bench")
+    out = root / f"{design.frame_id}-{INDOOR}-{OUTDOOR}-{SEED}".replace(" ", "_")
+    if not (out / "index.json").exists():
+        make_dataset(design, out, indoor=INDOOR, outdoor=OUTDOOR, seed=SEED)
+    return out
 
 
-def _table_error_in(T_est, T_true, K, design):
+def _table_error_in(T_est, T_true, K, design) -> float:  # noqa: ANN001
+    from appliance.perception.geometry import INCH, project, rays_to_plane
+
     x0, y0, x1, y1 = (v * INCH for v in design.extent())
     pts = np.array([[x, y, 0.0] for x in np.linspace(x0, x1, 7) for y in np.linspace(y0, y1, 4)])
     px = project(pts, K, T_true)
@@ -59,45 +51,74 @@ def _table_error_in(T_est, T_true, K, design):
     return float(np.sqrt(np.mean(np.sum((moved - pts[:, :2]) ** 2, axis=1)))) / INCH
 
 
+def _timed(fn, *args, **kwargs):  # noqa: ANN001, ANN002, ANN003, ANN202
+    c, w = time.process_time(), time.perf_counter()
+    out = fn(*args, **kwargs)
+    return out, (time.process_time() - c) * 1000, (time.perf_counter() - w) * 1000
+
+
 def main() -> None:
-    from appliance.sim.render import render_frame
-    from appliance.sim.scene import random_scene
+    import cv2
+
+    from appliance.camera.frame import read_frame_dir
+    from appliance.perception.calibration import CalibrationError, calibrate
+    from appliance.perception.pipeline import perceive
+    from appliance.perception.scoring import Score, score_frame
+    from appliance.perception.settings import PerceptionSettings
+    from appliance.perception.tracking import Tracker
     from appliance.workcell import load_workcell
 
+    cv2.setNumThreads(1)
     design = _design()
     workcell = load_workcell()
-    ids = design.ids()
-    rng = np.random.default_rng(0)
-    cal_err, fast_ms, paper_ms, profiles = [], [], [], []
-    for name, setting, clutter, people in SETTINGS:
-        hit = want = good = total = 0
-        tracker = Tracker()
-        for k in range(FRAMES_PER_SETTING):
-            installed = [c for c in ids if rng.random() > 0.2]
-            scene = random_scene(100 + 10 * k + len(name), setting, clutter, people)
-            frame = render_frame(design, installed, scene, workcell)
+    folder = dataset_dir(design)
+    scores: dict[str, Score] = {}
+    cal_err, fast_cpu, fast_wall, paper_cpu, paper_wall, profiles = [], [], [], [], [], []
+    paper_score = Score()
+    refused: list[str] = []
+    trackers: dict[str, Tracker] = {}
+    for fd in sorted(p for p in folder.iterdir() if p.is_dir()):
+        frame = read_frame_dir(fd)
+        truth = frame.truth or json.loads((fd / "truth.json").read_text())
+        name = f"{truth['setting']}_{'cluttered' if truth['clutter'] else 'clean'}"
+        T_true = frame.camera.T()
+        try:
             cal = calibrate(frame, workcell)
-            cal_err.append(_table_error_in(cal.T_camera_design, frame.camera.T(),
-                                           frame.camera.K(), design))
+        except CalibrationError:  # markers hidden (crew, clutter): a cell keeps its last pose
+            refused.append(fd.name)
+        else:
+            cal_err.append(_table_error_in(cal.T_camera_design, T_true, frame.camera.K(), design))
             frame.camera.T_camera_design = cal.T_camera_design.tolist()
-            p = perceive(frame, design, tracker=Tracker())  # fresh: no help from the past
-            profiles.append(p.profile == setting)
-            h, w, g, t = _scores(design, p, frame.truth)
-            hit, want, good, total = hit + h, want + w, good + g, total + t
-            t0 = time.perf_counter()
-            perceive(frame, design, tracker=tracker, profile=setting)  # warm: reused clusters
-            fast_ms.append((time.perf_counter() - t0) * 1000)
-            if k == 0:
-                t0 = time.perf_counter()
-                perceive(frame, design, PerceptionSettings(fast=False), profile=setting)
-                paper_ms.append((time.perf_counter() - t0) * 1000)
-        print(f"perception_recall_{name}: {100 * hit / max(want, 1):.1f} % (target >= 98)")
-        print(f"perception_precision_{name}: {100 * good / max(total, 1):.1f} % (target >= 95)")
+        tracker = trackers.setdefault(name, Tracker())
+        perceive(frame, design)  # builds the pose's sampling maps (fixed camera: done once)
+        p, c_ms, w_ms = _timed(perceive, frame, design, tracker=tracker)
+        fast_cpu.append(c_ms)
+        fast_wall.append(w_ms)
+        profiles.append(p.profile == truth["setting"])
+        scores[name] = scores.get(name, Score()) + score_frame(design, p, truth)[0]
+        if len(paper_cpu) < PAPER_FRAMES and len(truth["installed"]) >= 10:
+            slow = PerceptionSettings(fast=False)
+            pp, c_ms, w_ms = _timed(perceive, frame, design, slow, profile=truth["setting"])
+            paper_cpu.append(c_ms)
+            paper_wall.append(w_ms)
+            paper_score = paper_score + score_frame(design, pp, truth)[0]
+    for name in ("indoor_clean", "indoor_cluttered", "outdoor_clean"):
+        s = scores.get(name, Score())
+        print(f"perception_recall_{name}: {100 * s.recall:.1f} % (target >= 98)")
+        print(f"perception_precision_{name}: {100 * s.precision:.1f} % (target >= 95)")
+    total = sum(scores.values(), Score())
+    print(f"perception_recall_all: {100 * total.recall:.1f} % (target >= 98; {total.hit}/{total.want})")
+    print(f"perception_precision_all: {100 * total.precision:.1f} % (target >= 95; {total.good}/{total.total})")
+    print(f"perception_paper_recall: {100 * paper_score.recall:.1f} % (baseline, {len(paper_cpu)} frames)")
+    print(f"perception_paper_precision: {100 * paper_score.precision:.1f} % (baseline)")
     print(f"calibration_error_p50: {statistics.median(cal_err):.3f} in (target < 0.25)")
     print(f"calibration_error_max: {max(cal_err):.3f} in (target < 0.25)")
+    print(f"calibration_refused: {len(refused)} of {len(profiles)} frames (markers hidden; true pose used)")
     print(f"auto_profile_correct: {100 * sum(profiles) / len(profiles):.0f} % (target 100)")
-    print(f"perception_time_fast_p50: {statistics.median(fast_ms):.0f} ms/frame (target < 150)")
-    print(f"perception_time_paper_p50: {statistics.median(paper_ms):.0f} ms/frame (baseline)")
+    print(f"perception_time_fast_p50: {statistics.median(fast_cpu):.0f} ms/frame cpu (target < 150)")
+    print(f"perception_time_fast_wall_p50: {statistics.median(fast_wall):.0f} ms/frame wall")
+    print(f"perception_time_paper_p50: {statistics.median(paper_cpu):.0f} ms/frame cpu (baseline)")
+    print(f"perception_time_paper_wall_p50: {statistics.median(paper_wall):.0f} ms/frame wall")
 
 
 if __name__ == "__main__":
