@@ -15,6 +15,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from appliance.agents.base import AgentBackend, AgentInputs
 from appliance.agents.geometric_base import base_match
+from appliance.agents.geometric_evidence import width_profiles
 from appliance.agents.geometric_filter import FilterParams, filter_rectangles
 from appliance.agents.geometric_match import MatchParams, match_components
 from appliance.agents.schemas import FilterReply, MatchReply
@@ -61,6 +62,7 @@ class GeometricBackend(AgentBackend):
         kept, dropped = filter_rectangles(inputs.design, rects, None, self.params.filter,
                                           use_depth=False)
         keep = set(kept)
+        profiles = width_profiles(inputs.frame, inputs.design) if inputs.frame else None
         return match_components(inputs.design, [r for r in rects if r.id in keep],
                                 inputs.perception.evidence, self.params.match,
-                                excluded=sorted(dropped))
+                                excluded=sorted(dropped), profiles=profiles)

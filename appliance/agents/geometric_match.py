@@ -15,6 +15,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 from scipy.optimize import linear_sum_assignment
 
+from appliance.agents.geometric_evidence import WidthProfile
 from appliance.agents.geometric_geometry import (
     angle_diff,
     axis_offsets,
@@ -165,11 +166,17 @@ def _layer_hidden(c: Component, design_slot: list[Component]) -> bool:
 
 
 def decide(c: Component, fit: _Fit, ev: ComponentEvidence | None, hidden: bool,
-           p: MatchParams) -> ComponentMatch:
+           p: MatchParams, profile: WidthProfile | None = None) -> ComponentMatch:
     """One member's decision from its rectangle fit and its own depth evidence."""
     rect_ok = fit.rect is not None and fit.quality >= p.good_quality
     status, matched, why = "not_matched", None, ""
-    if ev is not None and ev.pixels > 0:
+    if profile is not None and profile.sunken():
+        why = ("depth across its width is not at its top ("
+               + ", ".join(f"{h:.1f}" for h in profile.heights)
+               + " in): an empty place beside a neighbour's side face")
+        if fit.rect:
+            why += f"; rect {fit.rect} not trusted"
+    elif ev is not None and ev.pixels > 0:
         visible = max(0.0, 1.0 - ev.occluded - ev.no_depth)
         top = ev.at_top / visible if visible > 1e-6 else 0.0
         depth_ok = visible >= p.min_visible and ev.pixels * visible >= p.min_pixels
@@ -212,8 +219,10 @@ def decide(c: Component, fit: _Fit, ev: ComponentEvidence | None, hidden: bool,
 
 def match_components(design: Design, rects: list[Rectangle],
                      evidence: list[ComponentEvidence], p: MatchParams,
-                     excluded: list[str] | None = None) -> MatchReply:
+                     excluded: list[str] | None = None,
+                     profiles: dict[str, WidthProfile] | None = None) -> MatchReply:
     """The Match agent's reply for every design component."""
+    profiles = profiles or {}
     fits = assign(design, rects, p)
     ev_by = {e.component_id: e for e in evidence}
     by_slot: dict[tuple, list[Component]] = {}
@@ -233,7 +242,7 @@ def match_components(design: Design, rects: list[Rectangle],
             hidden = c.geometry.z_range[1] < seen.geometry.z_range[1]
             if c.geometry.z_range[1] > seen.geometry.z_range[1]:
                 fit = _Fit(None, 0.0)
-        m = decide(c, fit, ev, hidden, p)
+        m = decide(c, fit, ev, hidden, p, profiles.get(c.component_id))
         m.design_rectangle_id = f"rect_{index:03d}"
         matches.append(m)
     return MatchReply(filtered_rectangles=sorted(excluded or []), component_matches=matches)

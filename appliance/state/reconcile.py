@@ -67,9 +67,16 @@ def covered(ev: ComponentEvidence, top_in: float | None, margin_in: float = 0.75
 
 
 def observe(match: ComponentMatch, ev: ComponentEvidence | None,
-            settings: EvidenceSettings, top_in: float | None = None) -> Observation:
-    """Combine the agent's decision with the component's own depth evidence."""
+            settings: EvidenceSettings, top_in: float | None = None,
+            sunken: bool = False) -> Observation:
+    """Combine the agent's decision with the component's own depth evidence.
+
+    ``sunken``: the height profile across the member's width shows no top surface there
+    (measured from the raw depth), which is decisive absence whatever the pixel shares say.
+    """
     present = match.match_status in DIRECT_STATUSES
+    if sunken:
+        return Observation(present, False, True, True, "depth across its width is below its top")
     if ev is None or ev.pixels <= 0:
         strong = match.match_status == "matched_with_high_confidence"
         absent = match.match_status == "not_matched"

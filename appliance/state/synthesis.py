@@ -64,8 +64,13 @@ def synthesize(design: Design, frame: Frame | None, perception: Perception, chai
     decisions = {m.component_id: m for m in reply.component_matches}
     evidence = {e.component_id: e for e in perception.evidence}
     tops = {c.component_id: float(c.geometry.z_range[1]) for c in design.components}
-    obs = {cid: observe(decisions[cid], evidence.get(cid), settings.evidence, tops[cid])
-           for cid in rules.ids}
+    sunken: set[str] = set()
+    if frame is not None and mode == "design_aligned":
+        from appliance.agents.geometric_evidence import width_profiles
+
+        sunken = {cid for cid, prof in width_profiles(frame, design).items() if prof.sunken()}
+    obs = {cid: observe(decisions[cid], evidence.get(cid), settings.evidence, tops[cid],
+                        sunken=cid in sunken) for cid in rules.ids}
     matched = {cid: m.matched_to for cid, m in decisions.items()}
     facts = LayoutFacts(matched_to=matched, retained=retained,
                         outside_footprint=_outside(design, perception, matched,

@@ -145,3 +145,28 @@ def test_base_mode_uses_only_the_raw_frame(design):
     reply = GeometricBackend().match(_inputs(design, p, frame, mode="base"))
     seen = {m.component_id for m in reply.component_matches if m.match_status != "not_matched"}
     assert seen == installed  # the (all-installed) perception was ignored
+
+
+def test_width_profile_tells_an_empty_slot_from_a_board():
+    from appliance.agents.geometric_evidence import WidthProfile
+
+    board_with_bad_edge = WidthProfile((-0.1, 0.2, 3.6, 5.2, 5.4, 5.3, 5.1), 5.5, True)
+    slot_seen_through = WidthProfile((5.5, 5.6, 5.4, 4.5, 3.2, 2.6, 1.4), 5.5, True)
+    empty_table = WidthProfile((0.1,) * 7, 5.5, True)
+    lower_layer_under_it = WidthProfile((3.0,) * 7, 1.5, True)
+    assert not board_with_bad_edge.sunken()
+    assert slot_seen_through.sunken()
+    assert empty_table.sunken()
+    assert not lower_layer_under_it.sunken()  # higher than its top: covered, not empty
+
+
+def test_empty_slot_between_installed_boards_is_not_matched(design):
+    installed = {"bottom_plate", "window_1_king_stud_right", "window_1_trimmer_right_2"}
+    frame = scene_frame(design, installed)
+    # perception fooled by the gap: depth shares and a rectangle say "installed"
+    p = synthetic_perception(design, installed | {"window_1_trimmer_right_1"},
+                             np.random.default_rng(10))
+    by = _status(GeometricBackend().match(_inputs(design, p, frame)))
+    assert by["window_1_trimmer_right_1"].match_status == "not_matched"
+    assert "width" in by["window_1_trimmer_right_1"].reason
+    assert by["window_1_trimmer_right_2"].match_status == "matched_with_high_confidence"

@@ -1,0 +1,92 @@
+"""Raw-depth evidence the geometric agent measures itself: the height profile across a member.
+
+A narrow empty slot between installed boards cannot be told from a board by the share of
+its pixels at the top height: looking down at an angle, the camera sees the neighbour's
+side face through the slot, and depth smoothing fills the rest. Across the slot's width,
+though, the height then ramps from the neighbour's top down towards the table, while an
+installed member is flat at its top. Each position across the width is the median over the
+member's whole length, which averages the depth noise away.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from appliance.agents.geometric_geometry import heights_at
+from appliance.camera.frame import Frame
+from appliance.design.model import Component, Design
+
+ACROSS = 7
+ALONG = 40
+INSET = 0.1
+
+
+@dataclass(frozen=True)
+class WidthProfile:
+    """Median height (inches) at ACROSS positions across a member's width."""
+
+    heights: tuple[float, ...]
+    top: float
+    valid: bool
+
+    def flat_share(self, tolerance: float = 1.0) -> float:
+        """Share of positions across the width at the member's top height."""
+        h = np.asarray(self.heights)
+        ok = np.isfinite(h)
+        return float((np.abs(h[ok] - self.top) <= tolerance).mean()) if ok.any() else 0.0
+
+    def sunken(self, drop_in: float = 1.0, table_in: float = 1.0) -> bool:
+        """True when the surface across the width lies well below the top (an empty place).
+
+        Most of the width low (4 of 7 positions) is an empty place. Three low positions
+        count only as a ramp of intermediate heights (a neighbour's side face seen through
+        an empty slot): depth edges and a pixel or two of depth-to-colour misalignment
+        at an installed member's edge drop two or three positions to the table instead.
+        """
+        if not self.valid:
+            return False
+        h = np.asarray(self.heights)
+        low = h[np.isfinite(h) & (h < self.top - drop_in)]
+        if len(low) >= 4:
+            return True
+        return len(low) == 3 and bool((low > table_in).all())
+
+
+def _grid(c: Component) -> np.ndarray:
+    """(ACROSS * ALONG, 2) points on a footprint, rows across the width."""
+    cr = np.asarray(c.geometry.corners, dtype=float)
+    a, b, d = cr[0], cr[1], cr[3]
+    if np.hypot(*(b - a)) < np.hypot(*(d - a)):
+        b, d = d, b
+    s = (np.arange(ALONG) + 0.5) / ALONG
+    t = INSET + (1 - 2 * INSET) * np.arange(ACROSS) / (ACROSS - 1)
+    ss, tt = np.meshgrid(s, t)
+    return a + ss.reshape(-1, 1) * (b - a) + tt.reshape(-1, 1) * (d - a)
+
+
+def width_profiles(frame: Frame, design: Design, occluder_in: float = 2.5,
+                   min_valid: float = 0.3) -> dict[str, WidthProfile]:
+    """Every member's width profile from the raw depth (cached on the frame)."""
+    key = ("fw_width_profiles", design.frame_id, tuple(design.ids()))
+    cached = frame.meta.get("fw_width_profiles")
+    if cached is not None and cached[0] == key:
+        return cached[1]  # type: ignore[no-any-return]
+    comps = design.components
+    pts = np.concatenate([_grid(c) for c in comps])
+    tops = np.repeat([float(c.geometry.z_range[1]) for c in comps], ACROSS * ALONG)
+    h = heights_at(frame, pts, tops).reshape(len(comps), ACROSS, ALONG)
+    out: dict[str, WidthProfile] = {}
+    for i, c in enumerate(comps):
+        top = float(c.geometry.z_range[1])
+        hv = h[i]
+        hv = np.where(hv > top + occluder_in, np.nan, hv)  # a person, an arm, a held board
+        valid = float(np.isfinite(hv).mean()) >= min_valid
+        with np.errstate(all="ignore"):
+            prof = tuple(float(v) for v in np.nanmedian(
+                np.where(np.isfinite(hv).any(axis=1, keepdims=True), hv, 0.0), axis=1))
+        prof = tuple(v if np.isfinite(hv[k]).any() else float("nan") for k, v in enumerate(prof))
+        out[c.component_id] = WidthProfile(prof, top, valid)
+    frame.meta["fw_width_profiles"] = (key, out)
+    return out
