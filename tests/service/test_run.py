@@ -110,7 +110,7 @@ def _backlog(service: Service) -> list[dict]:
 
 
 @pytest.mark.slow
-def test_sigterm_stops_cleanly_and_systemd_hears_ready_watchdog_and_stopping(tmp_path):
+def test_sigterm_stops_cleanly_after_a_calibration_and_systemd_hears_every_notice(tmp_path):
     path = str(tmp_path / "notify.sock")
     sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
     sock.bind(path)
@@ -118,7 +118,10 @@ def test_sigterm_stops_cleanly_and_systemd_hears_ready_watchdog_and_stopping(tmp
     service = Service(tmp_path, loop_hz=5, env={"NOTIFY_SOCKET": path,
                                                 "WATCHDOG_USEC": "200000"})
     try:
-        service.wait_cycle(after=1)
+        cycle = service.wait_cycle(after=1)
+        queued = service.client.post("/calibrate", headers={"Authorization": f"Bearer {TOKEN}"})
+        assert queued.status_code == 202
+        service.wait_cycle(after=cycle + 1)  # the next frame calibrates from the markers
         service.proc.send_signal(signal.SIGTERM)
         assert service.proc.wait(timeout=60) == 0
     finally:
@@ -137,5 +140,7 @@ def test_sigterm_stops_cleanly_and_systemd_hears_ready_watchdog_and_stopping(tmp
     assert messages[-1].startswith("STOPPING=1")
     from appliance.state.store import Store
 
-    events = Store(tmp_path / "fw.db").events()
-    assert events[-1]["kind"] == "stopped"
+    store = Store(tmp_path / "fw.db")
+    assert store.events()[-1]["kind"] == "stopped"
+    calibration = store.calibration()
+    assert calibration is not None and calibration["error_in"] < 1.0
