@@ -82,14 +82,11 @@ class HeightMap:
         w = int((x1 - x0 + 2.0) / self.RES) + 1
         h = int((y1 - y0 + 2.0) / self.RES) + 1
         self.grid = np.zeros((h, w), np.float32)
-        for comp in design.components:
-            if comp.component_id not in installed:
-                continue
+        members = [c for c in design.components if c.component_id in installed]
+        for comp in sorted(members, key=lambda c: c.geometry.z_range[1]):  # higher tops win
             poly = (np.asarray(comp.geometry.corners, float) * INCH - self.origin) / self.RES
-            layer = np.zeros_like(self.grid)
-            cv2.fillConvexPoly(layer, np.round(poly * 16).astype(np.int32),
+            cv2.fillConvexPoly(self.grid, np.round(poly * 16).astype(np.int32),
                                float(comp.geometry.z_range[1] * INCH), shift=4)
-            np.maximum(self.grid, layer, out=self.grid)
 
     def at(self, pts: np.ndarray) -> float:
         """Highest member top under any of the points (0 = bare table)."""

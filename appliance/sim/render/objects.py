@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -15,7 +16,15 @@ Z = np.array([0.0, 0.0, 1.0])
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
-    return v / (np.linalg.norm(v) + 1e-12)
+    x, y, z = (float(c) for c in v)
+    return np.asarray(v, float) / (math.sqrt(x * x + y * y + z * z) + 1e-12)
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Cross product of two 3-vectors (np.cross is slow for single vectors)."""
+    a0, a1, a2 = (float(c) for c in a)
+    b0, b1, b2 = (float(c) for c in b)
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
 
 
 def prism(footprint: np.ndarray, z0: float, z1: float, top: str, side: str,
@@ -28,19 +37,19 @@ def prism(footprint: np.ndarray, z0: float, z1: float, top: str, side: str,
         fp = fp[::-1]
     n = len(fp)
     axis = _unit(np.asarray(long_axis, float)) if long_axis is not None else _unit(
-        np.r_[fp[1] - fp[0], 0.0])
-    perp = np.cross(Z, axis)
+        np.array([fp[1, 0] - fp[0, 0], fp[1, 1] - fp[0, 1], 0.0]))
+    perp = _cross(Z, axis)
     top_v = np.c_[fp, np.full(n, z1)]
     origin = top_v[0]
     prims = [Prim("poly", top, verts=top_v, normal=Z.copy(), uv_origin=origin, uv_u=axis,
                   uv_v=perp, params=params, component=component, top=True)]
     for i in range(n):
         a, b = fp[i], fp[(i + 1) % n]
-        edge = np.r_[b - a, 0.0]
-        length = np.linalg.norm(edge)
+        edge = np.array([b[0] - a[0], b[1] - a[1], 0.0])
+        length = math.hypot(edge[0], edge[1])
         if length < 1e-6:
             continue
-        normal = _unit(np.cross(edge, Z))
+        normal = _unit(_cross(edge, Z))
         verts = np.array([[a[0], a[1], z0], [b[0], b[1], z0], [b[0], b[1], z1], [a[0], a[1], z1]])
         along = abs(float(_unit(edge) @ axis)) > 0.7
         mat = side if (along or end is None) else end
@@ -55,16 +64,17 @@ def box(center: np.ndarray, axes: np.ndarray, material: str, params: dict[str, A
     """An oriented box: ``axes`` columns are half-extent vectors (world); all six faces."""
     c = np.asarray(center, float)
     A = np.asarray(axes, float)
+    cols = [A[:, k].copy() for k in range(3)]
+    units = [_unit(col) for col in cols]
     prims = []
     for k in range(3):
         i, j = (k + 1) % 3, (k + 2) % 3
+        ai, aj = cols[i], cols[j]
         for s in (-1.0, 1.0):
-            fc = c + s * A[:, k]
-            verts = np.array([fc - A[:, i] - A[:, j], fc + A[:, i] - A[:, j],
-                              fc + A[:, i] + A[:, j], fc - A[:, i] + A[:, j]])
-            normal = _unit(s * A[:, k])
-            prims.append(Prim("poly", material, verts=verts, normal=normal, uv_origin=verts[0],
-                              uv_u=_unit(A[:, i]), uv_v=_unit(A[:, j]), params=params,
+            fc = c + s * cols[k]
+            verts = np.array([fc - ai - aj, fc + ai - aj, fc + ai + aj, fc - ai + aj])
+            prims.append(Prim("poly", material, verts=verts, normal=units[k] * s, uv_origin=verts[0],
+                              uv_u=units[i], uv_v=units[j], params=params,
                               component=component, caster=caster))
     return prims
 
@@ -79,11 +89,11 @@ def ellipsoid(center: np.ndarray, axes: np.ndarray, material: str, params: dict[
 def frame_axes(direction: np.ndarray, up_hint: np.ndarray = Z) -> np.ndarray:
     """Three orthonormal columns: ``direction`` first, the second as horizontal as possible."""
     d = _unit(np.asarray(direction, float))
-    side = np.cross(up_hint, d)
-    if np.linalg.norm(side) < 1e-6:
-        side = np.cross(np.array([0.0, 1.0, 0.0]), d)
+    side = _cross(up_hint, d)
+    if math.sqrt(float(side @ side)) < 1e-6:
+        side = _cross(np.array([0.0, 1.0, 0.0]), d)
     side = _unit(side)
-    return np.stack([d, side, np.cross(d, side)], axis=1)
+    return np.stack([d, side, _cross(d, side)], axis=1)
 
 
 def _signed_area(p: np.ndarray) -> float:

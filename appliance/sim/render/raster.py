@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -35,6 +36,8 @@ class View:
         self.K = np.asarray(K, dtype=np.float64)
         self.T = np.asarray(T_cw, dtype=np.float64)
         self.R = self.T[:3, :3]
+        self.RT = np.ascontiguousarray(self.R.T)
+        self.KT = np.ascontiguousarray(self.K.T)
         self.t = self.T[:3, 3]
         self.width, self.height = width, height
         fx, fy, cx, cy = self.K[0, 0], self.K[1, 1], self.K[0, 2], self.K[1, 2]
@@ -114,26 +117,28 @@ class Raster:
     def _poly(self, pid: int, prim: Prim) -> None:
         v = self.view
         assert prim.verts is not None and prim.normal is not None
-        pc = v.to_camera(prim.verts)
-        if (pc[:, 2] <= self.NEAR).any():
-            return
+        pc = prim.verts @ v.RT + v.t  # camera coordinates
         nc = v.R @ prim.normal
         d = float(nc @ pc[0])
         if d >= 0:  # back face
             return
-        px = v.project(pc)
+        if pc[:, 2].min() <= self.NEAR:
+            return
+        uv = pc @ v.KT
+        px = uv[:, :2] / uv[:, 2:3]
         if prim.top:
             self._cover(pid, px, nc, d)
-        c0 = max(int(np.floor(px[:, 0].min())), 0)
-        c1 = min(int(np.ceil(px[:, 0].max())) + 1, v.width)
-        r0 = max(int(np.floor(px[:, 1].min())), 0)
-        r1 = min(int(np.ceil(px[:, 1].max())) + 1, v.height)
+        (u0, v0), (u1, v1) = px.min(axis=0), px.max(axis=0)
+        c0, c1 = max(math.floor(u0), 0), min(math.ceil(u1) + 1, v.width)
+        r0, r1 = max(math.floor(v0), 0), min(math.ceil(v1) + 1, v.height)
         if c1 <= c0 or r1 <= r0:
             return
         mask = np.zeros((r1 - r0, c1 - c0), dtype=np.uint8)
-        pts = np.round((px - [c0, r0]) * 16).astype(np.int32)
-        cv2.fillConvexPoly(mask, pts, 1, lineType=cv2.LINE_8, shift=4)
-        denom = np.float32(nc[0]) * v.rx[c0:c1][None, :] + np.float32(nc[1]) * v.ry[r0:r1][:, None] + np.float32(nc[2])
+        px -= (c0, r0)
+        px *= 16
+        cv2.fillConvexPoly(mask, np.rint(px).astype(np.int32), 1, lineType=cv2.LINE_8, shift=4)
+        n0, n1, n2 = (np.float32(x) for x in nc)
+        denom = np.add.outer(n1 * v.ry[r0:r1] + n2, n0 * v.rx[c0:c1])
         with np.errstate(divide="ignore", invalid="ignore"):
             z = np.float32(d) / denom
         inside = mask.view(bool)
@@ -209,6 +214,9 @@ class Raster:
         inside = disc > 0
         t = (-b - np.sqrt(np.maximum(disc, 0))) / (2 * a)
         z = t.astype(np.float32)
+        if self.n is None:  # shadow maps need depth only
+            self._commit(pid, r0, c0, z, inside, np.zeros(3))
+            return
         X = np.stack([rx * t, ry * t + 0 * rx, t], axis=-1) - c
         n = X @ M.T
         n /= np.linalg.norm(n, axis=-1, keepdims=True) + 1e-12
