@@ -1,0 +1,88 @@
+"""The product pipeline: true-position heights, design-partition rectangles, foreign blobs."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from appliance.perception.geometry import INCH, DesignRaster
+from appliance.perception.model import Perception, Rectangle
+from appliance.perception.partition import MemberShape, foreign_rectangles
+from appliance.perception.pipeline import perceive
+from appliance.perception.scoring import score_frame
+from appliance.perception.surface import Surface, depth_offset
+from tests.perception.synth import camera_pose, render
+
+ALL_BUT_INNER_TRIMMERS = {"window_1_trimmer_left_2", "window_1_trimmer_right_2",
+                          "window_1_sill_plate", "window_1_cripple_down_1",
+                          "window_1_cripple_down_2"}
+
+
+def _truth(design, installed):
+    return {"installed": sorted(installed), "visible": {c: 1.0 for c in installed}}
+
+
+@pytest.fixture(scope="module")
+def partial(design):
+    installed = {c.component_id for c in design.components} - ALL_BUT_INNER_TRIMMERS
+    installed -= {"window_1_header_layer_2"}
+    T = camera_pose(3.9, target=(2.6, 1.0), tilt_deg=6, yaw_deg=-2)  # far off-centre members
+    return installed, render(design, installed, T=T, seed=4, depth_noise_m=0.015)
+
+
+def test_side_by_side_layers_come_out_one_rectangle_each(design, partial):
+    installed, frame = partial
+    p = perceive(frame, design, profile="indoor")
+    score, details = score_frame(design, p, _truth(design, installed))
+    assert score.recall == 1.0, details["missed"]
+    assert score.precision == 1.0, details["false"]  # no rectangle on an absent inner trimmer
+
+
+def test_depth_misregistered_by_two_pixels_is_realigned(design, partial):
+    installed, frame = partial
+    shifted = dataclasses.replace(frame, depth=np.roll(frame.depth, 2, axis=1))  # 2 px right
+    p = perceive(shifted, design, profile="indoor")
+    assert p.model_extra["depth_offset_px"][0] != 0
+    score, details = score_frame(design, p, _truth(design, installed))
+    assert score.recall == 1.0 and score.precision == 1.0, details
+
+
+def test_depth_offset_finds_a_known_shift():
+    expected = np.zeros((60, 80), bool)
+    expected[10:50, 20:26] = expected[10:50, 50:56] = True
+    observed = np.roll(np.roll(expected, 2, axis=1), -1, axis=0)
+    assert depth_offset(observed, expected) == (2, -1)
+
+
+def _surface(raster, heights):
+    levels = [0.0, 1.5 * INCH, 5.5 * INCH]
+    at = {lv: np.abs(heights - lv) <= 0.7 * INCH for lv in levels}
+    return Surface(levels, dict.fromkeys(levels, heights), at, heights,
+                   np.ones(heights.shape, bool))
+
+
+def test_foreign_blobs_survive_only_with_a_member_shape_and_height():
+    raster = DesignRaster(0.0, 60.0, 4.0, 240, 240)
+    h = np.zeros((240, 240), np.float32)
+    h[20:140, 20:26] = 5.5 * INCH  # 30 x 1.5 in at 5.5 in: a stud-like loose board
+    h[20:120, 80:102] = 1.5 * INCH  # 25 x 5.5 in at 1.5 in: an offcut lying flat
+    h[20:140, 150:156] = np.linspace(0, 8 * INCH, 120, dtype=np.float32)[:, None]  # leaning
+    h[160:230, 20:200] = 40 * INCH  # a person, far above the table
+    shapes = [MemberShape(1.5, 92.6, 5.5 * INCH), MemberShape(9.25, 57.0, 1.5 * INCH)]
+    rects = foreign_rectangles(_surface(raster, h), raster, np.zeros(h.shape, bool),
+                               np.ones(h.shape, bool), shapes, table_tol_m=INCH,
+                               width_tol_in=1.0, min_length_in=12.0, tol_m=1.6 * INCH)
+    assert len(rects) == 1
+    xs = rects[0][:, 0]
+    assert 4.5 < xs.min() < 5.5 and 6 < xs.max() < 7.2
+
+
+def test_a_second_rectangle_on_one_member_is_a_false_positive(design):
+    stud = next(c for c in design.components if c.component_id == "stud_2")
+    corners = [list(map(float, p)) for p in stud.geometry.corners]
+    rect = {"corners": corners, "center": [24.0, 47.8], "size": [92.6, 1.5],
+            "orientation_deg": 90.0}
+    p = Perception(design="x", profile="indoor",
+                   rectangles=[Rectangle(id="P0", **rect), Rectangle(id="P1", **rect)])
+    score, _ = score_frame(design, p, {"installed": ["stud_2"], "visible": {"stud_2": 1.0}})
+    assert (score.hit, score.want, score.good, score.total) == (1, 1, 1, 2)
