@@ -28,6 +28,7 @@ log = logging.getLogger(__name__)
 COLUMNS: tuple[tuple[str, str, bool], ...] = (
     ("Base", "base", False), ("M", "design_aligned", False), ("M+F", "design_aligned", True))
 SETTINGS = ("indoor", "outdoor")
+MAX_MISTAKES = 50
 
 
 @dataclass
@@ -41,11 +42,16 @@ class Cell:
     false_uninstalled: int = 0
     failed: int = 0
     reason: str = ""
+    mistakes: list[dict[str, Any]] = field(default_factory=list)
 
-    def add(self, truth: set[str], installed: set[str], ids: list[str]) -> None:
-        """Score one frame."""
-        fi = len(installed - truth)
-        fu = len((truth - installed) & set(ids))
+    def add(self, truth: set[str], installed: set[str], ids: list[str], frame: str = "") -> None:
+        """Score one frame (the first MAX_MISTAKES wrong frames are kept by name)."""
+        wrong_in = sorted(installed - truth)
+        wrong_out = sorted((truth - installed) & set(ids))
+        fi, fu = len(wrong_in), len(wrong_out)
+        if (fi or fu) and len(self.mistakes) < MAX_MISTAKES:
+            self.mistakes.append({"frame": frame, "false_installed": wrong_in,
+                                  "false_uninstalled": wrong_out})
         self.frames += 1
         self.accuracy_sum += 1.0 - (fi + fu) / len(ids)
         self.exact += int(fi + fu == 0)
@@ -62,6 +68,7 @@ class Cell:
             "false_installed": self.false_installed if ran else None,
             "false_uninstalled": self.false_uninstalled if ran else None,
             "reason": self.reason or None,
+            "mistakes": self.mistakes if ran else [],
         }
 
 
@@ -167,7 +174,7 @@ def evaluate(design: Design, dataset: Path, backends: list[str], config: AppConf
                         continue
                     if name == "geometric" and col == "M+F":
                         result.synth_ms.append((time.perf_counter() - t1) * 1000)
-                    cell.add(truth_set, set(state.installed), ids)
+                    cell.add(truth_set, set(state.installed), ids, path.name)
     finally:
         for chain in chains.values():
             chain.close()
