@@ -21,7 +21,7 @@ def _raw_notify(address: str, message: str) -> bool:
     with socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM) as sock:
         try:
             sock.connect(address)
-            sock.sendall(message.encode())
+            sock.send(message.encode(), socket.MSG_DONTWAIT)  # never block the loop
         except OSError as exc:
             log.warning("sd_notify to %r failed: %s", address, exc)
             return False

@@ -8,6 +8,7 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
 
 import httpx
 import pytest
@@ -41,17 +42,18 @@ class Service:
         (creds / "framewright-token").write_text(TOKEN)
         full_env = {**os.environ, "CREDENTIALS_DIRECTORY": str(creds), **(env or {})}
         full_env.pop("NOTIFY_SOCKET", None) if not env or "NOTIFY_SOCKET" not in env else None
+        self.log = tmp_path / f"service-{len(list(tmp_path.glob('service-*.log')))}.log"
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "appliance.cli", "run", "--config", _config(tmp_path, loop_hz),
              "--port", "0", "--quiet"], cwd=REPO, env=full_env, stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE, text=True)
+            stderr=self.log.open("w"), text=True)
         assert self.proc.stdout is not None
         for line in self.proc.stdout:
             if line.startswith("status page: "):
                 self.url = line.split(": ", 1)[1].strip()
                 break
         else:
-            raise AssertionError(f"service did not start: {self.proc.stderr.read()[-2000:]}")
+            raise AssertionError(f"service did not start: {self.log.read_text()[-2000:]}")
         self.client = httpx.Client(base_url=self.url, timeout=60, trust_env=False)
 
     def wait_cycle(self, after: int = 0) -> int:
@@ -114,7 +116,17 @@ def test_sigterm_stops_cleanly_after_a_calibration_and_systemd_hears_every_notic
     path = str(tmp_path / "notify.sock")
     sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
     sock.bind(path)
-    sock.settimeout(60)
+    messages: list[str] = []
+
+    def drain() -> None:  # like systemd, read the notify socket all the time
+        while True:
+            data = sock.recv(4096)
+            if data == b"END":
+                return
+            messages.append(data.decode())
+
+    reader = threading.Thread(target=drain, daemon=True)
+    reader.start()
     service = Service(tmp_path, loop_hz=5, env={"NOTIFY_SOCKET": path,
                                                 "WATCHDOG_USEC": "200000"})
     try:
@@ -126,14 +138,10 @@ def test_sigterm_stops_cleanly_after_a_calibration_and_systemd_hears_every_notic
         assert service.proc.wait(timeout=60) == 0
     finally:
         service.close()
-    messages = []
-    sock.settimeout(0.5)
-    while True:
-        try:
-            messages.append(sock.recv(4096).decode())
-        except TimeoutError:
-            break
-    sock.close()
+        with socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM) as end:
+            end.sendto(b"END", path)
+        reader.join(timeout=10)
+        sock.close()
     assert messages[0].startswith("READY=1")
     assert "WATCHDOG=1" in messages
     assert any(m.startswith("STATUS=cycle") for m in messages)
