@@ -178,7 +178,9 @@ class ServiceLoop:
         except PART_ERRORS as exc:
             if self.health.failed("camera", str(exc)):
                 self.event("fault", "degraded", f"camera down: {exc}", {"part": "camera"})
-            if services.reopen_camera is not None:
+            failures = self.health.parts["camera"].failures
+            backoff = failures & (failures - 1) == 0 or failures % 16 == 0  # 1, 2, 4, 8, 16, 32..
+            if services.reopen_camera is not None and backoff:
                 try:
                     services.camera.close()
                     services.camera = services.reopen_camera()
