@@ -126,3 +126,18 @@ def test_unwritable_store_is_a_fault_on_the_led_and_the_loop_survives(tmp_path):
     assert loop.run(stop, max_cycles=2) == 2
     assert loop.health.overall() == "fault" and loop.led.pattern == "fault"
     assert loop.health.as_dict()["parts"]["store"]["status"] == "down"
+
+
+def test_confirmed_removal_takes_the_member_out_and_replans(tmp_path):
+    loop, _ = _loop(tmp_path)
+    for _ in range(30):
+        loop.cycle()
+        if "bottom_plate" in loop.installed:
+            break
+    assert "bottom_plate" in loop.installed
+    replans = loop.counters["replans"]
+    loop.confirm("bottom_plate", "removed", "tap-remove-01", "pin")
+    loop.cycle()
+    assert "bottom_plate" not in loop.installed
+    assert loop.frontier == ["bottom_plate"]  # nothing else is admissible without it
+    assert loop.counters["replans"] == replans + 1
