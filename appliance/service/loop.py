@@ -11,11 +11,11 @@ from __future__ import annotations
 import logging
 import threading
 import time
-from collections import Counter, defaultdict
+from collections import Counter
 from collections.abc import Callable
 from typing import Any, Literal
 
-from appliance.errors import BadInputError, FramewrightError
+from appliance.errors import BadInputError
 from appliance.service.health import Health
 from appliance.service.hub import EventHub
 from appliance.service.jsonable import to_jsonable
@@ -24,61 +24,10 @@ from appliance.service.notify import Notifier
 from appliance.service.overlay import ConfirmationOverlay
 from appliance.service.ports import Estimate, Services
 from appliance.service.settings import ServiceSettings
+from appliance.service.support import PART_ERRORS, StageTimer, describe_event, plan_key
 from appliance.state.store import Confirmation, Severity, Store, StoreError
 
 log = logging.getLogger(__name__)
-
-
-def _plan_key(plan_json: Any) -> Any:
-    """A plan without its iteration counter (a new `t` alone is no plan change)."""
-    if isinstance(plan_json, dict):
-        return {k: v for k, v in plan_json.items() if k not in ("t", "replanned", "edit_distance")}
-    return plan_json
-
-
-def _describe(event: Any) -> str:
-    """A short text for an event flag ('human_install: stud_7')."""
-    data = to_jsonable(event)
-    if isinstance(data, dict) and "kinds" in data:
-        parts = []
-        for kind in data["kinds"]:
-            key = {"human_install": "human_installs", "human_removal": "human_removals",
-                   "unexplained_change": "unexplained"}.get(kind)
-            ids = data.get(key, []) if key else [f["component_id"] for f in
-                                                 data.get("robot_failures", [])]
-            parts.append(f"{kind}: {', '.join(ids)}")
-        return "; ".join(parts) or "event"
-    return str(event)[:200]
-
-
-def _part_errors() -> tuple[type[BaseException], ...]:
-    """Errors a part (camera, cobot, back-end) raises when it fails, not when the code is wrong."""
-    errors: list[type[BaseException]] = [FramewrightError, OSError, TimeoutError]
-    try:
-        import can
-
-        errors.append(can.CanError)
-    except ImportError:
-        pass
-    return tuple(errors)
-
-
-PART_ERRORS = _part_errors()
-
-
-class StageTimer:
-    """Per-stage latency totals for /metrics."""
-
-    def __init__(self) -> None:
-        self.count: Counter[str] = Counter()
-        self.total_s: defaultdict[str, float] = defaultdict(float)
-        self.last_s: dict[str, float] = {}
-
-    def add(self, stage: str, seconds: float) -> None:
-        """Record one run of a stage."""
-        self.count[stage] += 1
-        self.total_s[stage] += seconds
-        self.last_s[stage] = seconds
 
 
 class ServiceLoop:
@@ -268,7 +217,7 @@ class ServiceLoop:
         plan = services.planner.update(installed, event)
         self._timed("plan", t0)
         plan_json = to_jsonable(plan)
-        changed = _plan_key(plan_json) != _plan_key(self.plan_json) or self.plan is None
+        changed = plan_key(plan_json) != plan_key(self.plan_json) or self.plan is None
         self.plan = plan
         if changed:
             with self.lock:
@@ -276,7 +225,7 @@ class ServiceLoop:
             self.store.add_plan(self.cycle_no, plan_json, self.design_version)
             if event is not None and self._planned_once:
                 self.counters["replans"] += 1
-                self.event("replan", "info", f"replanned after {_describe(event)}",
+                self.event("replan", "info", f"replanned after {describe_event(event)}",
                            {"event": to_jsonable(event)})
             services.executor.update(plan)
         self._planned_once = True
