@@ -49,7 +49,8 @@ def _chain(config: Any) -> Any:
 
 
 def cmd_state(args: argparse.Namespace) -> int:
-    """Perceive one frame folder and write state.json, rectangles.json, perception.png."""
+    """Perceive one frame folder and write state.json, rectangles.json, perception.png (and
+    state.png, the state drawn on the design)."""
     import cv2
 
     from appliance.camera.frame import read_frame_dir
@@ -73,13 +74,15 @@ def cmd_state(args: argparse.Namespace) -> int:
     perception.save(out / "rectangles.json")
     image = render_perception_image(design, perception)
     cv2.imwrite(str(out / "perception.png"), image[:, :, ::-1])
+    from appliance.state.image import render_state_image
+
+    cv2.imwrite(str(out / "state.png"), render_state_image(design, state)[:, :, ::-1])
     if args.json:
         print(json.dumps(state.model_dump(mode="json")))
     else:
         print(f"{design.frame_id}: {len(state.installed)} installed, "
               f"{len(state.uninstalled)} uninstalled (profile {perception.profile}, "
-              f"back-end {state.backend}, {len(state.audit)} reconciliation changes)")
-        print(f"wrote {out / 'state.json'}, {out / 'rectangles.json'}, {out / 'perception.png'}")
+              f"back-end {state.backend}, {len(state.audit)} reconciliation changes) -> {out}")
     return 0
 
 

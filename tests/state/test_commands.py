@@ -23,6 +23,7 @@ def test_state_command_writes_state_rectangles_and_perception_image(rendered, tm
         assert key in state["components"][0]
     assert json.loads((out / "rectangles.json").read_text())["rectangles"]
     assert (out / "perception.png").read_bytes()[:4] == b"\x89PNG"
+    assert (out / "state.png").read_bytes()[:4] == b"\x89PNG"
 
 
 def test_state_command_on_a_bad_frame_folder_exits_2_with_one_line(rendered, tmp_path, capsys):
