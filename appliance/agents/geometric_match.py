@@ -54,6 +54,10 @@ class MatchParams(BaseModel):
     support_share: float = Field(0.3, ge=0, le=1, description="top share enough with a rect")
     min_visible: float = Field(0.2, ge=0, le=1, description="visible share to judge by depth")
     min_pixels: int = Field(12, ge=1, description="fewer visible pixels: depth cannot judge")
+    blind_no_depth: float = Field(0.6, ge=0, le=1, description="no-depth share: depth is blind")
+    colour_present: float = Field(0.8, ge=0, le=1, description="lumber-colour share: present")
+    colour_table_fp: float = Field(
+        0.15, ge=0, le=1, description="colour decides only if the table passes as lumber less")
 
 
 @dataclass
@@ -166,8 +170,14 @@ def _layer_hidden(c: Component, design_slot: list[Component]) -> bool:
 
 
 def decide(c: Component, fit: _Fit, ev: ComponentEvidence | None, hidden: bool,
-           p: MatchParams, profile: WidthProfile | None = None) -> ComponentMatch:
-    """One member's decision from its rectangle fit and its own depth evidence."""
+           p: MatchParams, profile: WidthProfile | None = None,
+           table_fp: float | None = None) -> ComponentMatch:
+    """One member's decision from its rectangle fit and its own depth evidence.
+
+    ``table_fp``: in this frame, the share of seen-empty footprints whose colour passes
+    as lumber; colour decides a depth-blind member only where the table does not look
+    like lumber (a tarp, steel), never on a plywood table.
+    """
     rect_ok = fit.rect is not None and fit.quality >= p.good_quality
     status, matched, why = "not_matched", None, ""
     if profile is not None and profile.sunken():
@@ -200,6 +210,12 @@ def decide(c: Component, fit: _Fit, ev: ComponentEvidence | None, hidden: bool,
         elif rect_ok:
             status, matched = "partial_match", fit.rect
             why = f"occluded ({ev.occluded:.0%}); rect {fit.rect} fits ({fit.quality:.2f})"
+        elif (table_fp is not None and table_fp <= p.colour_table_fp
+              and ev.no_depth >= p.blind_no_depth and ev.occluded < 0.2
+              and ev.lumber_color >= p.colour_present):
+            status = "partial_match"
+            why = (f"depth blind here (no depth {ev.no_depth:.0%}); {ev.lumber_color:.0%} looks "
+                   f"like lumber where the table does only {table_fp:.0%}")
         else:
             status = "unclear"
             why = f"footprint occluded {ev.occluded:.0%}, no depth {ev.no_depth:.0%}"
@@ -217,12 +233,23 @@ def decide(c: Component, fit: _Fit, ev: ComponentEvidence | None, hidden: bool,
                           matched_to=matched, design_rectangle_id=None, reason=why[:400])
 
 
+def table_colour_fp(evidence: list[ComponentEvidence], min_refs: int = 3) -> float | None:
+    """Mean lumber-colour share over footprints seen empty (table visible), if enough."""
+    refs = []
+    for e in evidence:
+        visible = 1.0 - e.occluded - e.no_depth
+        if e.pixels > 0 and visible >= 0.5 and e.at_table >= 0.8 * visible:
+            refs.append(e.lumber_color)
+    return float(sum(refs) / len(refs)) if len(refs) >= min_refs else None
+
+
 def match_components(design: Design, rects: list[Rectangle],
                      evidence: list[ComponentEvidence], p: MatchParams,
                      excluded: list[str] | None = None,
                      profiles: dict[str, WidthProfile] | None = None) -> MatchReply:
     """The Match agent's reply for every design component."""
     profiles = profiles or {}
+    table_fp = table_colour_fp(evidence)
     fits = assign(design, rects, p)
     ev_by = {e.component_id: e for e in evidence}
     by_slot: dict[tuple, list[Component]] = {}
@@ -242,7 +269,7 @@ def match_components(design: Design, rects: list[Rectangle],
             hidden = c.geometry.z_range[1] < seen.geometry.z_range[1]
             if c.geometry.z_range[1] > seen.geometry.z_range[1]:
                 fit = _Fit(None, 0.0)
-        m = decide(c, fit, ev, hidden, p, profiles.get(c.component_id))
+        m = decide(c, fit, ev, hidden, p, profiles.get(c.component_id), table_fp)
         m.design_rectangle_id = f"rect_{index:03d}"
         matches.append(m)
     return MatchReply(filtered_rectangles=sorted(excluded or []), component_matches=matches)

@@ -170,3 +170,28 @@ def test_empty_slot_between_installed_boards_is_not_matched(design):
     assert by["window_1_trimmer_right_1"].match_status == "not_matched"
     assert "width" in by["window_1_trimmer_right_1"].reason
     assert by["window_1_trimmer_right_2"].match_status == "matched_with_high_confidence"
+
+
+def _blind(design, installed, table_lumber: float):
+    """Evidence where stud_1 lies in the depth-blind band; the table's colour as given."""
+    p = synthetic_perception(design, installed, np.random.default_rng(11))
+    evs = []
+    for e in p.evidence:
+        if e.component_id == "stud_1":
+            e = e.model_copy(update={"at_top": 0.0, "at_table": 0.0, "no_depth": 1.0,
+                                     "lumber_color": 0.95})
+        elif e.component_id not in installed:
+            e = e.model_copy(update={"at_table": 1.0 - e.at_top, "lumber_color": table_lumber})
+        evs.append(e)
+    rects = [r for r in p.rectangles if r.center[0] > 3.0]  # no rectangle without depth
+    return p.model_copy(update={"evidence": evs, "rectangles": rects})
+
+
+def test_depth_blind_member_is_decided_by_colour_only_off_a_lumber_coloured_table(design):
+    installed = {"bottom_plate", "stud_1", "stud_2"}
+    on_tarp = _blind(design, installed, table_lumber=0.02)
+    by = _status(GeometricBackend().match(_inputs(design, on_tarp)))
+    assert by["stud_1"].match_status == "partial_match" and "depth blind" in by["stud_1"].reason
+    on_plywood = _blind(design, installed, table_lumber=0.9)
+    by = _status(GeometricBackend().match(_inputs(design, on_plywood)))
+    assert by["stud_1"].match_status == "unclear"
