@@ -17,6 +17,12 @@ from appliance.camera.frame import Frame
 from appliance.errors import FramewrightError
 from appliance.perception.geometry import INCH, project, rays_to_plane
 from appliance.perception.settings import CalibrationSettings
+from appliance.perception.table_plane import (
+    TablePlane,
+    fit_table_plane,
+    solve_pose,
+    table_error_in,
+)
 
 
 class CalibrationError(FramewrightError):
@@ -123,36 +129,43 @@ def _depth_at(depth_m: np.ndarray, uv: np.ndarray, r: int = 3) -> np.ndarray:
     return out
 
 
-def _refine_with_depth(T: np.ndarray, obj: np.ndarray, img: np.ndarray, K: np.ndarray,
-                       centres: np.ndarray, depth: np.ndarray) -> np.ndarray:
-    """Joint least squares: corner reprojection (px) plus marker-centre depth (1 px per 2 cm)."""
-    import cv2
-    from scipy.optimize import least_squares
+def _region(workcell: Any, layout: dict[int, np.ndarray]) -> tuple[float, float, float, float]:
+    """The table top (x0, y0, x1, y1) metres: the workcell's table, else the markers' extent."""
+    table = _get(workcell, "table")
+    xr = _get(table, "x_range") if table is not None else None
+    if xr is not None:
+        yr = _get(table, "y_range")
+        return float(xr[0]), float(yr[0]), float(xr[1]), float(yr[1])
+    allc = np.concatenate(list(layout.values()))
+    return (float(allc[:, 0].min()), float(allc[:, 1].min()), float(allc[:, 0].max()),
+            float(allc[:, 1].max()))
 
-    ok = np.isfinite(depth)
-    if ok.sum() < 3:
-        return T
-    rvec0 = cv2.Rodrigues(T[:3, :3])[0].ravel()
 
-    def pose(x: np.ndarray) -> np.ndarray:
-        P = np.eye(4)
-        P[:3, :3] = cv2.Rodrigues(x[:3])[0]
-        P[:3, 3] = x[3:]
-        return P
-
-    def residuals(x: np.ndarray) -> np.ndarray:
-        P = pose(x)
-        reproj = (project(obj, K, P) - img).ravel()
-        z = (centres[ok] @ P[:3, :3].T + P[:3, 3])[:, 2]
-        return np.concatenate([reproj, (z - depth[ok]) / 0.02])
-
-    x0 = np.concatenate([rvec0, T[:3, 3]])
-    sol = least_squares(residuals, x0, loss="huber", f_scale=1.0, max_nfev=50)
-    return pose(sol.x)
+def _initial_pose(found: dict[int, np.ndarray], layout: dict[int, np.ndarray], ids: list[int],
+                  K: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Marker-only PnP, the layout's corner convention tried 4 ways: pose, obj, img."""
+    img = np.concatenate([found[i] for i in ids])
+    best: tuple[float, np.ndarray, np.ndarray] | None = None
+    for shift in range(4):
+        obj = np.concatenate([np.roll(layout[i], -shift, axis=0) for i in ids])
+        T = _pnp(obj, img, K)
+        if T is None or T[2, 3] <= 0:
+            continue
+        err = _rms(project(obj, K, T), img)
+        if best is None or err < best[0]:
+            best = (err, T, obj)
+    if best is None:
+        raise CalibrationError("the marker corners admit no camera pose")
+    return best[1], best[2], img
 
 
 def calibrate(frame: Frame, workcell: Any, settings: CalibrationSettings | None = None) -> Calibration:
-    """Solve T_camera_design from the markers in a frame; CalibrationError if untrustworthy."""
+    """Solve T_camera_design from the markers and the table depth; CalibrationError if untrustworthy.
+
+    Marker PnP gives a first pose; the table plane fitted to the depth around it pins the
+    tilt and height; a joint least squares over corners and plane gives the pose, and its
+    covariance, scaled by ``settings.error_factor``, the reported error bound ``error_in``.
+    """
     settings = settings or CalibrationSettings()
     name, layout = marker_layout(workcell)
     if not layout:
@@ -164,66 +177,51 @@ def calibrate(frame: Frame, workcell: Any, settings: CalibrationSettings | None 
             f"(ids {sorted(found)}); at least {settings.min_markers} are needed")
     ids = sorted(found)
     K = frame.camera.K()
-    img = np.concatenate([found[i] for i in ids])
-    best: tuple[float, np.ndarray, np.ndarray] | None = None
-    for shift in range(4):  # the corner convention of the layout vs. ArUco's, tried 4 ways
-        obj = np.concatenate([np.roll(layout[i], -shift, axis=0) for i in ids])
-        T = _pnp(obj, img, K)
-        if T is None or T[2, 3] <= 0:
-            continue
-        err = _rms(project(obj, K, T), img)
-        if best is None or err < best[0]:
-            best = (err, T, obj)
-    if best is None:
-        raise CalibrationError("the marker corners admit no camera pose")
-    _, T, obj = best
-    centres = np.array([layout[i].mean(axis=0) for i in ids])
+    region = _region(workcell, layout)
+    T, obj, img = _initial_pose(found, layout, ids, K)
     depth_m = frame.depth_m()
-    meas = _depth_at(depth_m, project(centres, K, T))
-    T = _refine_with_depth(T, obj, img, K, centres, meas)
-    error_px = _rms(project(obj, K, T), img)
+    plane: TablePlane | None = None
+    sol = markers_only = solve_pose(T, obj, img, K, None, settings.corner_floor_px)
+    if settings.use_depth:
+        for band in (settings.plane_band_m, settings.plane_band_m):
+            fit = fit_table_plane(depth_m, K, sol.T, region, band, settings.tilt_floor_mrad / 1000,
+                                  settings.depth_scale_error)
+            if fit is None:
+                break
+            plane = fit
+            sol = solve_pose(sol.T, obj, img, K, plane, settings.corner_floor_px)
+    if plane is None and len(ids) < settings.min_markers_without_depth:
+        raise CalibrationError(
+            f"only {len(ids)} markers (ids {ids}) and too little table depth to fit the table "
+            f"plane; {settings.min_markers_without_depth} markers are needed without depth")
+    T = sol.T
+    error_px = sol.error_px
     on_table = rays_to_plane(img, K, T, 0.0)[:, :2]
     residual_in = _rms(on_table, obj[:, :2]) / INCH
-    error_in = _pose_error_in(T, obj, img, K, len(ids), residual_in)
+    expected_in = float(np.hypot(table_error_in(sol, K, region), settings.systematic_in))
+    error_in = settings.error_factor * expected_in
+    centres = np.array([layout[i].mean(axis=0) for i in ids])
+    meas = _depth_at(depth_m, project(centres, K, T))
     pred = (centres @ T[:3, :3].T + T[:3, 3])[:, 2]
     depth_error = float(np.nanmedian(np.abs(pred - meas))) if np.isfinite(meas).any() else None
+    disagree = sol.plane_sigmas is not None and (
+        np.abs(sol.plane_sigmas).max() > settings.max_plane_sigmas
+        or (error_px > settings.max_error_px and markers_only.error_px <= settings.max_error_px))
+    if disagree:
+        raise CalibrationError(
+            f"the markers and the table depth disagree (reprojection {error_px:.2f} px with the "
+            f"depth plane, {markers_only.error_px:.2f} px without): markers not on the table "
+            "plane, or bad depth")
     if error_px > settings.max_error_px:
         raise CalibrationError(
             f"marker reprojection error {error_px:.2f} px exceeds {settings.max_error_px} px "
             "(markers moved relative to the layout, or a wrong workcell file)")
     if error_in > settings.max_error_in:
         raise CalibrationError(
-            f"calibration error on the table {error_in:.3f} in exceeds {settings.max_error_in} in")
+            f"calibration error bound on the table {error_in:.3f} in exceeds "
+            f"{settings.max_error_in} in ({len(ids)} markers {ids}"
+            + (", no table depth" if plane is None else "") + "): too few or badly spread markers")
     return Calibration(T, error_px, error_in, ids, depth_error, name, residual_in, layout)
-
-
-def _pose_error_in(T: np.ndarray, obj: np.ndarray, img: np.ndarray, K: np.ndarray,
-                   markers: int, residual_in: float) -> float:
-    """Estimated error of the pose on the table (inches), by leaving one marker out at a time.
-
-    Each marker's corners are dropped in turn, the pose re-solved, and table points inside
-    the marker layout mapped through both poses; the RMS displacement estimates how far the
-    solved design frame may be off (corner noise averages out over many markers).
-    """
-    if markers < 4:
-        return residual_in  # too few markers to cross-check: the corner residual it is
-    lo, hi = obj[:, :2].min(axis=0), obj[:, :2].max(axis=0)
-    gx, gy = np.meshgrid(np.linspace(lo[0], hi[0], 5), np.linspace(lo[1], hi[1], 4))
-    probe = np.c_[gx.ravel(), gy.ravel(), np.zeros(gx.size)]
-    pix = project(probe, K, T)
-    errs = []
-    for m in range(markers):
-        keep = np.ones(len(obj), bool)
-        keep[4 * m:4 * m + 4] = False
-        T_m = _pnp(obj[keep], img[keep], K)
-        if T_m is None:
-            continue
-        moved = rays_to_plane(pix, K, T_m, 0.0)[:, :2]
-        errs.append(np.mean(np.sum((moved - probe[:, :2]) ** 2, axis=1)))
-    if not errs:
-        return residual_in
-    # Leave-one-out solves use fewer markers than the full one: scale to the full set.
-    return float(np.sqrt(np.mean(errs) * (markers - 1) / markers)) / INCH
 
 
 def marker_shift(frame: Frame, calibration: Calibration, margin_px: int = 24) -> tuple[int, float]:

@@ -38,8 +38,22 @@ class CalibrationSettings(_S):
 
     min_markers: int = Field(3, ge=2, le=50, description="fewest markers a calibration may use")
     max_error_px: float = Field(2.0, gt=0, le=50, description="largest RMS reprojection error, px")
-    max_error_in: float = Field(0.25, gt=0, le=10, description="largest RMS error on the table, in")
+    max_error_in: float = Field(0.25, gt=0, le=10, description="largest error bound on the table, in")
     moved_px: float = Field(3.0, gt=0, le=100, description="marker shift that means 'moved', px")
+    use_depth: bool = Field(True, description="fit the table plane from depth to pin tilt/height")
+    min_markers_without_depth: int = Field(
+        4, ge=2, le=50, description="fewest markers when the table depth cannot be fitted")
+    plane_band_m: float = Field(0.15, gt=0.005, le=0.5, description="first plane-fit band about z=0, m")
+    tilt_floor_mrad: float = Field(
+        0.3, ge=0, le=20, description="plane tilt std floor (table flatness, depth distortion), mrad")
+    depth_scale_error: float = Field(0.01, ge=0, le=0.2, description="relative depth scale error")
+    corner_floor_px: float = Field(0.15, gt=0, le=5, description="smallest corner noise assumed, px")
+    error_factor: float = Field(
+        2.0, ge=1, le=10, description="error_in = this x the expected RMS table error (a bound)")
+    systematic_in: float = Field(
+        0.05, ge=0, le=1, description="unmodelled error (marker placement, corner bias), in")
+    max_plane_sigmas: float = Field(
+        5.0, gt=0, le=100, description="largest marker/plane disagreement, in plane sigmas")
 
 
 class PerceptionSettings(_S):

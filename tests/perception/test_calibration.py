@@ -68,3 +68,43 @@ def test_cli_calibrate_writes_camera_json_keeping_the_rest(tmp_path, frame, caps
 def test_cli_calibrate_bad_folder_exits_2(tmp_path, capsys):
     assert main(["calibrate", "--frame", str(tmp_path / "nope")]) == 2
     assert "not a frame folder" in capsys.readouterr().err
+
+
+def _three_in_a_row(design, tilt_deg, seed):
+    row = dict(LAYOUT, markers=[m for m in LAYOUT["markers"] if m["id"] in (3, 4, 5)])
+    return render(design, set(), T=camera_pose(3.8, tilt_deg=tilt_deg, yaw_deg=2.0), layout=row,
+                  seed=seed)
+
+
+@pytest.mark.parametrize("tilt_deg", [3.0, 6.0])
+def test_three_markers_in_a_row_are_pinned_by_the_table_depth(design, tilt_deg):
+    f = _three_in_a_row(design, tilt_deg, seed=11)
+    cal = calibrate(f, LAYOUT)
+    true = _table_error_in(cal.T_camera_design, f.camera.T(), f.camera.K())
+    assert cal.marker_ids == [3, 4, 5]
+    assert true < 0.25
+    assert cal.error_in >= true  # the reported bound does not understate the real error
+
+
+def test_error_bound_is_not_below_the_true_error_over_varied_views(design, installed):
+    for seed, (height, tilt, yaw) in enumerate([(3.6, 0.0, -3.0), (3.9, 6.5, 4.0), (4.0, 9.5, 1.0)]):
+        f = render(design, installed, T=camera_pose(height, tilt_deg=tilt, yaw_deg=yaw),
+                   seed=20 + seed, depth_noise_m=0.02)
+        cal = calibrate(f, LAYOUT)
+        assert cal.error_in >= _table_error_in(cal.T_camera_design, f.camera.T(), f.camera.K())
+
+
+def test_three_markers_without_table_depth_are_refused(design):
+    f = _three_in_a_row(design, 6.0, seed=12)
+    f.depth = np.zeros_like(f.depth)
+    with pytest.raises(CalibrationError, match="too little table depth"):
+        calibrate(f, LAYOUT)
+
+
+def test_depth_that_disagrees_with_the_markers_is_refused(frame):
+    bent = __import__("copy").copy(frame)
+    h, w = frame.depth.shape
+    ramp = (np.arange(w)[None, :] - w / 2) * 0.15  # depth units (mm): a 0.7 deg false tilt
+    bent.depth = np.clip(frame.depth + ramp, 0, 65535).astype(np.uint16)
+    with pytest.raises(CalibrationError, match="markers and the table depth disagree"):
+        calibrate(bent, LAYOUT)
