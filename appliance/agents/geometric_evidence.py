@@ -77,16 +77,19 @@ def width_profiles(frame: Frame, design: Design, occluder_in: float = 2.5,
     pts = np.concatenate([_grid(c) for c in comps])
     tops = np.repeat([float(c.geometry.z_range[1]) for c in comps], ACROSS * ALONG)
     h = heights_at(frame, pts, tops).reshape(len(comps), ACROSS, ALONG)
+    top_c = np.array([float(c.geometry.z_range[1]) for c in comps])[:, None, None]
+    h = np.where(h > top_c + occluder_in, np.nan, h)  # a person, an arm, a held board
+    finite = np.isfinite(h)
+    valid = finite.mean(axis=(1, 2)) >= min_valid
+    with np.errstate(all="ignore"):
+        import warnings
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN rows stay NaN
+            prof = np.nanmedian(h, axis=2)  # (components, ACROSS)
     out: dict[str, WidthProfile] = {}
     for i, c in enumerate(comps):
-        top = float(c.geometry.z_range[1])
-        hv = h[i]
-        hv = np.where(hv > top + occluder_in, np.nan, hv)  # a person, an arm, a held board
-        valid = float(np.isfinite(hv).mean()) >= min_valid
-        with np.errstate(all="ignore"):
-            prof = tuple(float(v) for v in np.nanmedian(
-                np.where(np.isfinite(hv).any(axis=1, keepdims=True), hv, 0.0), axis=1))
-        prof = tuple(v if np.isfinite(hv[k]).any() else float("nan") for k, v in enumerate(prof))
-        out[c.component_id] = WidthProfile(prof, top, valid)
+        out[c.component_id] = WidthProfile(tuple(float(v) for v in prof[i]),
+                                           float(top_c[i, 0, 0]), bool(valid[i]))
     frame.meta["fw_width_profiles"] = (key, out)
     return out

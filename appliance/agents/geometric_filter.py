@@ -55,6 +55,8 @@ class _Footprint:
     length: float
     width: float
     angle: float
+    lo: np.ndarray
+    hi: np.ndarray
 
 
 def footprints(design: Design) -> list[_Footprint]:
@@ -63,7 +65,8 @@ def footprints(design: Design) -> list[_Footprint]:
     for c in design.components:
         hull = convex(np.asarray(c.geometry.corners))
         out.append(_Footprint(c.component_id, hull, poly_area(hull), float(c.geometry.z_range[1]),
-                              c.geometry.length, c.geometry.width, c.geometry.orientation_deg))
+                              c.geometry.length, c.geometry.width, c.geometry.orientation_deg,
+                              hull.min(axis=0), hull.max(axis=0)))
     return out
 
 
@@ -139,7 +142,9 @@ def filter_rectangles(design: Design, rects: list[Rectangle], frame: Frame | Non
         if not fits:
             rejected[r.id] = f"no member is {length:.1f} x {width:.1f} in at {r.orientation_deg:.0f} deg"
             continue
-        over = [(intersection_area(hull, f.hull) / area, f) for f in prints]
+        lo, hi = hull.min(axis=0), hull.max(axis=0)
+        near = [f for f in prints if (f.lo <= hi).all() and (f.hi >= lo).all()]
+        over = [(intersection_area(hull, f.hull) / area, f) for f in near]
         over = [(s, f) for s, f in over if s > 0.05]
         if sum(s for s, _ in over) < params.min_footprint_share:
             rejected[r.id] = "detached from every member footprint"
