@@ -230,20 +230,25 @@ def perceive(frame: Frame, design: Design, settings: PerceptionSettings | None =
     raster = geo.DesignRaster.around(design.extent(), settings.margin_in, settings.px_per_inch)
     tops = member_tops_m(design)
     expected = part.level_mask(design, raster, max(tops)) if settings.depth_offset else None
+    decision = None
+    if profile == "auto":
+        decision = detect_profile(frame, settings.auto_profile)
+        profile = decision.profile
+    if profile not in ("indoor", "outdoor"):
+        from appliance.errors import BadInputError
+
+        raise BadInputError(None, f"unknown perception profile {profile!r} (auto|indoor|outdoor)")
+    w = settings.weights(profile)
     surf = measure_surface(frame.depth_m(), K, T, raster, tops, settings.height_tol_in * INCH,
-                           expected, settings.low_tol_in * INCH)
+                           expected, settings.low_tol_in * INCH,
+                           None if w.depth_consistency_in is None else w.depth_consistency_in * INCH,
+                           w.depth_min_support)
     m1, m2, _ = level_maps(raster, K, T, max(tops))
     rgb = cv2.remap(frame.color, m1, m2, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT)
     lab = lab_image(rgb)
     region = surf.inside & _table_region(design, raster, settings.margin_in)
     on_design = design_mask(design, raster)
     times["observe"] = (time.perf_counter() - t0) * 1000
-    if profile == "auto":
-        profile = detect_profile(lab, surf.heights[0.0], region & ~on_design)
-    if profile not in ("indoor", "outdoor"):
-        from appliance.errors import BadInputError
-
-        raise BadInputError(None, f"unknown perception profile {profile!r} (auto|indoor|outdoor)")
     t = time.perf_counter()
     if settings.fast:
         rects = _product_rectangles(design, surf, raster, region, settings)
@@ -272,4 +277,6 @@ def perceive(frame: Frame, design: Design, settings: PerceptionSettings | None =
     times["total"] = (time.perf_counter() - t0) * 1000
     return Perception(design=design.frame_id, profile=profile, rectangles=rectangles,
                       evidence=evidence, timings_ms={k: round(v, 2) for k, v in times.items()},
-                      mask_share=round(mask_share, 4), depth_offset_px=list(surf.offset))
+                      mask_share=round(mask_share, 4), depth_offset_px=list(surf.offset),
+                      profile_auto=None if decision is None else {
+                          "p_outdoor": round(decision.p_outdoor, 4), "sure": decision.sure})

@@ -22,6 +22,18 @@ class ProfileWeights(_S):
     mask_inconsistent_depth: bool = Field(
         False, description="drop pixels whose depth is missing or off every member height"
     )
+    depth_consistency_in: float | None = Field(
+        None, gt=0, le=12, description="product pipeline: drop depth this far off its 5x5 median")
+    depth_min_support: float = Field(
+        0.0, ge=0, le=1, description="product pipeline: valid-depth share a 5x5 window needs")
+
+
+# Fitted by tests/bench/fit_profile.py (see docs/perception.md, "Auto profile").
+_AUTO_CUES = ("band", "drop_m", "ground_share", "ground_match", "shadow_blue", "noise", "glare")
+_AUTO_MEAN = (0.017891, 0.562827, 0.29685, 25.6815, 0.022359, 0.681519, 0.112099)
+_AUTO_SCALE = (0.006075, 0.241679, 0.039822, 21.520604, 0.141197, 0.052168, 0.176343)
+_AUTO_WEIGHTS = (1.6705, -1.9886, -0.2726, -0.8468, 0.3099, -0.4866, -0.0959)
+_AUTO_BIAS = 0.0711
 
 
 def _indoor() -> ProfileWeights:
@@ -30,7 +42,25 @@ def _indoor() -> ProfileWeights:
 
 def _outdoor() -> ProfileWeights:
     return ProfileWeights(wz=80.0, color_weight=0.6, score_color=0.15, score_depth=0.65,
-                          score_position=0.2, mask_inconsistent_depth=True)
+                          score_position=0.2, mask_inconsistent_depth=True,
+                          depth_consistency_in=2.0, depth_min_support=0.5)
+
+
+class AutoProfileSettings(_S):
+    """`profile="auto"`: logistic regression P(outdoor) over standardised frame cues.
+
+    Fitted by tests/bench/fit_profile.py (training seeds) and scored on held-out seeds.
+    """
+
+    cues: list[str] = Field(default_factory=lambda: list(_AUTO_CUES), description="cue names")
+    mean: list[float] = Field(default_factory=lambda: list(_AUTO_MEAN), description="cue means")
+    scale: list[float] = Field(default_factory=lambda: list(_AUTO_SCALE), description="cue stds")
+    weights: list[float] = Field(default_factory=lambda: list(_AUTO_WEIGHTS),
+                                 description="logistic weights of the standardised cues")
+    bias: float = Field(_AUTO_BIAS, ge=-50, le=50, description="logistic bias")
+    margin: float = Field(0.3, ge=0, lt=0.5, description="|P - 0.5| below this: unsure")
+    unsure: str = Field("indoor", pattern="^(indoor|outdoor)$",
+                        description="profile used when unsure (the safer one)")
 
 
 class CalibrationSettings(_S):
@@ -87,6 +117,7 @@ class PerceptionSettings(_S):
     track_keep_frames: int = Field(3, ge=0, le=100, description="frames an occluded track survives")
     track_smoothing: float = Field(0.5, ge=0, le=1, description="weight of the new corners (EMA)")
     calibration: CalibrationSettings = Field(default_factory=CalibrationSettings)
+    auto_profile: AutoProfileSettings = Field(default_factory=AutoProfileSettings)
 
     def weights(self, profile: str) -> ProfileWeights:
         """The segmentation weights of one profile ('indoor' or 'outdoor')."""

@@ -47,10 +47,14 @@ def level_maps(raster: DesignRaster, K: np.ndarray, T: np.ndarray,
     return _MAPS[key]
 
 
-def smoothed_height(depth_m: np.ndarray, K: np.ndarray, T: np.ndarray) -> np.ndarray:
+def smoothed_height(depth_m: np.ndarray, K: np.ndarray, T: np.ndarray,
+                    consistency_m: float | None = None, min_support: float = 0.0) -> np.ndarray:
     """Height above the table (m) of every camera pixel, 5x5-median filtered; NaN = no depth.
 
     The median removes white noise and flying pixels at member edges; holes do not spread.
+    ``consistency_m`` (the outdoor profile) also drops pixels whose raw height is farther
+    than this from their 5x5 median, and ``min_support`` those whose 5x5 window has less
+    than this share of valid depth (glare and dropout edges, where the median is a guess).
     """
     import cv2
 
@@ -60,7 +64,13 @@ def smoothed_height(depth_m: np.ndarray, K: np.ndarray, T: np.ndarray) -> np.nda
     # the median is not pulled by a hole's fill value more than by one outlier.
     filled = np.where(valid, h, np.float32(-0.05)).astype(np.float32)
     med = cv2.medianBlur(filled, 5)
-    return np.where(valid, med, np.nan).astype(np.float32)
+    keep = valid
+    if consistency_m is not None:
+        keep = keep & (np.abs(filled - med) <= np.float32(consistency_m))
+    if min_support > 0:
+        support = cv2.boxFilter(valid.astype(np.float32), -1, (5, 5))
+        keep = keep & (support >= np.float32(min_support))
+    return np.where(keep, med, np.nan).astype(np.float32)
 
 
 @dataclass
@@ -115,16 +125,18 @@ def depth_offset(at_top: np.ndarray, expected: np.ndarray, reach: int = 3) -> tu
 
 def measure_surface(depth_m: np.ndarray, K: np.ndarray, T: np.ndarray, raster: DesignRaster,
                     tops_m: list[float], tol_m: float, expected_top: np.ndarray | None = None,
-                    low_tol_m: float | None = None) -> Surface:
+                    low_tol_m: float | None = None, consistency_m: float | None = None,
+                    min_support: float = 0.0) -> Surface:
     """Sample the smoothed height image at every level and decide each cell's surface.
 
     ``expected_top`` (the design's top-level footprints) lets the depth-to-design offset be
     estimated and removed; ``low_tol_m`` caps the tolerance below a member level (a side
-    face seen obliquely stands just below the top, beside the member).
+    face seen obliquely stands just below the top, beside the member); ``consistency_m``
+    and ``min_support`` mask inconsistent depth (see :func:`smoothed_height`).
     """
     import cv2
 
-    h_cam = smoothed_height(depth_m, K, T)
+    h_cam = smoothed_height(depth_m, K, T, consistency_m, min_support)
     levels = sorted({0.0} | {round(t, 5) for t in tops_m})
     raw = {}
     inside = None
