@@ -69,8 +69,9 @@ def profile_cues(frame: Frame) -> dict[str, float]:
 
     h, depth, z = _heights(frame)
     fx = frame.camera.fx
-    rgb = frame.color[::STEP, ::STEP].astype(np.float32) + 1.0
-    lab = cv2.cvtColor(frame.color[::STEP, ::STEP], cv2.COLOR_RGB2Lab).astype(np.float32)
+    small = np.ascontiguousarray(frame.color[::STEP, ::STEP])
+    rgb = small.astype(np.float32) + 1.0
+    lab = cv2.cvtColor(small.astype(np.float32) * np.float32(1 / 255), cv2.COLOR_RGB2Lab)
     ok = np.isfinite(h)
     n_ok = max(int(ok.sum()), 1)
     hv = np.where(ok, h, 0.0)
@@ -84,13 +85,13 @@ def profile_cues(frame: Frame) -> dict[str, float]:
         cues["drop_m"] = math.nan
     if ground.sum() >= 50 and table.sum() >= 50:
         d = np.median(lab[ground], axis=0) - np.median(lab[table], axis=0)
-        # Lab of uint8 images: L scaled to 0..255; chroma differences count double.
-        cues["ground_match"] = float(math.hypot(d[0] * 100 / 255, 2 * math.hypot(d[1], d[2])))
+        # Chroma differences count double (a tarp's colour, not its shading).
+        cues["ground_match"] = float(math.hypot(d[0], 2 * math.hypot(d[1], d[2])))
     else:
         cues["ground_match"] = math.nan
     cues["shadow_blue"] = _shadow_blue(rgb, table)
     cues["noise"] = _plane_noise(h, ok & (np.abs(hv) < 0.03)) / (z * z / fx)
-    cues["glare"] = float(np.mean(frame.color[::STEP, ::STEP].max(axis=2) >= 250))
+    cues["glare"] = float(np.mean(small.max(axis=2) >= 250))
     return cues
 
 

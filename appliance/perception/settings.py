@@ -59,8 +59,9 @@ class AutoProfileSettings(_S):
                                  description="logistic weights of the standardised cues")
     bias: float = Field(_AUTO_BIAS, ge=-50, le=50, description="logistic bias")
     margin: float = Field(0.3, ge=0, lt=0.5, description="|P - 0.5| below this: unsure")
-    unsure: str = Field("indoor", pattern="^(indoor|outdoor)$",
-                        description="profile used when unsure (the safer one)")
+    unsure: str = Field("outdoor", pattern="^(indoor|outdoor)$",
+                        description="profile used when unsure (the safer one: masking "
+                                    "inconsistent depth only turns doubtful depth into no depth)")
 
 
 class CalibrationSettings(_S):

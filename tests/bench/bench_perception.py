@@ -76,6 +76,7 @@ def main() -> None:
     cal_err, fast_cpu, fast_wall, paper_cpu, paper_wall, profiles = [], [], [], [], [], []
     paper_score = Score()
     refused: list[str] = []
+    unsure: list[bool] = []
     trackers: dict[str, Tracker] = {}
     for fd in sorted(p for p in folder.iterdir() if p.is_dir()):
         frame = read_frame_dir(fd)
@@ -95,6 +96,7 @@ def main() -> None:
         fast_cpu.append(c_ms)
         fast_wall.append(w_ms)
         profiles.append(p.profile == truth["setting"])
+        unsure.append(not (p.model_dump().get("profile_auto") or {}).get("sure", True))
         scores[name] = scores.get(name, Score()) + score_frame(design, p, truth)[0]
         if len(paper_cpu) < PAPER_FRAMES and len(truth["installed"]) >= 10:
             slow = PerceptionSettings(fast=False)
@@ -114,7 +116,9 @@ def main() -> None:
     print(f"calibration_error_p50: {statistics.median(cal_err):.3f} in (target < 0.25)")
     print(f"calibration_error_max: {max(cal_err):.3f} in (target < 0.25)")
     print(f"calibration_refused: {len(refused)} of {len(profiles)} frames (markers hidden; true pose used)")
-    print(f"auto_profile_correct: {100 * sum(profiles) / len(profiles):.0f} % (target 100)")
+    print(f"auto_profile_correct: {100 * sum(profiles) / len(profiles):.0f} % (target 100; "
+          f"{sum(profiles)}/{len(profiles)}, held-out fit figure: tests/bench/fit_profile.py)")
+    print(f"auto_profile_unsure: {100 * sum(unsure) / len(unsure):.0f} % (safer profile used)")
     print(f"perception_time_fast_p50: {statistics.median(fast_cpu):.0f} ms/frame cpu (target < 150)")
     print(f"perception_time_fast_wall_p50: {statistics.median(fast_wall):.0f} ms/frame wall")
     print(f"perception_time_paper_p50: {statistics.median(paper_cpu):.0f} ms/frame cpu (baseline)")
