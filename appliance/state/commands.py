@@ -93,7 +93,10 @@ def cmd_eval_pss(args: argparse.Namespace) -> int:
     design = _design(args.design)
     config = _config(args.config)
     names = [n.strip() for n in args.backends.split(",") if n.strip()]
-    result = evaluate(design, Path(args.dataset), names, config, max_frames=args.max_frames)
+    from appliance.sim.dataset import ProgressBar
+
+    result = evaluate(design, Path(args.dataset), names, config, max_frames=args.max_frames,
+                      progress=None if args.quiet else ProgressBar("frames"))
     if args.json:
         print(json.dumps(result.as_dict()))
     else:
@@ -123,4 +126,5 @@ def register(sub: Any) -> None:
     pss.add_argument("--config", default=None, help="site.yaml (default: built-in settings)")
     pss.add_argument("--max-frames", type=int, default=None, help="only the first N frames")
     pss.add_argument("--json", action="store_true", help="print the table as JSON")
+    pss.add_argument("--quiet", action="store_true", help="no progress bar on stderr")
     pss.set_defaults(func=cmd_eval_pss)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import logging
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -28,6 +29,8 @@ log = logging.getLogger(__name__)
 COLUMNS: tuple[tuple[str, str, bool], ...] = (
     ("Base", "base", False), ("M", "design_aligned", False), ("M+F", "design_aligned", True))
 SETTINGS = ("indoor", "outdoor")
+#: extra cells, not columns of Table III: the cluttered indoor frames on their own
+SUBSETS = ("indoor_cluttered",)
 MAX_MISTAKES = 50
 
 
@@ -133,7 +136,8 @@ def backend_for(name: str, config: AppConfig) -> tuple[AgentBackend | None, str]
 
 
 def evaluate(design: Design, dataset: Path, backends: list[str], config: AppConfig,
-             max_frames: int | None = None) -> EvalResult:
+             max_frames: int | None = None,
+             progress: Callable[[int, int], None] | None = None) -> EvalResult:
     """Run every back-end in every configuration on every frame of the dataset."""
     from appliance.perception.pipeline import perceive
 
@@ -146,11 +150,12 @@ def evaluate(design: Design, dataset: Path, backends: list[str], config: AppConf
             result.not_run[name] = why
             continue
         chains[name] = AgentChain([backend], invalid_retries=config.agents.invalid_retries)
-        result.cells[name] = {col: {s: Cell() for s in SETTINGS} for col, _, _ in COLUMNS}
+        result.cells[name] = {col: {s: Cell() for s in SETTINGS + SUBSETS}
+                              for col, _, _ in COLUMNS}
     rules = build_rules(design)
     ids = design.ids()
     try:
-        for path in frames:
+        for number, path in enumerate(frames, 1):
             frame = read_frame_dir(path)
             truth = frame.truth or {}
             setting = str(truth.get("setting", "indoor"))
@@ -175,6 +180,11 @@ def evaluate(design: Design, dataset: Path, backends: list[str], config: AppConf
                     if name == "geometric" and col == "M+F":
                         result.synth_ms.append((time.perf_counter() - t1) * 1000)
                     cell.add(truth_set, set(state.installed), ids, path.name)
+                    if setting == "indoor" and truth.get("clutter"):
+                        result.cells[name][col]["indoor_cluttered"].add(
+                            truth_set, set(state.installed), ids, path.name)
+            if progress is not None:
+                progress(number, len(frames))
     finally:
         for chain in chains.values():
             chain.close()
@@ -209,6 +219,12 @@ def format_table(result: EvalResult) -> str:
             lines.append(f"{r[0]:<{widths[0]}}  {r[1]}")
         else:
             lines.append("  ".join(v.ljust(w) for v, w in zip(r, widths, strict=True)))
+    for name, cols in result.cells.items():
+        for sub in SUBSETS:
+            if cols["M+F"][sub].frames:
+                lines.append(f"{name} {sub.replace('_', ' ')} only ({cols['M+F'][sub].frames} "
+                             f"frames): " + ", ".join(f"{c} {_pct(cols[c][sub])}"
+                                                      for c, _, _ in COLUMNS))
     lines += ["", "exact frames / false installed / false uninstalled:"]
     for name, cols in result.cells.items():
         for s in SETTINGS:
