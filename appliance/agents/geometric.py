@@ -15,7 +15,11 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from appliance.agents.base import AgentBackend, AgentInputs
 from appliance.agents.geometric_base import base_match
-from appliance.agents.geometric_evidence import width_profiles
+from appliance.agents.geometric_evidence import (
+    core_heights,
+    small_member_evidence,
+    width_profiles,
+)
 from appliance.agents.geometric_filter import FilterParams, filter_rectangles
 from appliance.agents.geometric_match import MatchParams, match_components
 from appliance.agents.schemas import FilterReply, MatchReply
@@ -62,7 +66,12 @@ class GeometricBackend(AgentBackend):
         kept, dropped = filter_rectangles(inputs.design, rects, None, self.params.filter,
                                           use_depth=False)
         keep = set(kept)
-        profiles = width_profiles(inputs.frame, inputs.design) if inputs.frame else None
+        frame = inputs.frame
+        profiles = width_profiles(frame, inputs.design) if frame is not None else None
+        cores = core_heights(frame, inputs.design) if frame is not None else None
+        evidence = inputs.perception.evidence
+        if frame is not None:
+            evidence = small_member_evidence(frame, inputs.design, evidence)
         return match_components(inputs.design, [r for r in rects if r.id in keep],
-                                inputs.perception.evidence, self.params.match,
-                                excluded=sorted(dropped), profiles=profiles)
+                                evidence, self.params.match,
+                                excluded=sorted(dropped), profiles=profiles, cores=cores)

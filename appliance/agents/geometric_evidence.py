@@ -17,10 +17,12 @@ import numpy as np
 from appliance.agents.geometric_geometry import heights_at
 from appliance.camera.frame import Frame
 from appliance.design.model import Component, Design
+from appliance.perception.model import ComponentEvidence
 
 ACROSS = 7
 ALONG = 40
 INSET = 0.1
+SMALL_LENGTH_IN = 3.0  # shorter members: core samples instead of shares and profiles
 
 
 @dataclass(frozen=True)
@@ -89,7 +91,68 @@ def width_profiles(frame: Frame, design: Design, occluder_in: float = 2.5,
             prof = np.nanmedian(h, axis=2)  # (components, ACROSS)
     out: dict[str, WidthProfile] = {}
     for i, c in enumerate(comps):
+        small = c.geometry.length < SMALL_LENGTH_IN  # its "width" straddles its neighbours
         out[c.component_id] = WidthProfile(tuple(float(v) for v in prof[i]),
-                                           float(top_c[i, 0, 0]), bool(valid[i]))
+                                           float(top_c[i, 0, 0]), bool(valid[i]) and not small)
     frame.meta["fw_width_profiles"] = (key, out)
+    return out
+
+
+@dataclass(frozen=True)
+class CoreHeights:
+    """Raw-depth heights sampled in the inner part of a member's footprint."""
+
+    at_top: float  # share of valid samples at the member's top height
+    valid: float  # share of samples with depth (occluders excluded)
+
+
+def core_heights(frame: Frame, design: Design, tolerance: float = 1.0,
+                 occluder_in: float = 2.5, grid: int = 5) -> dict[str, CoreHeights]:
+    """Every member's core (inner 60 % of its footprint) at its top height, from raw depth.
+
+    For members too small for pixel shares (a 0.9 in cripple is a handful of pixels) the
+    median of a few raw samples in the middle still tells a top face from the table.
+    """
+    t = np.linspace(0.2, 0.8, grid)
+    ss, tt = (m.reshape(-1, 1) for m in np.meshgrid(t, t))
+    pts, tops = [], []
+    for c in design.components:
+        cr = np.asarray(c.geometry.corners, dtype=float)
+        a, b, d = cr[0], cr[1], cr[3]
+        pts.append(a + ss * (b - a) + tt * (d - a))
+        tops.append(float(c.geometry.z_range[1]))
+    top_arr = np.repeat(tops, grid * grid)
+    h = heights_at(frame, np.concatenate(pts), top_arr).reshape(len(tops), grid * grid)
+    top_c = np.asarray(tops)[:, None]
+    h = np.where(h > top_c + occluder_in, np.nan, h)
+    ok = np.isfinite(h)
+    at_top = (np.abs(np.where(ok, h, -99.0) - top_c) <= tolerance).sum(axis=1)
+    n = ok.sum(axis=1)
+    return {c.component_id: CoreHeights(float(at_top[i] / n[i]) if n[i] else 0.0,
+                                        float(n[i] / (grid * grid)))
+            for i, c in enumerate(design.components)}
+
+
+def small_member_evidence(frame: Frame, design: Design, evidence: list[ComponentEvidence],
+                          small_length_in: float = SMALL_LENGTH_IN, present: float = 0.25,
+                          absent: float = 0.1) -> list[ComponentEvidence]:
+    """Perception evidence with small members' pixel shares replaced by raw core samples.
+
+    A member shorter than about two widths covers a handful of pixels at 3.8 m; their shares
+    are dominated by edges and neighbours. Its core samples decide instead: at its top
+    (share 1), at the table or lower (share 0), or undecided (0.4: neither strong nor absent).
+    """
+    small = {c.component_id for c in design.components if c.geometry.length < small_length_in}
+    if not small:
+        return evidence
+    cores = core_heights(frame, design)
+    out = []
+    for e in evidence:
+        core = cores.get(e.component_id)
+        if e.component_id in small and core is not None and core.valid >= 0.6:
+            top = 1.0 if core.at_top >= present else (0.0 if core.at_top <= absent else 0.4)
+            e = e.model_copy(update={"at_top": top, "at_table": 1.0 - top, "occluded": 0.0,
+                                     "no_depth": 0.0, "pixels": max(e.pixels, 25),
+                                     "core_at_top": round(core.at_top, 3)})
+        out.append(e)
     return out

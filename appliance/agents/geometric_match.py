@@ -15,7 +15,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 from scipy.optimize import linear_sum_assignment
 
-from appliance.agents.geometric_evidence import WidthProfile
+from appliance.agents.geometric_evidence import CoreHeights, WidthProfile
 from appliance.agents.geometric_geometry import (
     angle_diff,
     axis_offsets,
@@ -55,6 +55,10 @@ class MatchParams(BaseModel):
     min_visible: float = Field(0.2, ge=0, le=1, description="visible share to judge by depth")
     min_pixels: int = Field(12, ge=1, description="fewer visible pixels: depth cannot judge")
     blind_no_depth: float = Field(0.6, ge=0, le=1, description="no-depth share: depth is blind")
+    core_present: float = Field(
+        0.25, ge=0, le=1, description="small member: raw core samples at its top that mean there")
+    core_absent: float = Field(
+        0.1, ge=0, le=1, description="small member: at most this many at its top means absent")
     colour_present: float = Field(0.8, ge=0, le=1, description="lumber-colour share: present")
     colour_table_fp: float = Field(
         0.15, ge=0, le=1, description="colour decides only if the table passes as lumber less")
@@ -171,7 +175,7 @@ def _layer_hidden(c: Component, design_slot: list[Component]) -> bool:
 
 def decide(c: Component, fit: _Fit, ev: ComponentEvidence | None, hidden: bool,
            p: MatchParams, profile: WidthProfile | None = None,
-           table_fp: float | None = None) -> ComponentMatch:
+           table_fp: float | None = None, core: CoreHeights | None = None) -> ComponentMatch:
     """One member's decision from its rectangle fit and its own depth evidence.
 
     ``table_fp``: in this frame, the share of seen-empty footprints whose colour passes
@@ -210,6 +214,12 @@ def decide(c: Component, fit: _Fit, ev: ComponentEvidence | None, hidden: bool,
         elif rect_ok:
             status, matched = "partial_match", fit.rect
             why = f"occluded ({ev.occluded:.0%}); rect {fit.rect} fits ({fit.quality:.2f})"
+        elif core is not None and core.valid >= 0.6 and ev.occluded < 0.3 and (
+                core.at_top >= p.core_present or core.at_top <= p.core_absent):
+            present = core.at_top >= p.core_present
+            status = "partial_match" if present else "not_matched"
+            why = (f"too few pixels for shares ({ev.pixels}); {core.at_top:.0%} of raw depth "
+                   f"samples in its core at its top height")
         elif (table_fp is not None and table_fp <= p.colour_table_fp
               and ev.no_depth >= p.blind_no_depth and ev.occluded < 0.2
               and ev.lumber_color >= p.colour_present):
@@ -246,9 +256,11 @@ def table_colour_fp(evidence: list[ComponentEvidence], min_refs: int = 3) -> flo
 def match_components(design: Design, rects: list[Rectangle],
                      evidence: list[ComponentEvidence], p: MatchParams,
                      excluded: list[str] | None = None,
-                     profiles: dict[str, WidthProfile] | None = None) -> MatchReply:
+                     profiles: dict[str, WidthProfile] | None = None,
+                     cores: dict[str, CoreHeights] | None = None) -> MatchReply:
     """The Match agent's reply for every design component."""
     profiles = profiles or {}
+    cores = cores or {}
     table_fp = table_colour_fp(evidence)
     fits = assign(design, rects, p)
     ev_by = {e.component_id: e for e in evidence}
@@ -269,7 +281,8 @@ def match_components(design: Design, rects: list[Rectangle],
             hidden = c.geometry.z_range[1] < seen.geometry.z_range[1]
             if c.geometry.z_range[1] > seen.geometry.z_range[1]:
                 fit = _Fit(None, 0.0)
-        m = decide(c, fit, ev, hidden, p, profiles.get(c.component_id), table_fp)
+        m = decide(c, fit, ev, hidden, p, profiles.get(c.component_id), table_fp,
+                   cores.get(c.component_id))
         m.design_rectangle_id = f"rect_{index:03d}"
         matches.append(m)
     return MatchReply(filtered_rectangles=sorted(excluded or []), component_matches=matches)

@@ -193,9 +193,11 @@ def evaluate(design: Design, dataset: Path, backends: list[str], config: AppConf
 
 def _pct(cell: Cell) -> str:
     d = cell.as_dict()
-    if cell.frames == 0:
+    if cell.frames == 0 and not cell.failed:
         return "-"
     if d["accuracy"] is None:
+        if cell.frames == 0 and "unavailable" in cell.reason:
+            return f"not run ({cell.reason.split('unavailable: ')[-1][:60].rstrip(chr(39) + '}')})"
         return f"failed {cell.failed}/{cell.frames + cell.failed}"
     return f"{100 * d['accuracy']:.2f}%"
 

@@ -66,9 +66,11 @@ def synthesize(design: Design, frame: Frame | None, perception: Perception, chai
     tops = {c.component_id: float(c.geometry.z_range[1]) for c in design.components}
     sunken: set[str] = set()
     if frame is not None and mode == "design_aligned":
-        from appliance.agents.geometric_evidence import width_profiles
+        from appliance.agents.geometric_evidence import small_member_evidence, width_profiles
 
         sunken = {cid for cid, prof in width_profiles(frame, design).items() if prof.sunken()}
+        evidence = {e.component_id: e for e in small_member_evidence(
+            frame, design, list(evidence.values()))}
     obs = {cid: observe(decisions[cid], evidence.get(cid), settings.evidence, tops[cid],
                         sunken=cid in sunken) for cid in rules.ids}
     matched = {cid: m.matched_to for cid, m in decisions.items()}
