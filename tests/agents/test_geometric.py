@@ -195,3 +195,21 @@ def test_depth_blind_member_is_decided_by_colour_only_off_a_lumber_coloured_tabl
     on_plywood = _blind(design, installed, table_lumber=0.9)
     by = _status(GeometricBackend().match(_inputs(design, on_plywood)))
     assert by["stud_1"].match_status == "unclear"
+
+
+def test_small_member_is_judged_by_raw_core_samples_not_pixel_shares():
+    from appliance.agents.geometric_evidence import small_member_evidence
+    from appliance.design.model import Design
+    from appliance.perception.model import ComponentEvidence
+
+    data = with_openings(provisional_design()).model_dump(mode="json")
+    tiny = next(c for c in data["components"] if c["component_id"] == "window_1_cripple_up_1")
+    tiny["geometry"].update(bounding_box=[119.25, 93.25, 120.75, 94.125], length=1.5,
+                            width=0.875, orientation_deg=0.0, center=[120.0, 93.6875],
+                            corners=[[119.25, 93.25], [120.75, 93.25], [120.75, 94.125],
+                                     [119.25, 94.125]])
+    design = Design.model_validate(data)
+    noisy = [ComponentEvidence(component_id="window_1_cripple_up_1", pixels=15, at_top=0.3)]
+    there = small_member_evidence(scene_frame(design, {"window_1_cripple_up_1"}), design, noisy)
+    gone = small_member_evidence(scene_frame(design, set()), design, noisy)
+    assert there[0].at_top == 1.0 and gone[0].at_top == 0.0
