@@ -71,7 +71,7 @@ class AgentBackend(ABC):
     def filter(self, inputs: AgentInputs) -> Any:
         """Raw Filter agent reply (JSON text, dict or FilterReply)."""
 
-    def close(self) -> None:
+    def close(self) -> None:  # noqa: B027 - an optional hook, a no-op by default
         """Release models, connections."""
 
 

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, Literal, Union
+from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -56,9 +56,14 @@ class ScriptedSettings(_Backend):
 
 
 BackendSettings = Annotated[
-    Union[GeometricSettings, LlamaCppSettings, OpenAISettings, ScriptedSettings],
+    GeometricSettings | LlamaCppSettings | OpenAISettings | ScriptedSettings,
     Field(discriminator="type"),
 ]
+
+
+def _default_chain() -> list[BackendSettings]:
+    """The geometric back-end alone."""
+    return [GeometricSettings()]
 
 
 class AgentsSettings(BaseModel):
@@ -66,8 +71,6 @@ class AgentsSettings(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
 
-    chain: list[BackendSettings] = Field(
-        default_factory=lambda: [GeometricSettings()], min_length=1, max_length=8
-    )
+    chain: list[BackendSettings] = Field(default_factory=_default_chain, min_length=1, max_length=8)
     use_filter: bool = Field(True, description="run the Filter agent (M+F) before matching")
     invalid_retries: int = Field(1, ge=0, le=5, description="retries of an invalid reply")

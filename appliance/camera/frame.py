@@ -13,6 +13,11 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 from appliance.errors import BadInputError
 
 
+def _default_transform() -> list[list[float]]:
+    """A camera 3.8 m straight above the design origin, looking down."""
+    return [[1, 0, 0, 0], [0, -1, 0, 0], [0, 0, -1, 3.8], [0, 0, 0, 1]]
+
+
 class CameraInfo(BaseModel):
     """Pinhole intrinsics, depth scale and the design-to-camera transform (metres)."""
 
@@ -25,9 +30,7 @@ class CameraInfo(BaseModel):
     cx: float = 640.0
     cy: float = 360.0
     depth_scale: float = Field(0.001, gt=0)
-    T_camera_design: list[list[float]] = Field(
-        default_factory=lambda: [[1, 0, 0, 0], [0, -1, 0, 0], [0, 0, -1, 3.8], [0, 0, 0, 1]]
-    )
+    T_camera_design: list[list[float]] = Field(default_factory=_default_transform)
 
     def K(self) -> np.ndarray:
         """The 3x3 intrinsic matrix."""

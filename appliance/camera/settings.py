@@ -7,6 +7,13 @@ from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
+DepthFilter = Literal["decimation", "spatial", "temporal", "hole_filling"]
+
+
+def _default_filters() -> list[DepthFilter]:
+    """The librealsense post-processing filters on by default."""
+    return ["spatial", "temporal"]
+
 
 class _Cam(BaseModel):
     model_config = ConfigDict(extra="forbid")
@@ -61,9 +68,7 @@ class RealSenseCamera(_Cam):
     width: int = Field(1280, ge=320, le=1920)
     height: int = Field(720, ge=240, le=1080)
     fps: int = Field(15, ge=1, le=90)
-    filters: list[Literal["decimation", "spatial", "temporal", "hole_filling"]] = Field(
-        default_factory=lambda: ["spatial", "temporal"]
-    )
+    filters: list[DepthFilter] = Field(default_factory=_default_filters)
     align: bool = Field(True, description="Align depth to colour with librealsense's rs.align")
     camera_json: Path | None = Field(
         None, description="camera.json holding the calibrated T_camera_design for this mounting"

@@ -227,7 +227,7 @@ def cobots(workcell: Workcell, rng: np.random.Generator) -> list[Prim]:
         shoulder = base + np.array([0, 0, 0.16])
         a, b = 0.43, 0.40
         d = target - shoulder
-        dist = min(np.linalg.norm(d), a + b - 0.02)
+        dist = min(float(np.linalg.norm(d)), a + b - 0.02)
         d = d / np.linalg.norm(d) * dist
         cos_al = (a * a + dist * dist - b * b) / (2 * a * dist)
         al = np.arccos(np.clip(cos_al, -1, 1))

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 
 import cv2
 import numpy as np
@@ -164,7 +164,7 @@ def _light(scene: SceneSpec, rng: np.random.Generator, view: View, raster: Raste
     return ((0.3 + 0.25 * cloud) * sky, direct, sun_col, glint), glare
 
 
-def _shade(albedo: tuple[np.ndarray, ...], lit: Lighting) -> list[np.ndarray]:
+def _shade(albedo: Sequence[np.ndarray], lit: Lighting) -> list[np.ndarray]:
     """Linear radiance planes (R, G, B) from albedo planes and the lighting terms."""
     const, field, col, add = lit
     out = []
@@ -224,7 +224,7 @@ def _cloud_shadow(rng: np.random.Generator, world: shading.Planes, cloud: float)
     """Soft moving cloud shadows on the ground (low-frequency pattern over design x, y); None = none."""
     if cloud < 0.15:
         return None
-    g = rng.standard_normal((6, 6)).astype(np.float32)
+    g: np.ndarray = rng.standard_normal((6, 6)).astype(np.float32)
     g = cv2.resize(g, (64, 64), interpolation=cv2.INTER_CUBIC)
     k = np.float32(63 / 24)
     u = world[0] * k

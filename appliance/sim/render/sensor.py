@@ -81,8 +81,9 @@ def color_pipeline(linear: list[np.ndarray], rng: np.random.Generator, exposure:
     out = cv2.add(out, noise, dtype=cv2.CV_8U)  # saturating
     quality = int(rng.integers(68, 93))
     ok, buf = cv2.imencode(".jpg", out[:, :, ::-1], [cv2.IMWRITE_JPEG_QUALITY, quality])
-    if ok:
-        out = cv2.imdecode(buf, cv2.IMREAD_COLOR)[:, :, ::-1]
+    decoded = cv2.imdecode(buf, cv2.IMREAD_COLOR) if ok else None
+    if decoded is not None:
+        out = decoded[:, :, ::-1]
     return np.ascontiguousarray(out)
 
 
@@ -122,7 +123,7 @@ def depth_pipeline(z: np.ndarray, rng: np.random.Generator, fx: float, setting: 
                    dark: np.ndarray | None = None) -> np.ndarray:
     """True camera-z (metres, 0 or inf = nothing) to a RealSense-like uint16 depth image."""
     h, w = z.shape
-    zt = np.where(np.isfinite(z), z, np.float32(0)).astype(np.float32)
+    zt: np.ndarray = np.where(np.isfinite(z), z, np.float32(0)).astype(np.float32)
     if not effects:
         return np.clip(np.round(zt / depth_scale), 0, 65535).astype(np.uint16)
     baseline, _ = STEREO[setting]
@@ -160,7 +161,7 @@ def depth_pipeline(z: np.ndarray, rng: np.random.Generator, fx: float, setting: 
     # Colour / depth misregistration of a pixel or two.
     dx, dy = int(rng.integers(-2, 3)), int(rng.integers(-1, 2))
     if dx or dy:
-        M = np.float32([[1, 0, dx], [0, 1, dy]])
+        M = np.array([[1, 0, dx], [0, 1, dy]], np.float32)
         zt = cv2.warpAffine(zt, M, (w, h), flags=cv2.INTER_NEAREST, borderValue=0)
     zt *= np.float32(1.0 / depth_scale)
     np.rint(zt, out=zt)

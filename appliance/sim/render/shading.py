@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from types import EllipsisType
 
 import cv2
 import numpy as np
@@ -54,7 +55,7 @@ def transform(pts: Planes, R: np.ndarray, t: np.ndarray | None = None) -> Planes
 
 
 def _plane_coord(world: Planes, axis: np.ndarray, origin: np.ndarray, scale: float,
-                 offset: float, sel: tuple | np.ndarray) -> np.ndarray:
+                 offset: float, sel: EllipsisType | np.ndarray) -> np.ndarray:
     """(P - origin) . axis / scale + offset for the world points selected by ``sel`` (float32)."""
     k = np.asarray(axis, np.float64) / scale
     out = np.float32(k[0]) * world[0][sel]
@@ -89,8 +90,9 @@ def albedo(raster: Raster, prims: list[Prim], world: Planes, start: int = 0,
         dense = count > 0.5 * m.size
         if prim.kind == "poly":
             box = np.s_[r0:r1, c0:c1]
-            sub = [a[box] for a in world]
-            sel = np.s_[...] if dense else m
+            sub: Planes = (world[0][box], world[1][box], world[2][box])
+            sel: EllipsisType | np.ndarray = ... if dense else m
+            assert prim.uv_u is not None and prim.uv_v is not None and prim.uv_origin is not None
             texel = float(p.get("texel", textures.TEXEL_M.get(prim.material, 0.005)))
             ou, ov = p.get("offset", (0.0, 0.0))
             tu = _plane_coord(sub, prim.uv_u, prim.uv_origin, texel, ou, sel)
@@ -175,7 +177,7 @@ def shadow_factor(light: Light, prims: list[Prim], world: Planes, valid: np.ndar
     ref = cv2.remap(zmap, u, v, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=1e6)
     bias = np.float32(0.012)
     ref += bias
-    lit = np.less_equal(z, ref).view(np.uint8).astype(np.float32)
+    lit: np.ndarray = np.less_equal(z, ref).view(np.uint8).astype(np.float32)
     lit[~valid] = 1.0
     if light.softness_px > 0.3:
         lit = cv2.GaussianBlur(lit, (0, 0), light.softness_px)

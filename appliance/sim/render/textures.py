@@ -165,7 +165,7 @@ def concrete(variant: int) -> np.ndarray:
     for _ in range(int(rng.integers(3, 9))):  # oil / water stains
         c = (int(rng.uniform(0, w)), int(rng.uniform(0, h)))
         r = int(rng.uniform(10, 60))
-        spot = np.zeros((h, w), np.float32)
+        spot: np.ndarray = np.zeros((h, w), np.float32)
         cv2.circle(spot, c, r, 1.0, -1)
         spot = cv2.GaussianBlur(spot, (0, 0), r / 3)
         img *= (1 - 0.25 * spot)[..., None]
