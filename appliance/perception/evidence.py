@@ -23,7 +23,7 @@ _INDEX_CACHE: dict[tuple, dict[str, np.ndarray]] = {}
 def _fill(poly_px: np.ndarray, raster: DesignRaster, erode_px: int = 0) -> np.ndarray:
     import cv2
 
-    m = np.zeros((raster.height, raster.width), np.uint8)
+    m: np.ndarray = np.zeros((raster.height, raster.width), np.uint8)
     cv2.fillPoly(m, [np.round(poly_px).astype(np.int32)], 1)
     if erode_px > 0:
         eroded = cv2.erode(m, np.ones((2 * erode_px + 1, 2 * erode_px + 1), np.uint8))

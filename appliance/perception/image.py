@@ -61,7 +61,7 @@ def render_perception_image(design: Design, perception: Perception, transform=No
 
     tf = transform or image_transform(design)
     if background is not None and background.shape[:2] == (tf.height, tf.width):
-        img = (background.astype(np.float32) * 0.35 + 255 * 0.65).astype(np.uint8)
+        img: np.ndarray = (background.astype(np.float32) * 0.35 + 255 * 0.65).astype(np.uint8)
     else:
         img = np.full((tf.height, tf.width, 3), 255, np.uint8)
     # The design outline, faint, so misplacements are visible at a glance.

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -153,7 +154,7 @@ def _rect_stats(corners: np.ndarray, obs: Observation) -> dict:
     hv = obs.height[y0:y1, x0:x1][sel]
     lab = obs.lab[y0:y1, x0:x1][sel]
     ok = np.isfinite(hv)
-    stats = {"height_in": round(float(np.median(hv[ok])) / INCH, 2) if ok.any() else None,
+    stats: dict[str, Any] = {"height_in": round(float(np.median(hv[ok])) / INCH, 2) if ok.any() else None,
              "depth_coverage": round(float(ok.mean()) if hv.size else 0.0, 4), "color": {}}
     if lab.size:
         m, s = lab.mean(axis=0), lab.std(axis=0)

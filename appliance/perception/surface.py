@@ -164,4 +164,5 @@ def measure_surface(depth_m: np.ndarray, K: np.ndarray, T: np.ndarray, raster: D
     surface = heights[top].copy()
     for lv in levels:
         np.copyto(surface, heights[lv], where=at[lv])
+    assert inside is not None  # levels always hold 0.0
     return Surface(levels, heights, at, surface, inside, offset)
