@@ -37,17 +37,21 @@ class DeviceProvider(Protocol):
         """The rs.device objects connected right now."""
 
 
-class UsbDeviceProvider:
-    """Cameras on USB, as librealsense enumerates them."""
+class LazyContext:
+    """The context() half of a DeviceProvider: one rs.context, created on first use."""
 
     def __init__(self) -> None:
         self._ctx: Any = None
 
     def context(self) -> Any:
-        """One rs.context for the process (created on first use)."""
+        """The provider's rs.context (created on first use)."""
         if self._ctx is None:
             self._ctx = rs.context()
         return self._ctx
+
+
+class UsbDeviceProvider(LazyContext):
+    """Cameras on USB, as librealsense enumerates them."""
 
     def devices(self) -> list[Any]:
         """A fresh snapshot of connected devices."""

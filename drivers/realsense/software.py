@@ -14,6 +14,7 @@ import pyrealsense2 as rs
 
 from appliance.camera.frame import CameraInfo, Frame
 from appliance.errors import BadInputError
+from drivers.realsense.live import LazyContext
 
 SOFTWARE_NAME = "Framewright software camera"
 
@@ -107,7 +108,7 @@ class SoftwareCamera:
             sensor.on_video_frame(vf)
 
 
-class SoftwareDeviceProvider:
+class SoftwareDeviceProvider(LazyContext):
     """A DeviceProvider offering one SoftwareCamera that can be plugged in and pulled out.
 
     The live driver streams from it through rs.pipeline like from a USB camera; `unplug()`
@@ -115,15 +116,9 @@ class SoftwareDeviceProvider:
     """
 
     def __init__(self, camera: SoftwareCamera, *, plugged: bool = True) -> None:
+        super().__init__()  # software devices are bound to pipelines with set_device
         self.camera = camera
         self.plugged = plugged
-        self._ctx: Any = None
-
-    def context(self) -> Any:
-        """An rs.context (software devices are bound to pipelines with set_device)."""
-        if self._ctx is None:
-            self._ctx = rs.context()
-        return self._ctx
 
     def devices(self) -> list[Any]:
         """[the software device] while plugged in, else []."""
