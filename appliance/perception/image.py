@@ -6,12 +6,15 @@ design image's own transform so the Match agent can lay one image over the other
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from appliance.design.model import Design
 from appliance.perception.model import Perception
+
+if TYPE_CHECKING:
+    from appliance.design.image import ImageTransform
 
 #: ten distinct colours (RGB), cycled by rectangle index
 PALETTE: tuple[tuple[int, int, int], ...] = (
@@ -20,32 +23,10 @@ PALETTE: tuple[tuple[int, int, int], ...] = (
 )
 
 
-@dataclass(frozen=True)
-class _Transform:
-    """Design inches -> image pixels, y up (the documented design-image transform)."""
+def image_transform(design: Design, px_per_inch: float = 4.0, margin_px: int = 40) -> ImageTransform:
+    """The design image's transform (appliance.design.image), shared by all three images."""
+    from appliance.design.image import design_image_transform
 
-    x0: float
-    y1: float
-    px_per_inch: float
-    margin_px: int
-    width: int
-    height: int
-
-    def to_px(self, points_in: np.ndarray) -> np.ndarray:
-        p = np.asarray(points_in, dtype=float).reshape(-1, 2)
-        return np.stack([self.margin_px + (p[:, 0] - self.x0) * self.px_per_inch,
-                         self.margin_px + (self.y1 - p[:, 1]) * self.px_per_inch], axis=1)
-
-
-def image_transform(design: Design, px_per_inch: float = 4.0, margin_px: int = 40):  # noqa: ANN201
-    """The design image's transform (appliance.design.image), or the same mapping locally."""
-    try:
-        from appliance.design.image import design_image_transform
-    except ImportError:
-        x0, y0, x1, y1 = design.extent()
-        return _Transform(x0, y1, px_per_inch, margin_px,
-                          int(np.ceil((x1 - x0) * px_per_inch)) + 2 * margin_px,
-                          int(np.ceil((y1 - y0) * px_per_inch)) + 2 * margin_px)
     return design_image_transform(design, px_per_inch=px_per_inch, margin_px=margin_px)
 
 
@@ -54,7 +35,8 @@ def rectangle_color(index: int) -> tuple[int, int, int]:
     return PALETTE[index % len(PALETTE)]
 
 
-def render_perception_image(design: Design, perception: Perception, transform=None,  # noqa: ANN001
+def render_perception_image(design: Design, perception: Perception,
+                            transform: ImageTransform | None = None,
                             background: np.ndarray | None = None) -> np.ndarray:
     """RGB image of the perception rectangles, labelled P0..Pn, in the design image's frame."""
     import cv2
