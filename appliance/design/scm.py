@@ -33,6 +33,26 @@ def geometry(m: Member, z: tuple[float, float]) -> dict:
     }
 
 
+def box_geometry(x0: float, y0: float, x1: float, y1: float,
+                 z_range: tuple[float, float] = (0, 5.5),
+                 orientation_deg: float | None = None) -> dict:
+    """A^geo of an axis-aligned box, unrounded (designs built in code).
+
+    ``orientation_deg`` defaults to 0 for a box longer in x, else 90.
+    """
+    if orientation_deg is None:
+        orientation_deg = 0.0 if x1 - x0 > y1 - y0 else 90.0
+    return {
+        "bounding_box": [x0, y0, x1, y1],
+        "corners": [[x0, y0], [x1, y0], [x1, y1], [x0, y1]],
+        "z_range": list(z_range),
+        "length": max(x1 - x0, y1 - y0),
+        "width": min(x1 - x0, y1 - y0),
+        "orientation_deg": orientation_deg,
+        "center": [(x0 + x1) / 2, (y0 + y1) / 2],
+    }
+
+
 def label_for(n: Named, rect_no: dict[str, int], groups: dict[str | None, list[str]]) -> str:
     """Design-image label: the rect number, or 'a/b' over a layer group's rects."""
     if n.group_id is None:

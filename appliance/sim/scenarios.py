@@ -129,6 +129,7 @@ def run_scenario(
 def generated_job(components: int, seed: int = 0, walls: int | None = None) -> Design:
     """A synthetic job of several wall-like frames (layered prerequisites), for scale tests."""
     from appliance.design.model import parse_design
+    from appliance.design.scm import box_geometry
 
     rng = random.Random(seed)
     walls = walls or max(1, components // 25)
@@ -150,20 +151,11 @@ def generated_job(components: int, seed: int = 0, walls: int | None = None) -> D
                 pre = [ids[0]] + rng.sample(earlier, min(len(earlier), rng.randint(0, 2)))
                 x = x_base + rng.uniform(0, 238)
                 mass, box = rng.choice((1.46, 3.1, 3.61, 5.64, 5.83)), (x, 1.5, x + 1.5, 94.0)
-            x0, y0, x1, y1 = box
             comps.append({
                 "component_id": cid,
                 "type": "stud",
                 "dxf_entity_id": [cid],
-                "geometry": {
-                    "bounding_box": [x0, y0, x1, y1],
-                    "corners": [[x0, y0], [x1, y0], [x1, y1], [x0, y1]],
-                    "z_range": [0, 5.5],
-                    "length": max(x1 - x0, y1 - y0),
-                    "width": min(x1 - x0, y1 - y0),
-                    "orientation_deg": 0.0 if x1 - x0 > y1 - y0 else 90.0,
-                    "center": [(x0 + x1) / 2, (y0 + y1) / 2],
-                },
+                "geometry": box_geometry(*box),
                 "topology": {"prerequisites": sorted(set(pre))},
                 "physical": {"mass_kg": mass, "material": "SPF"},
             })

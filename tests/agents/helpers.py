@@ -7,20 +7,17 @@ import numpy as np
 from appliance.agents.base import AgentInputs
 from appliance.camera.frame import CameraInfo, Frame
 from appliance.design.model import Design, parse_design
+from appliance.design.scm import box_geometry
 from appliance.perception.model import Perception, Rectangle
 
 
 def _comp(cid: str, ctype: str, box: tuple[float, float, float, float],
           prereq: list[str], group: str | None = None, index: int = 1) -> dict:
     x0, y0, x1, y1 = box
-    w, h = x1 - x0, y1 - y0
     return {
         "component_id": cid, "type": ctype, "dxf_entity_id": [f"H{len(cid)}{cid[-1]}"],
-        "geometry": {"bounding_box": list(box),
-                     "corners": [[x0, y0], [x1, y0], [x1, y1], [x0, y1]],
-                     "z_range": [0, 5.5], "length": max(w, h), "width": min(w, h),
-                     "orientation_deg": 0.0 if w >= h else 90.0,
-                     "center": [(x0 + x1) / 2, (y0 + y1) / 2]},
+        "geometry": box_geometry(x0, y0, x1, y1,
+                                 orientation_deg=0.0 if x1 - x0 >= y1 - y0 else 90.0),
         "layer": {"group_id": group, "index": index},
         "topology": {"connected_to": [], "prerequisites": prereq},
         "physical": {"mass_kg": 5.0, "material": "SPF"},

@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 
 from appliance.design.model import Design, parse_design
+from appliance.design.scm import box_geometry
 from appliance.planning.settings import RobotSettings, TeamSettings
 
 
@@ -23,15 +24,7 @@ def make_design(
                 "component_id": f"c{i}",
                 "type": "stud",
                 "dxf_entity_id": [f"h{i}"],
-                "geometry": {
-                    "bounding_box": [x0, y0, x1, y1],
-                    "corners": [[x0, y0], [x1, y0], [x1, y1], [x0, y1]],
-                    "z_range": [0, 5.5],
-                    "length": max(x1 - x0, y1 - y0),
-                    "width": min(x1 - x0, y1 - y0),
-                    "orientation_deg": 90.0,
-                    "center": [(x0 + x1) / 2, (y0 + y1) / 2],
-                },
+                "geometry": box_geometry(x0, y0, x1, y1, orientation_deg=90.0),
                 "topology": {"prerequisites": [f"c{j}" for j in prereqs.get(i, ())]},
                 "physical": {"mass_kg": mass, "material": "SPF"},
             }
