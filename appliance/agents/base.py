@@ -7,7 +7,6 @@ reply, then moves to the next back-end. Every step is logged and counted.
 
 from __future__ import annotations
 
-import importlib
 import json
 import logging
 from abc import ABC, abstractmethod
@@ -22,6 +21,7 @@ from appliance.agents.schemas import FilterReply, MatchReply
 from appliance.camera.frame import Frame
 from appliance.design.model import Design
 from appliance.errors import FramewrightError
+from appliance.loading import load_class
 from appliance.perception.model import Perception
 
 log = logging.getLogger(__name__)
@@ -86,9 +86,8 @@ BACKENDS: dict[str, tuple[str, str]] = {
 
 def create_backend(settings: Any) -> AgentBackend:
     """Instantiate the back-end a settings model names (`settings.type`)."""
-    module_name, class_name = BACKENDS[settings.type]
-    cls = getattr(importlib.import_module(module_name), class_name)
-    return cls(settings)  # type: ignore[no-any-return]
+    backend: AgentBackend = load_class(BACKENDS, settings.type)(settings)
+    return backend
 
 
 def _as_model(raw: Any, model: type[R]) -> R:

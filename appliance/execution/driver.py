@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -10,6 +9,7 @@ from enum import Enum
 from typing import TYPE_CHECKING, Any
 
 from appliance.errors import FramewrightError
+from appliance.loading import load_class
 
 if TYPE_CHECKING:
     from appliance.execution.settings import ExecutionSettings
@@ -114,8 +114,6 @@ def open_driver(
 
     clock: time source of virtual cobots (the simulator passes its cycle counter).
     """
-    module_name, class_name = DRIVERS[settings.driver]
-    module = importlib.import_module(module_name)
-    factory = getattr(module, class_name).from_settings
+    factory = load_class(DRIVERS, settings.driver).from_settings
     driver: CobotDriver = factory(robot, settings, clock=clock, seed=seed)
     return driver

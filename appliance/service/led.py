@@ -17,11 +17,12 @@ Patterns (what the crew sees on the box):
 
 from __future__ import annotations
 
-import importlib
 import threading
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from typing import Any, Literal
+
+from appliance.loading import load_class
 
 PatternName = Literal["booting", "running", "attention", "degraded", "fault", "off"]
 
@@ -98,6 +99,5 @@ LEDS: dict[str, tuple[str, str]] = {
 
 def create_led(settings: Any) -> StatusLed:
     """The LED the settings name (`settings.type`)."""
-    module_name, class_name = LEDS[settings.type]
-    cls = getattr(importlib.import_module(module_name), class_name)
-    return cls(settings)  # type: ignore[no-any-return]
+    led: StatusLed = load_class(LEDS, settings.type)(settings)
+    return led

@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import importlib
 from collections.abc import Callable, Iterable
 from typing import Any
 
 from appliance.camera.base import Camera
 from appliance.camera.errors import CameraUnavailableError
+from appliance.loading import load_class
 
 #: settings `type` -> (module, class); only the one asked for is imported.
 CAMERAS: dict[str, tuple[str, str]] = {
@@ -22,14 +22,12 @@ def camera_class(kind: str) -> type[Camera]:
     """The Camera class for a settings `type`; CameraUnavailableError if it cannot load."""
     if kind not in CAMERAS:
         raise CameraUnavailableError(f"unknown camera type {kind!r} (known: {', '.join(CAMERAS)})")
-    module_name, class_name = CAMERAS[kind]
     try:
-        module = importlib.import_module(module_name)
+        cls: type[Camera] = load_class(CAMERAS, kind)
     except ImportError as exc:
         raise CameraUnavailableError(
-            f"camera type {kind!r} needs {exc.name or module_name} (pip install 'framewright[realsense]')"
+            f"camera type {kind!r} needs {exc.name or CAMERAS[kind][0]} (pip install 'framewright[realsense]')"
         ) from None
-    cls: type[Camera] = getattr(module, class_name)
     return cls
 
 
