@@ -154,8 +154,9 @@ def _rect_stats(corners: np.ndarray, obs: Observation) -> dict:
     hv = obs.height[y0:y1, x0:x1][sel]
     lab = obs.lab[y0:y1, x0:x1][sel]
     ok = np.isfinite(hv)
-    stats: dict[str, Any] = {"height_in": round(float(np.median(hv[ok])) / INCH, 2) if ok.any() else None,
-             "depth_coverage": round(float(ok.mean()) if hv.size else 0.0, 4), "color": {}}
+    stats: dict[str, Any] = {
+        "height_in": round(float(np.median(hv[ok])) / INCH, 2) if ok.any() else None,
+        "depth_coverage": round(float(ok.mean()) if hv.size else 0.0, 4), "color": {}}
     if lab.size:
         m, s = lab.mean(axis=0), lab.std(axis=0)
         stats["color"] = {"L": round(float(m[0]), 2), "a": round(float(m[1]), 2),
