@@ -30,7 +30,7 @@ from __future__ import annotations
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 
-from appliance.agents.schemas import INSTALLED_STATUSES, ComponentMatch
+from appliance.agents.schemas import INSTALLED_STATUSES, ComponentMatch, InferenceType
 from appliance.perception.model import ComponentEvidence
 from appliance.state.model import AuditEntry
 from appliance.state.rules import RuleSet
@@ -86,7 +86,7 @@ def observe(match: ComponentMatch, ev: ComponentEvidence | None,
     observable = visible >= settings.min_visible and ev.pixels * visible >= settings.min_pixels
     note = f"visible {visible:.0%}, at top {top:.0%}, occluded {ev.occluded:.0%}"
     if observable and covered(ev, top_in):
-        observable, note = False, f"covered: surface at {ev.height_in} in, above its top; {note}"
+        observable, note = False, f"covered: surface at {getattr(ev, 'height_in', None)} in, above its top; {note}"
     if not observable:
         return Observation(present, False, False, False, note)
     strong = top >= settings.present_strong
@@ -100,7 +100,7 @@ class Reconciliation:
 
     installed: set[str]
     audit: list[AuditEntry] = field(default_factory=list)
-    inferred: dict[str, str] = field(default_factory=dict)  # id -> inference_type
+    inferred: dict[str, InferenceType] = field(default_factory=dict)
     reasons: dict[str, str] = field(default_factory=dict)  # id -> why it was added / removed
     conflicts: list[dict[str, str]] = field(default_factory=list)
 
@@ -137,8 +137,12 @@ def _prune_reason(cid: str, rules: RuleSet, obs: Mapping[str, Observation],
     return None
 
 
+#: a completion rule's addition: (audit code, inference_type, evidence)
+Completion = tuple[str, InferenceType, str]
+
+
 def _completion(cid: str, current: set[str], kept: set[str], rules: RuleSet,
-                obs: Mapping[str, Observation], siblings: bool) -> tuple[str, str, str] | None:
+                obs: Mapping[str, Observation], siblings: bool) -> Completion | None:
     """The first completion rule that adds ``cid`` (code, inference_type, evidence)."""
     group = rules.group_of(cid)
     if group:
@@ -188,9 +192,9 @@ def reconcile(rules: RuleSet, claimed: Iterable[str], obs: Mapping[str, Observat
             result.audit.append(AuditEntry(code=why[0], component_id=cid, action="removed",
                                            evidence=why[1]))
     current = set(kept)
-    added: dict[str, tuple[str, str, str]] = {}
+    added: dict[str, Completion] = {}
     while True:  # rounds of a monotone completion: the least fixpoint, in any listing order
-        round_adds: dict[str, tuple[str, str, str]] = {}
+        round_adds: dict[str, Completion] = {}
         for cid in sorted(rules.ids):
             if cid in current or obs[cid].absent:
                 continue

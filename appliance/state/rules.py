@@ -100,7 +100,7 @@ def build_rules(design: Design) -> RuleSet:
     """Build the rule set of a design from its SCM keys and the rule table."""
     ids = tuple(design.ids())
     known = set(ids)
-    types = {c.component_id: c.type for c in design.components}
+    types: dict[str, str] = {c.component_id: c.type for c in design.components}
     requirements: dict[str, tuple[Requirement, ...]] = {}
     prereq: dict[str, frozenset[str]] = {}
     dependents: dict[str, set[str]] = defaultdict(set)
