@@ -36,6 +36,8 @@ $(STAMP): pyproject.toml
 test: setup
 	$(PY) -m pytest tests
 
+# The demo starts from an empty table each time; `make run RUN_ARGS=` resumes from the store.
+RUN_ARGS ?= --fresh
 run: setup
 	$(VENV)/bin/framewright run $(RUN_ARGS)
 
