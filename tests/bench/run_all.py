@@ -8,9 +8,9 @@ from __future__ import annotations
 
 import importlib
 import os
+import subprocess
 import sys
 import time
-import traceback
 from pathlib import Path
 
 
@@ -29,8 +29,16 @@ def pin_one_core() -> None:
         pass
 
 
-def main(argv: list[str]) -> int:
+def run_one(name: str) -> int:
+    """Run one benchmark module in this process (pinned to one core)."""
     pin_one_core()
+    importlib.import_module(f"tests.bench.{name}").main()
+    return 0
+
+
+def main(argv: list[str]) -> int:
+    if len(argv) == 2 and argv[0] == "--one":
+        return run_one(argv[1])
     here = Path(__file__).resolve().parent
     names = sorted(p.stem for p in here.glob("bench_*.py"))
     if argv:
@@ -39,10 +47,10 @@ def main(argv: list[str]) -> int:
     for name in names:
         print(f"== {name}", flush=True)
         start = time.perf_counter()
-        try:
-            importlib.import_module(f"tests.bench.{name}").main()
-        except Exception:  # a broken benchmark must not hide the others' figures
-            traceback.print_exc()
+        # each benchmark in its own process: memory figures and caches stay its own
+        rc = subprocess.call([sys.executable, "-m", "tests.bench.run_all", "--one", name])
+        if rc:  # a broken benchmark must not hide the others' figures
+            print(f"   {name} failed (exit {rc})", flush=True)
             failed += 1
         print(f"   ({time.perf_counter() - start:.1f} s)", flush=True)
     return 1 if failed else 0
