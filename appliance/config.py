@@ -97,6 +97,7 @@ def validate_file(model: type[M], path: Path) -> M:
 # Section models are owned by their subsystems and imported here.
 from appliance.agents.settings import AgentsSettings  # noqa: E402
 from appliance.camera.settings import CameraSettings, default_camera  # noqa: E402
+from appliance.design.settings import DesignSettings  # noqa: E402
 from appliance.execution.settings import ExecutionSettings  # noqa: E402
 from appliance.perception.settings import PerceptionSettings  # noqa: E402
 from appliance.planning.settings import TeamSettings  # noqa: E402
@@ -114,6 +115,7 @@ class AppConfig(Strict):
         Path("designs/reference-frame.dxf"),
         description="DXF or components.json in force at start (relative to the config file)",
     )
+    design_import: DesignSettings = Field(default_factory=DesignSettings)
     camera: CameraSettings = Field(default_factory=default_camera)
     perception: PerceptionSettings = Field(default_factory=PerceptionSettings)
     agents: AgentsSettings = Field(default_factory=AgentsSettings)

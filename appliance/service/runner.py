@@ -29,8 +29,9 @@ log = logging.getLogger(__name__)
 BuildServices = Callable[[Any, Design, Path], Services]
 
 
-def read_design_file(path: str | Path) -> Design:
-    """A design from a DXF (imported) or a components.json; bad files raise BadInputError."""
+def read_design_file(path: str | Path, settings: Any = None) -> Design:
+    """A design from a DXF (imported with ``settings``) or a components.json; bad files raise
+    BadInputError."""
     path = Path(path)
     if path.suffix.lower() == ".json":
         from appliance.design.model import load_design
@@ -38,7 +39,7 @@ def read_design_file(path: str | Path) -> Design:
         return load_design(path)
     from appliance.design.importer import import_design
 
-    return import_design(path)
+    return import_design(path, settings)
 
 
 def store_path(configured: Path | None, base: Path) -> Path:
@@ -79,7 +80,7 @@ def design_in_force(store: Store, config: Any) -> tuple[int, Design]:
     if found is not None:
         version, data = found
         return version, parse_design(data, f"{store.path} (design version {version})")
-    design = read_design_file(Path(config.design))
+    design = read_design_file(Path(config.design), config.design_import)
     version = store.add_design(design.model_dump(mode="json"), str(config.design))
     store.add_event("design", "info", f"design {design.frame_id} stored as version {version}",
                     {"version": version, "source": str(config.design)})
