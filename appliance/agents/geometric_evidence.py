@@ -53,7 +53,26 @@ class WidthProfile:
         low = h[np.isfinite(h) & (h < self.top - drop_in)]
         if len(low) >= 4:
             return True
-        return len(low) == 3 and bool((low > table_in).all())
+        if len(low) == 3 and bool((low > table_in).all()):
+            return True
+        return self.ramp(drop_in)
+
+    def ramp(self, drop_in: float = 1.0, mid_in: float = 0.5, noise_in: float = 0.25) -> bool:
+        """True when the height falls steadily across the width (a side face, seen at an
+        angle through an empty slot between installed neighbours): monotone within
+        ``noise_in``, the middle below the top by ``mid_in``, the inner positions alone
+        falling by ``0.9 * drop_in`` and the whole width by ``1.5 * drop_in``. An installed
+        member is flat; a misaligned depth edge drops only the outermost position.
+        """
+        h = np.asarray(self.heights)
+        if not np.isfinite(h).all() or h.max() > self.top + mid_in:
+            return False
+        sign = np.sign(h[-1] - h[0])
+        inner = h[1:-1]
+        return bool((sign * np.diff(h) >= -noise_in).all()
+                    and h[len(h) // 2] < self.top - mid_in
+                    and abs(inner[-1] - inner[0]) >= 0.9 * drop_in
+                    and abs(h[-1] - h[0]) >= 1.5 * drop_in)
 
 
 def _grid(c: Component) -> np.ndarray:

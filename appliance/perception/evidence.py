@@ -18,6 +18,7 @@ from appliance.perception.settings import PerceptionSettings
 from appliance.perception.surface import Surface, level_tolerance
 
 _INDEX_CACHE: dict[tuple, dict[str, np.ndarray]] = {}
+_LEVEL_CACHE: dict[tuple, dict[str, list[float]]] = {}
 
 
 def _fill(poly_px: np.ndarray, raster: DesignRaster, erode_px: int = 0) -> np.ndarray:
@@ -59,6 +60,28 @@ def footprint_pixels(design: Design, raster: DesignRaster) -> dict[str, np.ndarr
     return out
 
 
+def local_levels(design: Design, raster: DesignRaster) -> dict[str, list[float]]:
+    """Per component, the levels its footprint can show: the table and the tops of members
+    whose footprints overlap it (itself included), in metres, ascending.
+
+    A level elsewhere on the design (a third header layer across the wall) cannot be seen
+    inside this footprint, so it must not tighten this member's height tolerance.
+    """
+    key = (id(design), tuple(design.ids()), raster)
+    hit = _LEVEL_CACHE.get(key)
+    if hit is not None:
+        return hit
+    masks = {c.component_id: _fill(raster.to_px(np.asarray(c.geometry.corners)), raster)
+             for c in design.components}
+    tops = {c.component_id: round(c.geometry.z_range[1] * INCH, 5) for c in design.components}
+    out = {cid: sorted({0.0} | {tops[oid] for oid, om in masks.items() if (m & om).any()})
+           for cid, m in masks.items()}
+    if len(_LEVEL_CACHE) > 8:
+        _LEVEL_CACHE.clear()
+    _LEVEL_CACHE[key] = out
+    return out
+
+
 def lumber_model(lab: np.ndarray, sample: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
     """Robust centre and spread of the a/b colour of observed member tops (None: too few)."""
     ab = lab.reshape(-1, 3)[sample][:, 1:]
@@ -88,6 +111,7 @@ def component_evidence(design: Design, raster: DesignRaster, surf: Surface,
     "at top" and "occluded" on the member's own top level, "at table" on the table plane.
     """
     pix = footprint_pixels(design, raster)
+    near = local_levels(design, raster)
     table = surf.heights[0.0].ravel()
     by_level = {lv: surf.heights[lv].ravel() for lv in surf.levels}
 
@@ -95,14 +119,22 @@ def component_evidence(design: Design, raster: DesignRaster, surf: Surface,
         return min(surf.levels, key=lambda lv: abs(lv - top))
 
     tol_cap = settings.height_tol_in * INCH
+
+    def band(cid: str, lv: float) -> tuple[float, float]:
+        """Tolerance above and below a member's top: half the gap to the levels its own
+        footprint can show, at most ``height_tol_in``."""
+        tol = level_tolerance(lv, near[cid] or surf.levels, tol_cap)
+        return tol, tol
+
     sample_parts = []
     for c in design.components:
         top = c.geometry.z_range[1] * INCH
         lv = level_of(top)
         idx = pix[c.component_id]
         hv = by_level[lv][idx]
-        tol = level_tolerance(lv, surf.levels, tol_cap)
-        sample_parts.append(idx[np.abs(np.nan_to_num(hv, nan=-9.0) - top) <= tol])
+        hi, lo = band(c.component_id, lv)
+        d = np.nan_to_num(hv, nan=-9.0) - top
+        sample_parts.append(idx[(d <= hi) & (d >= -lo)])
     sample = np.unique(np.concatenate(sample_parts)) if sample_parts else np.zeros(0, int)
     model = lumber_model(lab, sample)
     flat_lab = lab.reshape(-1, 3)
@@ -118,10 +150,10 @@ def component_evidence(design: Design, raster: DesignRaster, surf: Surface,
         lv = level_of(top)
         hv = by_level[lv][idx]
         ok = np.isfinite(hv)
-        tol = level_tolerance(lv, surf.levels, tol_cap)
+        tol, lo = band(c.component_id, lv)
         ht = table[idx]
         with np.errstate(invalid="ignore"):
-            at_top = np.abs(hv - top) <= tol
+            at_top = (hv - top <= tol) & (hv - top >= -lo)
             at_table = (ht <= min(table_tol, 0.5 * top)) & ~at_top
             occluded = hv > top + max(tol, settings.occluder_margin_in * INCH)
         med = float(np.nanmedian(hv)) / INCH if ok.any() else None

@@ -160,6 +160,18 @@ def test_width_profile_tells_an_empty_slot_from_a_board():
     assert not lower_layer_under_it.sunken()  # higher than its top: covered, not empty
 
 
+def test_a_steady_ramp_across_the_width_is_an_empty_slot_but_one_dropped_edge_is_not():
+    from appliance.agents.geometric_evidence import WidthProfile
+
+    # Empty 1.5 in slot between installed boards: only two positions more than 1 in low.
+    side_face_through_slot = WidthProfile((5.52, 5.44, 5.38, 4.87, 4.73, 4.44, 3.88), 5.5, True)
+    board_with_one_bad_edge = WidthProfile((5.18, 5.28, 5.07, 4.98, 4.82, 4.91, -0.07), 5.5, True)
+    noisy_board = WidthProfile((5.59, 5.6, 5.23, 4.99, 5.08, 5.35, 3.71), 5.5, True)
+    assert side_face_through_slot.sunken()
+    assert not board_with_one_bad_edge.sunken()
+    assert not noisy_board.sunken()
+
+
 def test_empty_slot_between_installed_boards_is_not_matched(design):
     installed = {"bottom_plate", "window_1_king_stud_right", "window_1_trimmer_right_2"}
     frame = scene_frame(design, installed)
