@@ -4,8 +4,8 @@ PY_BOOT ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.stamp-installed
-APT_PACKAGES := libusb-1.0-0 libsystemd-dev pkg-config chromium chromium-driver
-EXTRAS := realsense,llm,systemd,onnx,dev
+APT_PACKAGES := libusb-1.0-0 libsystemd-dev pkg-config chromium chromium-driver mosquitto
+EXTRAS := realsense,llm,systemd,onnx,ur,ifc,optimal,dev
 ARCH := $(shell uname -m)
 ifeq ($(ARCH),x86_64)
 # The native llama.cpp build picks AMX kernels that crash on some x86 CPUs.
