@@ -31,7 +31,7 @@ class AuditEntry(BaseModel):
 
     code: str
     component_id: str
-    action: Literal["added", "removed"]
+    action: Literal["added", "removed", "not_added"]  # not_added: a rule lost to evidence
     evidence: str
 
 

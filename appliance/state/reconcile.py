@@ -12,7 +12,9 @@ Gamma maps the agent's raw installed set I (the complement of U_raw) and each co
    implies its opening's framing when the opening is anchored), support-dependency
    completion (an installed member's prerequisites), and adjacency completion (an
    unobservable opening member whose siblings are all in). No completion ever adds a member
-   whose own footprint shows it absent ("no contradictory evidence").
+   whose own footprint shows it absent ("no contradictory evidence"): a visible empty slot
+   (unoccluded, the table seen on most of it) beats every inference, and the audit records
+   the rule that lost (``EVIDENCE_WINS``, action ``not_added``).
 
 Design choice for out-of-order work: direct, decisive evidence always wins over the rules.
 A crew may set a header before its trimmers; the physical state then violates A^dk, and the
@@ -48,6 +50,7 @@ class Observation:
     absent: bool = False  # decisive evidence that it is not there
     observable: bool = True  # enough of its footprint is visible to judge
     note: str = ""
+    empty: bool = False  # its unoccluded footprint shows the table: a visible empty slot
 
 
 def depth_shares(ev: ComponentEvidence) -> tuple[float, float]:
@@ -90,8 +93,19 @@ def observe(match: ComponentMatch, ev: ComponentEvidence | None,
     if not observable:
         return Observation(present, False, False, False, note)
     strong = top >= settings.present_strong
-    absent = top <= settings.absent_strong
-    return Observation(present, strong, absent, True, note)
+    empty = not strong and empty_slot(ev, settings)
+    if empty:
+        note = f"empty slot: table on {ev.at_table / visible:.0%} of its visible footprint; {note}"
+    absent = top <= settings.absent_strong or empty
+    return Observation(present, strong, absent, True, note, empty)
+
+
+def empty_slot(ev: ComponentEvidence, settings: EvidenceSettings) -> bool:
+    """Whether the footprint, barely occluded, shows the table on most of what is visible."""
+    visible, top = depth_shares(ev)
+    if visible <= 1e-6 or ev.occluded > settings.empty_max_occluded:
+        return False
+    return top <= settings.empty_max_top and ev.at_table / visible >= settings.empty_table_share
 
 
 @dataclass
@@ -216,6 +230,15 @@ def reconcile(rules: RuleSet, claimed: Iterable[str], obs: Mapping[str, Observat
         result.audit.append(AuditEntry(code=code, component_id=cid, action="added",
                                        evidence=f"{evidence}; {obs[cid].note}"))
     result.installed = current
+    for cid in sorted(rules.ids):  # direct evidence that won over a rule: say so
+        if cid in current or not obs[cid].absent:
+            continue
+        how = _completion(cid, current, kept, rules, obs, sibling_completion)
+        if how is not None:
+            result.audit.append(AuditEntry(
+                code="EVIDENCE_WINS", component_id=cid, action="not_added",
+                evidence=f"{how[0]} would add it ({how[2]}); its own footprint shows it "
+                         f"absent, which wins: {obs[cid].note or 'seen absent'}"))
     for cid in sorted(current):
         for p in sorted(rules.prerequisites[cid] - current):
             result.conflicts.append({"code": "OUT_OF_ORDER", "component_id": cid, "missing": p,

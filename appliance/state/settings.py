@@ -23,6 +23,14 @@ class EvidenceSettings(BaseModel):
         0.2, ge=0.0, le=1.0,
         description="at most this share at the top height (with enough visible) proves it absent",
     )
+    empty_table_share: float = Field(
+        0.6, ge=0.0, le=1.0,
+        description="visible share at table height that makes an unoccluded footprint an empty slot",
+    )
+    empty_max_top: float = Field(
+        0.5, ge=0.0, le=1.0, description="an empty slot has at most this visible share at the top")
+    empty_max_occluded: float = Field(
+        0.1, ge=0.0, le=1.0, description="an empty slot is occluded at most this much")
 
 
 class ReconcileSettings(BaseModel):
