@@ -71,6 +71,23 @@ class CameraPose(_Strict):
                                 self.tilt_azimuth_deg)
 
 
+class StockLocation(_Strict):
+    """A lumber stack (or a safe drop place) beside the table: where robots pick members."""
+
+    name: str = Field(..., min_length=1, max_length=40, description="stack name")
+    center: tuple[float, float, float] = Field(
+        ..., description="top of the stack [x, y, z] m, design frame (z from the table top)"
+    )
+    yaw_deg: float = Field(0.0, ge=-360, le=360, description="direction the members lie in")
+    types: list[str] | None = Field(None, description="component types stacked here (null = all)")
+    drop: bool = Field(False, description="a safe drop place only (members are put down here)")
+
+
+def _default_stock() -> list[StockLocation]:
+    return [StockLocation(name="south", center=(3.05, -1.0, 0.0)),
+            StockLocation(name="north", center=(3.05, 3.5, 0.0))]
+
+
 class Workcell(_Strict):
     """The whole workcell configuration (configs/workcell.yaml)."""
 
@@ -79,6 +96,10 @@ class Workcell(_Strict):
     markers: list[Marker] = Field(..., min_length=1, description="Markers on the table top")
     table: Table = Field(default_factory=Table)
     camera: CameraPose = Field(default_factory=CameraPose)
+    stock: list[StockLocation] = Field(
+        default_factory=_default_stock, max_length=32,
+        description="lumber stacks and safe drop places robots pick from / put members back on",
+    )
 
     @field_validator("aruco_dictionary")
     @classmethod

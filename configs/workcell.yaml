@@ -27,3 +27,9 @@ camera:
   cx: 640.0
   cy: 360.0
   depth_scale: 0.001
+# Lumber stacks beside the table (design frame, metres; z = top of the stack above the
+# table top). Robots pick from the stack nearest to them that holds the member's type and
+# put a member back there when a task is cancelled. `drop: true` marks a safe drop place.
+stock:
+  - {name: south, center: [3.05, -1.0, 0.0], yaw_deg: 0.0}
+  - {name: north, center: [3.05, 3.5, 0.0], yaw_deg: 0.0}

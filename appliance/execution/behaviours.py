@@ -9,7 +9,8 @@ from dataclasses import dataclass, field
 import py_trees
 from py_trees.common import Status
 
-from appliance.execution.driver import CobotDriver, Motion, MotionState
+from appliance.execution.driver import CobotDriver, CobotError, Motion, MotionState
+from appliance.execution.targets import RobotTargets
 
 
 @dataclass
@@ -18,10 +19,11 @@ class TaskContext:
 
     component_id: str
     coalition: frozenset[str]
-    target_in: tuple[float, float]
+    targets: dict[str, RobotTargets] = field(default_factory=dict)
     arrived: set[str] = field(default_factory=set)
     released: bool = False
     failure: tuple[str, str, str] | None = None  # robot, action, reason
+    error: CobotError | None = None  # the typed cause of the failure, when the driver gave one
     reported: bool = False
     started: int | None = None  # start sequence number of the first member to begin
     starts: Iterator[int] = field(default_factory=itertools.count, repr=False)
@@ -41,6 +43,7 @@ class TaskContext:
         self.arrived.clear()
         self.released = False
         self.failure = None
+        self.error = None
         self.reported = False
         self.started = None
 
@@ -60,19 +63,29 @@ class CobotAction(py_trees.behaviour.Behaviour):
         self.motion = motion
         self.task = task
         self.handle: int | None = None
+        self.refused: CobotError | None = None
         self.cancelled = 0
 
     def initialise(self) -> None:
-        """Start the motion (returns at once)."""
+        """Start the motion (returns at once); a refusal fails the action on its first update."""
         self.task.mark_started()
-        self.handle = self.driver.start(self.motion)
+        self.refused = None
+        try:
+            self.handle = self.driver.start(self.motion)
+        except CobotError as exc:
+            self.handle, self.refused = None, exc
 
     def update(self) -> Status:
         """Poll the cobot; a partner's failure aborts this branch too."""
         if self.task.failure is not None:
             self._cancel()
             return Status.FAILURE
-        assert self.handle is not None
+        if self.refused is not None or self.handle is None:
+            reason = self.refused.message if self.refused is not None else "not started"
+            self.task.failure = (self.robot, self.name, reason)
+            self.task.error = self.refused
+            self.feedback_message = reason
+            return Status.FAILURE
         status = self.driver.poll(self.handle)
         if status.state is MotionState.RUNNING:
             return Status.RUNNING
@@ -82,6 +95,7 @@ class CobotAction(py_trees.behaviour.Behaviour):
         self.handle = None
         reason = status.reason or status.state.value
         self.task.failure = (self.robot, self.name, reason)
+        self.task.error = status.error
         self.feedback_message = reason
         return Status.FAILURE
 

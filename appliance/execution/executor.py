@@ -14,6 +14,7 @@ from appliance.design.model import Design
 from appliance.execution.behaviours import RobotQueue, TaskContext
 from appliance.execution.driver import CobotDriver, open_driver
 from appliance.execution.settings import ExecutionSettings
+from appliance.execution.targets import Targets, build_targets
 from appliance.execution.trees import build_branch
 from appliance.planning.planner import Plan
 from appliance.planning.settings import TeamSettings
@@ -58,18 +59,21 @@ class _Task:
 class Executor:
     """B_t^k for every robot k: update from P_t, tick, report, show."""
 
-    def __init__(self, drivers: Mapping[str, CobotDriver], design: Design | None = None) -> None:
+    def __init__(
+        self,
+        drivers: Mapping[str, CobotDriver],
+        design: Design | None = None,
+        targets: Targets | None = None,
+    ) -> None:
         self.drivers = dict(drivers)
         self.queues = {robot: RobotQueue(robot) for robot in self.drivers}
         self.tasks: dict[str, _Task] = {}
         # done by the robots, not yet perceived: (component, coalition) -> plan t at completion
         self.awaiting: dict[tuple[str, frozenset[str]], int] = {}
         self._plan_t = -1
-        self.targets: dict[str, tuple[float, float]] = {}
-        if design is not None:
-            for comp in design.components:
-                cx, cy = comp.geometry.center
-                self.targets[comp.component_id] = (float(cx), float(cy))
+        if targets is None and design is not None:
+            targets = Targets(design, {})
+        self.targets = targets
         self.tick_count = 0
         self._starts = itertools.count()
 
@@ -84,7 +88,8 @@ class Executor:
     ) -> Executor:
         """An executor with the configured driver for every robot of the team (not yet connected)."""
         drivers = {r.name: open_driver(r, settings, clock, seed) for r in team.robots}
-        return cls(drivers, design)
+        targets = build_targets(design, team, settings) if design is not None else None
+        return cls(drivers, design, targets)
 
     def connect(self, timeout_s: float = 2.0) -> None:
         """Connect every driver (raises the driver's CobotError on failure)."""
@@ -138,7 +143,8 @@ class Executor:
         unknown = sorted(coalition - set(self.drivers))
         if unknown:
             raise KeyError(f"plan assigns {cid} to robots without a driver: {unknown}")
-        ctx = TaskContext(cid, coalition, self.targets.get(cid, (0.0, 0.0)), starts=self._starts)
+        poses = self.targets.for_task(cid, sorted(coalition)) if self.targets is not None else {}
+        ctx = TaskContext(cid, coalition, poses, starts=self._starts)
         branches = {}
         for robot in sorted(coalition):
             branch = build_branch(robot, self.drivers[robot], ctx)

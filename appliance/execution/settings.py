@@ -17,22 +17,92 @@ class ActionDurations(BaseModel):
     install: float = Field(1.0, gt=0, le=3600, description="place and fasten one member alone")
     co_pick: float = Field(1.0, gt=0, le=3600, description="pick a member together")
     co_install: float = Field(1.0, gt=0, le=3600, description="place a member together")
+    put_back: float = Field(1.0, gt=0, le=3600, description="put a held member back (recovery)")
+    retreat: float = Field(1.0, gt=0, le=3600, description="go to the home pose (recovery)")
 
     def of(self, kind: str) -> float:
-        """The duration of one motion kind (move, pick, install, co_pick, co_install)."""
+        """The duration of one motion kind (move, pick, install, co_pick, co_install, ...)."""
         return float(getattr(self, kind))
 
 
-class CanSettings(BaseModel):
-    """The CAN bus the cobots are on (driver 'can')."""
+class CanopenSettings(BaseModel):
+    """The CAN bus the CiA 402 cobots are on (driver 'canopen'), and the box's own heartbeat."""
 
     model_config = ConfigDict(extra="forbid")
 
-    interface: str = Field("virtual", description="python-can interface: socketcan, virtual, ...")
-    channel: str = Field("framewright", description="bus channel, e.g. can0")
+    interface: str = Field(
+        "socketcand", max_length=40,
+        description="python-can interface: socketcan, pcan, kvaser, socketcand, virtual",
+    )
+    channel: str = Field("can0", max_length=80, description="bus channel, e.g. can0, PCAN_USBBUS1")
+    host: str = Field("127.0.0.1", max_length=80, description="socketcand server (interface socketcand)")
+    port: int = Field(29536, ge=1, le=65535, description="socketcand server port")
     bitrate: int = Field(500_000, ge=10_000, le=1_000_000)
-    connect_timeout_s: float = Field(2.0, gt=0, le=60, description="wait for a node's heartbeat")
-    reply_timeout_s: float = Field(1.0, gt=0, le=60, description="a command's acknowledgement")
+    eds: str = Field(
+        "framewright-arm", max_length=200,
+        description="device description: a shipped model name (drivers/cobots/canopen/eds/) or a path",
+    )
+    heartbeat_ms: int = Field(
+        100, ge=10, le=10_000, description="the box's heartbeat period and each node's (1017h)"
+    )
+    sdo_timeout_s: float = Field(0.5, gt=0, le=10, description="one SDO request's answer")
+    sync_period_ms: int = Field(
+        0, ge=0, le=10_000, description="SYNC producer period; 0 = no SYNC (PDOs event-driven)"
+    )
+    twins: bool = Field(
+        False, description="start a CiA 402 slave-node twin per robot in its own process (no hardware)"
+    )
+
+
+class RobotCell(BaseModel):
+    """Where one robot stands and how it is reached."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    base: list[float] | None = Field(
+        None, min_length=6, max_length=6,
+        description="robot base pose in the design frame [x, y, z m, roll, pitch, yaw rad]; "
+        "null = from team station_in, z 0, facing the frame (set by `framewright cobot calibrate`)",
+    )
+    home: list[float] | None = Field(
+        None, min_length=6, max_length=6,
+        description="safe home pose in the robot's base frame [x, y, z m, roll, pitch, yaw rad]",
+    )
+    reach_m: float | None = Field(
+        None, gt=0, le=5, description="reach radius from the base, m (null = team reach_in)"
+    )
+    driver: Literal["virtual", "canopen", "ur"] | None = Field(None, description="override")
+    host: str | None = Field(None, max_length=80, description="controller address (driver 'ur')")
+    calibrated: str | None = Field(None, max_length=200, description="how `base` was measured")
+
+
+class TargetSettings(BaseModel):
+    """How task poses are made from the SCM: approach offsets and grasp spreading."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    approach_m: float = Field(0.10, ge=0, le=1, description="approach/retreat above pick and place")
+    grasp_margin: float = Field(
+        0.2, ge=0, le=0.5, description="coalition grasp points start this share of the length from each end"
+    )
+
+
+class LivenessSettings(BaseModel):
+    """Timeouts that keep a robot from waiting forever."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    motion_timeout_factor: float = Field(
+        3.0, ge=1, le=100, description="a motion fails after this many times its nominal duration"
+    )
+    sync_timeout: float = Field(
+        20.0, gt=0, le=3600,
+        description="a co-lift partner waits this long at the sync point (cycles in the simulator, "
+        "seconds live) before the lift is aborted and put back",
+    )
+    retry_after: float = Field(
+        10.0, gt=0, le=3600, description="an unavailable robot is offered a reset after this long"
+    )
 
 
 class ExecutionSettings(BaseModel):
@@ -40,10 +110,13 @@ class ExecutionSettings(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
 
-    driver: Literal["virtual", "can"] = Field("virtual", description="how cobots are reached")
+    driver: Literal["virtual", "canopen", "ur"] = Field(
+        "virtual", description="how cobots are reached (each robot may override it)"
+    )
     durations_s: ActionDurations = Field(
         default_factory=lambda: ActionDurations(
-            move=6.0, pick=3.0, install=8.0, co_pick=4.0, co_install=10.0
+            move=6.0, pick=3.0, install=8.0, co_pick=4.0, co_install=10.0, put_back=6.0,
+            retreat=3.0,
         ),
         description="action durations of the virtual cobots in the live loop, seconds",
     )
@@ -54,4 +127,18 @@ class ExecutionSettings(BaseModel):
     failure_rate: float = Field(
         0.0, ge=0, le=1, description="virtual cobots: probability that an action fails"
     )
-    can: CanSettings = Field(default_factory=CanSettings)
+    canopen: CanopenSettings = Field(default_factory=CanopenSettings)
+    robots: dict[str, RobotCell] = Field(
+        default_factory=dict, description="per robot (by team name): base pose, home, driver"
+    )
+    targets: TargetSettings = Field(default_factory=TargetSettings)
+    liveness: LivenessSettings = Field(default_factory=LivenessSettings)
+
+    def driver_of(self, robot: str) -> str:
+        """The driver kind for one robot (its own override, else the site's)."""
+        cell = self.robots.get(robot)
+        return cell.driver if cell is not None and cell.driver else self.driver
+
+    def cell(self, robot: str) -> RobotCell:
+        """One robot's cell settings (defaults when it has none)."""
+        return self.robots.get(robot) or RobotCell()

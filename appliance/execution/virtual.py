@@ -7,9 +7,27 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from appliance.execution.driver import CobotDriver, Motion, MotionState, MotionStatus
+from appliance.execution.driver import (
+    CobotCommandError,
+    CobotDriver,
+    CobotEmergencyStopError,
+    CobotError,
+    CobotFaultError,
+    CobotLostError,
+    CobotProtectiveStopError,
+    CobotTimeoutError,
+    Motion,
+    MotionState,
+    MotionStatus,
+    RobotMode,
+    RobotStatus,
+)
+from appliance.execution.poses import Pose
 from appliance.execution.settings import ActionDurations, ExecutionSettings
 from appliance.planning.settings import RobotSettings
+
+#: what `inject` can do to a virtual cobot (the same faults the real drivers' twins can raise)
+INJECTABLE = ("fault", "protective_stop", "emergency_stop", "lost")
 
 
 @dataclass
@@ -17,7 +35,9 @@ class _Running:
     motion: Motion
     end: float
     fails: bool
-    cancelled: bool = False
+    started: float = 0.0
+    state: MotionState = MotionState.RUNNING
+    error: CobotError | None = None
 
 
 class VirtualCobot(CobotDriver):
@@ -36,10 +56,16 @@ class VirtualCobot(CobotDriver):
         self.clock = clock or time.monotonic
         self.failure_rate = failure_rate
         self.rng = random.Random(f"{name}:{seed}")
-        self.connected = False
+        self.connected = True  # in-process: usable without connect(); False = stops answering
         self.motions: dict[int, _Running] = {}
         self.history: list[tuple[str, Motion]] = []
         self.fail_next: set[str] = set()
+        self.mode = RobotMode.READY  # in-process: usable without connect()
+        self.error: CobotError | None = None
+        self.holding: str | None = None
+        self.pose: Pose | None = None  # where the tool last arrived (base frame)
+        self.stall_next: set[str] = set()  # motion kinds that never finish (timeout tests)
+        self.timeout_factor = 3.0
         self._next = 0
 
     @classmethod
@@ -52,24 +78,37 @@ class VirtualCobot(CobotDriver):
     ) -> VirtualCobot:
         """A virtual cobot for a configured robot (seconds unless a clock in cycles is given)."""
         durations = settings.durations_s if clock is None else settings.durations_cycles
-        return cls(robot.name, durations, clock, settings.failure_rate, seed)
+        cobot = cls(robot.name, durations, clock, settings.failure_rate, seed)
+        cobot.timeout_factor = settings.liveness.motion_timeout_factor
+        return cobot
 
     def connect(self, timeout_s: float = 2.0) -> None:
         """Nothing to reach: the cobot is in-process."""
         self.connected = True
+        if self.mode is RobotMode.DISCONNECTED:
+            self.mode = RobotMode.READY
 
     def close(self) -> None:
-        """Forget running motions."""
+        """Halt, then disconnect."""
+        self.halt()
         self.connected = False
+        self.mode = RobotMode.DISCONNECTED
 
     def start(self, motion: Motion) -> int:
         """Begin a motion; a motion kind in `fail_next` fails once (for failure tests)."""
+        if self.mode is not RobotMode.READY:
+            raise self.error or CobotCommandError(self.name, f"not ready ({self.mode.value})")
         self._next += 1
         fails = motion.kind in self.fail_next or (
             self.failure_rate > 0 and self.rng.random() < self.failure_rate
         )
         self.fail_next.discard(motion.kind)
-        self.motions[self._next] = _Running(motion, self.clock() + self.durations.of(motion.kind), fails)
+        duration = self.durations.of(motion.kind)
+        if motion.kind in self.stall_next:
+            self.stall_next.discard(motion.kind)
+            duration = float("inf")
+        now = self.clock()
+        self.motions[self._next] = _Running(motion, now + duration, fails, now)
         self.history.append(("start", motion))
         return self._next
 
@@ -78,23 +117,86 @@ class VirtualCobot(CobotDriver):
         run = self.motions.get(handle)
         if run is None:
             return MotionStatus(MotionState.FAILED, f"unknown motion handle {handle}")
-        if run.cancelled:
-            return MotionStatus(MotionState.CANCELLED)
-        if self.clock() < run.end:
-            return MotionStatus(MotionState.RUNNING)
+        if run.state is MotionState.RUNNING:
+            self._advance(run)
+        reason = run.error.message if run.error is not None else ""
+        return MotionStatus(run.state, reason, run.error)
+
+    def _advance(self, run: _Running) -> None:
+        now = self.clock()
+        if now < run.end:
+            limit = self.durations.of(run.motion.kind) * self.timeout_factor
+            if now >= run.started + limit:
+                run.state = MotionState.FAILED
+                run.error = CobotTimeoutError(
+                    self.name, f"{run.motion.kind} did not finish in {limit:g}", "motion", limit)
+            return
         if run.fails:
-            return MotionStatus(MotionState.FAILED, f"{run.motion.kind} failed (simulated)")
-        return MotionStatus(MotionState.SUCCEEDED)
+            run.state = MotionState.FAILED
+            run.error = CobotCommandError(self.name, f"{run.motion.kind} failed (simulated)")
+            return
+        run.state = MotionState.SUCCEEDED
+        self.pose = run.motion.target
+        if run.motion.grip == "close":
+            self.holding = run.motion.component_id
+        elif run.motion.grip == "open":
+            self.holding = None
 
     def cancel(self, handle: int) -> None:
         """Stop a running motion."""
         run = self.motions.get(handle)
-        if run is not None and not run.cancelled and self.clock() < run.end:
-            run.cancelled = True
+        if run is not None and run.state is MotionState.RUNNING:
+            self._advance(run)
+        if run is not None and run.state is MotionState.RUNNING:
+            run.state = MotionState.CANCELLED
             self.history.append(("cancel", run.motion))
 
-    def health(self) -> dict[str, object]:
-        """Connected, and how many motions are running."""
+    def halt(self) -> None:
+        """Stop every running motion."""
+        for handle in list(self.motions):
+            self.cancel(handle)
+
+    def status(self) -> RobotStatus:
+        """Mode, the error behind it and the held member (LOST while it does not answer)."""
+        if not self.connected and self.mode is RobotMode.READY:
+            return RobotStatus(RobotMode.LOST, CobotLostError(self.name, "not answering", 0.0),
+                               self.holding)
+        return RobotStatus(self.mode, self.error, self.holding)
+
+    def reset(self) -> None:
+        """Clear a recoverable stop or fault (an e-stop or a lost robot stays)."""
+        if self.error is not None and not self.error.recoverable:
+            raise self.error
+        if self.mode is RobotMode.LOST:
+            raise self.error or CobotLostError(self.name, "lost", 0.0)
+        if self.connected:
+            self.mode, self.error = RobotMode.READY, None
+
+    def inject(self, kind: str) -> None:
+        """Make the robot stop as a real one would: fault, protective/emergency stop, or go silent."""
+        errors: dict[str, tuple[RobotMode, CobotError]] = {
+            "fault": (RobotMode.FAULT, CobotFaultError(self.name, "drive fault (simulated)", 0x5530)),
+            "protective_stop": (RobotMode.PROTECTIVE_STOP,
+                                CobotProtectiveStopError(self.name, "protective stop (simulated)")),
+            "emergency_stop": (RobotMode.EMERGENCY_STOP,
+                               CobotEmergencyStopError(self.name, "emergency stop (simulated)")),
+            "lost": (RobotMode.LOST, CobotLostError(self.name, "heartbeat lost (simulated)", 0.0)),
+        }
+        if kind not in errors:
+            raise ValueError(f"unknown fault {kind!r}; use one of {INJECTABLE}")
+        self.mode, self.error = errors[kind]
+        for run in self.motions.values():
+            if run.state is MotionState.RUNNING:
+                run.state, run.error = MotionState.FAILED, self.error
+
+    def moving(self) -> bool:
+        """Whether a motion is running (the peer's view)."""
         now = self.clock()
-        running = sum(1 for r in self.motions.values() if not r.cancelled and now < r.end)
-        return {"name": self.name, "ok": self.connected, "driver": "virtual", "running": running}
+        return any(r.state is MotionState.RUNNING and now < r.end for r in self.motions.values())
+
+    def health(self) -> dict[str, object]:
+        """Connected, mode, and how many motions are running."""
+        out = super().health()
+        out["driver"] = "virtual"
+        out["running"] = sum(1 for r in self.motions.values() if r.state is MotionState.RUNNING)
+        return out

@@ -43,6 +43,7 @@ def build_services(config: Any, design: Design, base: Path) -> Services:
     from appliance.camera import open_camera
     from appliance.execution.driver import open_driver
     from appliance.execution.executor import Executor
+    from appliance.execution.targets import build_targets
     from appliance.planning.frontier import frontier_from_scratch, prerequisites_of
     from appliance.planning.planner import Planner
     from appliance.state.events import DetectEvent, detect_event
@@ -57,7 +58,8 @@ def build_services(config: Any, design: Design, base: Path) -> Services:
         driver = open_driver(robot, config.execution, clock=clock)
         driver.connect()
         drivers[robot.name] = driver
-    executor = ExecutionAdapter(Executor(drivers, design), drivers, world)
+    targets = build_targets(design, config.team, config.execution, workcell)
+    executor = ExecutionAdapter(Executor(drivers, design, targets), drivers, world)
 
     def make_camera() -> Any:
         installed = world.built_now if world is not None else None
