@@ -20,6 +20,7 @@ COMMAND_MODULES = (
     "appliance.state.commands",
     "appliance.planning.commands",
     "appliance.service.commands",
+    "appliance.provision.commands",
 )
 
 
@@ -44,8 +45,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; bad input exits 2 with one line on stderr, never a traceback."""
+    args_in = list(sys.argv[1:] if argv is None else argv)
+    if args_in == ["--version"]:  # answered before any sub-command module is imported
+        print(f"framewright {__version__}")
+        return 0
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(args_in)
     func = getattr(args, "func", None)
     if func is None:
         parser.print_help()

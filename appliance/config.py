@@ -17,7 +17,10 @@ from appliance.errors import ConfigError
 
 PACKAGE_ROOT = Path(__file__).resolve().parent
 REPO_ROOT = PACKAGE_ROOT.parent
-CONFIGS_DIR = Path(os.environ.get("FRAMEWRIGHT_CONFIGS", REPO_ROOT / "configs"))
+#: package data: configs/ and models/ ship inside the package (appliance/data/ links to them in
+#: a checkout), so an installed box never reads a repository
+DATA_DIR = PACKAGE_ROOT / "data"
+CONFIGS_DIR = Path(os.environ.get("FRAMEWRIGHT_CONFIGS", DATA_DIR / "configs"))
 
 M = TypeVar("M", bound=BaseModel)
 
@@ -115,6 +118,9 @@ class AppConfig(Strict):
         Path("designs/reference-frame.dxf"),
         description="DXF or components.json in force at start (relative to the config file)",
     )
+    workcell: Path | None = Field(
+        None, description="workcell.yaml (markers, table, camera pose), relative to the config "
+        "file; default the packaged configs/workcell.yaml")
     design_import: DesignSettings = Field(default_factory=DesignSettings)
     camera: CameraSettings = Field(default_factory=default_camera)
     perception: PerceptionSettings = Field(default_factory=PerceptionSettings)
@@ -133,4 +139,6 @@ def load_config(path: Path | None = None) -> tuple[AppConfig, Path]:
     base = path.resolve().parent
     if not config.design.is_absolute():
         config.design = (base / config.design).resolve()
+    if config.workcell is not None and not config.workcell.is_absolute():
+        config.workcell = (base / config.workcell).resolve()
     return config, base

@@ -57,11 +57,11 @@ class ResolvedModel:
 
 
 def manifest_path() -> Path:
-    """$FRAMEWRIGHT_MODELS, else models/manifest.yaml of the repository."""
-    from appliance.config import REPO_ROOT
+    """$FRAMEWRIGHT_MODELS, else the packaged models/manifest.yaml."""
+    from appliance.config import DATA_DIR
 
     env = os.environ.get("FRAMEWRIGHT_MODELS")
-    return Path(env) if env else REPO_ROOT / "models" / "manifest.yaml"
+    return Path(env) if env else DATA_DIR / "models" / "manifest.yaml"
 
 
 def load_manifest(path: Path | None = None) -> ModelManifest:

@@ -49,7 +49,7 @@ def build_services(config: Any, design: Design, base: Path) -> Services:
     from appliance.state.events import DetectEvent, detect_event
     from appliance.workcell import load_workcell
 
-    workcell = load_workcell()
+    workcell = load_workcell(config.workcell)
     sim = config.camera.type == "sim"
     world = SimWorld(design, config.service.sim_crew) if sim else None
     clock = world.clock if world is not None else None
