@@ -21,6 +21,7 @@ COMMAND_MODULES = (
     "appliance.planning.commands",
     "appliance.service.commands",
     "appliance.provision.commands",
+    "appliance.fleet.commands",
 )
 
 

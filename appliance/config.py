@@ -102,6 +102,7 @@ from appliance.agents.settings import AgentsSettings  # noqa: E402
 from appliance.camera.settings import CameraSettings, default_camera  # noqa: E402
 from appliance.design.settings import DesignSettings  # noqa: E402
 from appliance.execution.settings import ExecutionSettings  # noqa: E402
+from appliance.fleet.settings import FleetSettings  # noqa: E402
 from appliance.perception.settings import PerceptionSettings  # noqa: E402
 from appliance.planning.settings import TeamSettings  # noqa: E402
 from appliance.service.settings import ServiceSettings  # noqa: E402
@@ -129,6 +130,7 @@ class AppConfig(Strict):
     team: TeamSettings = Field(default_factory=TeamSettings)
     execution: ExecutionSettings = Field(default_factory=ExecutionSettings)
     service: ServiceSettings = Field(default_factory=ServiceSettings)
+    fleet: FleetSettings = Field(default_factory=FleetSettings)
 
 
 def load_config(path: Path | None = None) -> tuple[AppConfig, Path]:

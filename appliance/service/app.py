@@ -140,6 +140,8 @@ def create_app(config: Any, services: AppServices) -> FastAPI:
         out = loop.health.as_dict()
         out.update(led=loop.led.pattern, cycle=loop.cycle_no, version=__version__,
                    last_cycle_s=round(loop.timer.last_s.get("cycle", 0.0), 3))
+        if loop.fleet is not None:
+            out["fleet"] = loop.fleet.health()
         return JSONResponse(out, status_code=503 if out["status"] == "fault" else 200)
 
     @app.get("/status", dependencies=read, summary="What the appliance is doing")

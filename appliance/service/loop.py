@@ -62,6 +62,7 @@ class ServiceLoop:
         self.calibration_requested = False
         self._planned_once = False
         self.stopping = threading.Event()
+        self.fleet: Any = None  # the MQTT fleet link, when site.yaml turns it on
         self.led.show("booting")
 
     # -- start-up ------------------------------------------------------------------------

@@ -208,6 +208,9 @@ def run_service(config: Any, base: Path, build: BuildServices, *, max_cycles: in
     loop.settings_site = config.site_name
     bind_world(loop)
     loop.resume()
+    from appliance.fleet.service import start_cell_link
+
+    loop.fleet = start_cell_link(config, base, loop, store.path)
     auth = make_authenticator(settings.auth, say)
     app = create_app(config, AppServices(loop, auth))
     http = start_http(app, host or settings.http.host, settings.http.port if port is None else port)
@@ -226,6 +229,8 @@ def run_service(config: Any, base: Path, build: BuildServices, *, max_cycles: in
     finally:
         loop.stopping.set()
         http.stop()
+        if loop.fleet is not None:
+            loop.fleet.stop()
         loop.shutdown()
         for s, handler in previous.items():
             signal.signal(s, handler)

@@ -1,0 +1,215 @@
+"""The MQTT connection of a cell or of the office, with paho-mqtt: TLS, last will, reconnects.
+
+A cell's link drains the durable outbox in order with QoS 1 and removes a message only when the
+broker has acknowledged it (PUBACK). While the broker is away paho keeps the messages already
+handed to it and resends them on reconnect; anything not yet handed over stays in the outbox,
+so a power cut loses nothing acknowledged and a receiver can drop repeats by ``msg_id``.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import ssl
+import threading
+import time
+from collections.abc import Callable
+from typing import Any
+
+from appliance.fleet.errors import BrokerUnreachableError, FleetInputError
+from appliance.fleet.outbox import Outbox
+from appliance.fleet.settings import BrokerSettings
+
+log = logging.getLogger(__name__)
+
+OnMessage = Callable[[str, bytes, bool], None]
+
+
+def make_client(settings: BrokerSettings, client_id: str) -> Any:
+    """A paho client for ``settings`` (TLS files checked first, one line per problem)."""
+    import paho.mqtt.client as mqtt
+
+    client = mqtt.Client(callback_api_version=mqtt.CallbackAPIVersion.VERSION2,
+                         client_id=client_id, protocol=mqtt.MQTTv5)
+    tls = settings.tls
+    if tls.enabled:
+        for what, path in (("CA certificate", tls.ca_file), ("client certificate", tls.cert_file),
+                           ("client key", tls.key_file)):
+            if not path.is_file():
+                raise FleetInputError(path, f"{what} not found (run framewright provision)")
+        try:
+            client.tls_set(ca_certs=str(tls.ca_file), certfile=str(tls.cert_file),
+                           keyfile=str(tls.key_file), cert_reqs=ssl.CERT_REQUIRED,
+                           tls_version=ssl.PROTOCOL_TLS_CLIENT)
+        except (ssl.SSLError, OSError, ValueError) as exc:
+            raise FleetInputError(tls.cert_file, f"unusable TLS files: {exc}") from None
+    client.reconnect_delay_set(min_delay=max(1, int(settings.reconnect_min_s)),
+                               max_delay=max(1, int(settings.reconnect_max_s)))
+    return client
+
+
+class MqttLink:
+    """One connection to the broker, kept up in the background."""
+
+    def __init__(self, settings: BrokerSettings, client_id: str,
+                 subscriptions: tuple[str, ...] = (), on_message: OnMessage | None = None,
+                 will: tuple[str, bytes] | None = None,
+                 on_connect: Callable[[], None] | None = None,
+                 session_expiry_s: int = 0) -> None:
+        self.settings = settings
+        self.session_expiry_s = session_expiry_s
+        self.client = make_client(settings, client_id)
+        self.subscriptions = subscriptions
+        self._on_message = on_message
+        self._on_connect_hook = on_connect
+        self.connected = threading.Event()
+        self.last_error = ""
+        self.connects = 0
+        self._acked: dict[int, Callable[[], None]] = {}
+        self._ack_lock = threading.Lock()
+        if will is not None:
+            self.client.will_set(will[0], will[1], qos=1, retain=True)
+        self.client.on_connect = self._connected
+        self.client.on_disconnect = self._disconnected
+        self.client.on_message = self._message
+        self.client.on_publish = self._published
+
+    # -- paho callbacks (network thread) --------------------------------------------------
+    def _connected(self, client: Any, _userdata: Any, _flags: Any, reason: Any,
+                   _props: Any = None) -> None:
+        if getattr(reason, "is_failure", False):
+            self.last_error = f"connection refused: {reason}"
+            log.warning("MQTT broker refused the connection: %s", reason)
+            return
+        self.connects += 1
+        self.last_error = ""
+        for topic in self.subscriptions:
+            client.subscribe(topic, qos=1)
+        self.connected.set()
+        log.info("MQTT broker %s:%d connected", self.settings.host, self.settings.port)
+        if self._on_connect_hook is not None:
+            self._on_connect_hook()
+
+    def _disconnected(self, _client: Any, _userdata: Any, _flags: Any, reason: Any,
+                      _props: Any = None) -> None:
+        if self.connected.is_set():
+            log.warning("MQTT broker disconnected: %s", reason)
+        self.connected.clear()
+        self.last_error = f"disconnected: {reason}"
+
+    def _message(self, _client: Any, _userdata: Any, msg: Any) -> None:
+        if self._on_message is not None:
+            self._on_message(str(msg.topic), bytes(msg.payload), bool(msg.retain))
+
+    def _published(self, _client: Any, _userdata: Any, mid: int, reason: Any = None,
+                   _props: Any = None) -> None:
+        with self._ack_lock:
+            done = self._acked.pop(mid, None)
+        if done is not None and not getattr(reason, "is_failure", False):
+            done()
+
+    # -- use ------------------------------------------------------------------------------
+    def start(self) -> None:
+        """Connect in the background; paho reconnects with back-off after any loss.
+
+        With ``session_expiry_s`` the broker keeps this client's subscriptions and queues its
+        QoS 1 messages while it is away (and, with persistence, across a broker restart)."""
+        from paho.mqtt.packettypes import PacketTypes
+        from paho.mqtt.properties import Properties
+
+        props = Properties(PacketTypes.CONNECT)
+        props.SessionExpiryInterval = self.session_expiry_s
+        self.client.connect_async(self.settings.host, self.settings.port,
+                                  keepalive=self.settings.keepalive_s,
+                                  clean_start=self.session_expiry_s == 0, properties=props)
+        self.client.loop_start()
+
+    def wait_connected(self, timeout_s: float) -> None:
+        """Block until connected, or raise BrokerUnreachableError."""
+        if not self.connected.wait(timeout_s):
+            raise BrokerUnreachableError(self.settings.host, self.settings.port,
+                                         self.last_error or f"no answer in {timeout_s:g} s")
+
+    def publish(self, topic: str, payload: bytes, retain: bool = False,
+                on_ack: Callable[[], None] | None = None) -> int:
+        """Hand one QoS 1 message to paho; ``on_ack`` runs when the broker acknowledged it."""
+        info = self.client.publish(topic, payload, qos=1, retain=retain)
+        if on_ack is not None:
+            with self._ack_lock:
+                self._acked[info.mid] = on_ack
+            if info.is_published():  # acknowledged before we registered the callback
+                with self._ack_lock:
+                    done = self._acked.pop(info.mid, None)
+                if done is not None:
+                    done()
+        return int(info.mid)
+
+    def pending(self) -> int:
+        """Messages handed to paho and not yet acknowledged."""
+        with self._ack_lock:
+            return len(self._acked)
+
+    def stop(self, status: tuple[str, bytes] | None = None, timeout_s: float = 2.0) -> None:
+        """Say goodbye (a retained status) if connected, then disconnect cleanly."""
+        if status is not None and self.connected.is_set():
+            info = self.client.publish(status[0], status[1], qos=1, retain=True)
+            try:
+                info.wait_for_publish(timeout_s)
+            except (RuntimeError, ValueError):
+                pass
+        self.client.disconnect()
+        self.client.loop_stop()
+
+
+class Drainer:
+    """Sends an outbox through a link in order, at most ``max_inflight`` unacknowledged."""
+
+    def __init__(self, outbox: Outbox, link: MqttLink, max_inflight: int = 20) -> None:
+        self.outbox, self.link, self.max_inflight = outbox, link, max_inflight
+        self.sent = 0
+        self.acked = 0
+        self.last_seq = 0
+        self._lock = threading.Lock()
+
+    def _ack(self, seq: int) -> Callable[[], None]:
+        def done() -> None:
+            self.outbox.ack(seq)
+            with self._lock:
+                self.acked += 1
+        return done
+
+    def drain(self, budget: int = 1000) -> int:
+        """Hand queued messages to the link while connected; returns how many were handed."""
+        handed = 0
+        while handed < budget and self.link.connected.is_set():
+            room = self.max_inflight - self.link.pending()
+            if room <= 0:
+                break
+            batch = self.outbox.peek(after=self.last_seq, limit=min(room, budget - handed))
+            if not batch:
+                break
+            for msg in batch:
+                self.link.publish(msg.topic, msg.payload, msg.retain, on_ack=self._ack(msg.seq))
+                self.last_seq = msg.seq
+                handed += 1
+        with self._lock:
+            self.sent += handed
+        return handed
+
+    def wait_empty(self, timeout_s: float) -> bool:
+        """Drain until the outbox is empty (tests, shutdown); True when it is."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            self.drain()
+            if sum(self.outbox.depth().values()) == 0:
+                return True
+            time.sleep(0.02)
+        return False
+
+
+def status_payload(site: str, cell: str, online: bool, extra: dict[str, Any] | None = None) -> bytes:
+    """The retained status document (the last will says ``online: false``)."""
+    from appliance.fleet.topics import envelope
+
+    data = {"online": online, **(extra or {})}
+    return json.dumps(envelope("status", site, cell, data), separators=(",", ":")).encode()

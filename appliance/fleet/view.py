@@ -1,0 +1,76 @@
+"""`framewright fleet`: the office's page of every cell, fed by a subscription to the broker."""
+
+from __future__ import annotations
+
+import signal
+import threading
+from pathlib import Path
+from typing import Any
+
+from appliance.fleet.board import Board
+from appliance.fleet.link import MqttLink
+from appliance.fleet.settings import FleetViewSettings
+
+STATIC = Path(__file__).resolve().parent / "static"
+PAGES = {"index.html": "text/html", "fleet.js": "text/javascript", "fleet.css": "text/css"}
+
+
+def create_fleet_app(board: Board, link: MqttLink | None = None) -> Any:
+    """The fleet page's HTTP app: the page, its assets, ``/cells`` and ``/health``."""
+    from fastapi import FastAPI, HTTPException
+    from fastapi.responses import FileResponse
+
+    app = FastAPI(title="Framewright fleet", docs_url=None, redoc_url=None, openapi_url=None)
+
+    @app.get("/")
+    def index() -> FileResponse:
+        return FileResponse(STATIC / "index.html", media_type="text/html")
+
+    @app.get("/static/{name}")
+    def static(name: str) -> FileResponse:
+        if name not in PAGES:
+            raise HTTPException(404, "no such file")
+        return FileResponse(STATIC / name, media_type=PAGES[name])
+
+    @app.get("/cells")
+    def cells() -> dict[str, Any]:
+        return {"cells": board.snapshot(),
+                "broker_connected": link is not None and link.connected.is_set()}
+
+    @app.get("/health")
+    def health() -> dict[str, Any]:
+        connected = link is not None and link.connected.is_set()
+        return {"status": "ok" if connected else "degraded", "broker_connected": connected,
+                "last_error": link.last_error if link is not None else "", "cells":
+                len(board.cells)}
+
+    return app
+
+
+def subscribe(settings: FleetViewSettings, board: Board) -> MqttLink:
+    """The office's subscription to every cell's topics."""
+    prefix = settings.broker.topic_prefix
+    link = MqttLink(settings.broker, settings.client_id, (f"{prefix}/+/+/#",), board.on_message,
+                    session_expiry_s=settings.session_expiry_s)
+    link.start()
+    return link
+
+
+def run_fleet_view(settings: FleetViewSettings, say: Any = print) -> int:
+    """Serve the fleet page until SIGTERM/SIGINT."""
+    from appliance.service.runner import start_http
+
+    board = Board(settings.broker.topic_prefix, settings.events_kept, settings.offline_after_s)
+    link = subscribe(settings, board)
+    http = start_http(create_fleet_app(board, link), settings.host, settings.port)
+    say(f"fleet page: {http.url}")
+    stop = threading.Event()
+    previous = {s: signal.signal(s, lambda *_: stop.set()) for s in (signal.SIGTERM, signal.SIGINT)}
+    try:
+        stop.wait()
+    finally:
+        http.stop()
+        link.stop()
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+    return 0
