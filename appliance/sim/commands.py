@@ -46,6 +46,16 @@ def _scene_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--tilt", type=float, default=None, help="camera tilt off vertical, degrees")
     p.add_argument("--yaw", type=float, default=None, help="camera yaw, degrees")
     p.add_argument("--ideal", action="store_true", help="no sensor noise, blur or depth holes")
+    p.add_argument("--pose", choices=["nominal", "stale", "bumped", "true"], default="nominal",
+                   help="pose written to camera.json: the workcell's nominal one (default), a stale "
+                        "calibration, one from before a bump, or the true one (an oracle); the "
+                        "true pose always goes to truth.json")
+    p.add_argument("--placement", choices=["crew", "exact"], default="crew",
+                   help="members as a crew lays them (up to 0.5 in / 2 deg off, lumber width "
+                        "+-2 %%, bowed studs) or exactly on their footprints")
+    p.add_argument("--cover-markers", default="", help="comma-separated marker ids to cover")
+    p.add_argument("--misplace", default="", help="comma-separated component ids laid clearly "
+                                                 "off their footprints (2-4 in, 5-10 deg)")
     p.add_argument("--workcell", type=Path, default=None, help="workcell.yaml (default configs/)")
 
 
@@ -70,9 +80,12 @@ def _workcell(path: Path | None) -> Any:
 
 def scene_from_args(args: argparse.Namespace) -> Any:
     """The SceneSpec the command line describes."""
+    import numpy as np
     from pydantic import ValidationError
 
-    from appliance.sim.scene import SceneSpec, random_scene
+    from appliance.sim.dataset import pose_condition
+    from appliance.sim.render.placement import misplacement
+    from appliance.sim.scene import MarkerCover, PlacementSpec, SceneSpec, random_scene
 
     if args.vary:
         scene = random_scene(args.seed, args.setting, args.clutter, args.people)
@@ -82,11 +95,26 @@ def scene_from_args(args: argparse.Namespace) -> Any:
     for key, value in (("height_m", args.height), ("tilt_deg", args.tilt), ("yaw_deg", args.yaw)):
         if value is not None:
             cam[key] = value
+    rng = np.random.default_rng([args.seed, 17])
+    extra = pose_condition(args.pose, rng)
     try:
-        return SceneSpec.model_validate(scene.model_dump() | {"camera": cam, "sensor_effects": not args.ideal})
+        covers = [MarkerCover(marker_id=int(t)) for t in _ids(args.cover_markers)]
+        misplaced = {cid: misplacement(rng) for cid in _ids(args.misplace)}
+    except ValueError as exc:
+        raise BadInputError(None, f"--cover-markers / --misplace: {exc}") from None
+    placement = PlacementSpec(crew=args.placement == "crew", overrides=misplaced)
+    try:
+        return SceneSpec.model_validate(
+            scene.model_dump() | {"camera": cam, "sensor_effects": not args.ideal,
+                                  "placement": placement.model_dump(), "covers": covers}
+            | {k: v.model_dump() if hasattr(v, "model_dump") else v for k, v in extra.items()})
     except ValidationError as exc:
         err = exc.errors()[0]
         raise BadInputError(None, f"scene {'.'.join(map(str, err['loc']))}: {err['msg']}") from None
+
+
+def _ids(text: str) -> list[str]:
+    return [t.strip() for t in text.split(",") if t.strip()]
 
 
 def run_render(args: argparse.Namespace) -> int:
@@ -106,12 +134,21 @@ def run_render(args: argparse.Namespace) -> int:
         if unknown:
             raise BadInputError(args.design, f"--installed names unknown component(s): {', '.join(unknown)}")
     scene = scene_from_args(args)
-    frame = render_frame(design, installed, scene, _workcell(args.workcell))
-    write_frame_dir(frame, args.out)
+    unknown = [c for c in scene.placement.overrides if c not in set(design.ids())]
+    if unknown:
+        raise BadInputError(args.design, f"--misplace names unknown component(s): {', '.join(unknown)}")
+    workcell = _workcell(args.workcell)
+    missing = [c.marker_id for c in scene.covers if c.marker_id not in {m.id for m in workcell.markers}]
+    if missing:
+        raise BadInputError(None, f"--cover-markers: the workcell has no marker {missing[0]}")
+    frame = render_frame(design, installed, scene, workcell)
     assert frame.truth is not None
+    frame.truth["pose_source"] = args.pose
+    write_frame_dir(frame, args.out)
     if args.json:
         print(json.dumps({"out": str(args.out)} | {k: frame.truth[k] for k in
-                         ("installed", "setting", "clutter", "people", "visible")}))
+                         ("installed", "setting", "clutter", "people", "visible", "misplaced",
+                          "pose_source")}))
     else:
         print(f"wrote {args.out} ({len(installed)} installed, {scene.setting}"
               f"{', cluttered' if scene.clutter else ''})")

@@ -33,6 +33,46 @@ class LightSpec(_Strict):
     lamps: int | None = Field(None, ge=1, le=6, description="Indoor ceiling lamps")
 
 
+class MemberPlacement(_Strict):
+    """How one member lies, relative to its design footprint (a test's override)."""
+
+    offset_in: tuple[float, float] = Field((0.0, 0.0), description="Centre shift (design x, y), in")
+    angle_deg: float = Field(0.0, ge=-45, le=45, description="Turn about its centre, degrees")
+    width_scale: float = Field(1.0, ge=0.8, le=1.2, description="Lumber width / nominal width")
+    bow_in: float = Field(0.0, ge=-2, le=2, description="Sideways bow at mid-length, in")
+
+
+class PlacementSpec(_Strict):
+    """Members as a crew places them before nailing (error drawn from the seed) and overrides."""
+
+    crew: bool = Field(False, description="Draw crew placement error; False = exactly on footprints")
+    max_offset_in: float = Field(0.5, ge=0, le=6, description="Largest centre shift, in")
+    max_angle_deg: float = Field(2.0, ge=0, le=15, description="Largest turn, degrees")
+    max_end_shift_in: float = Field(
+        1.0, ge=0, le=12, description="Largest sideways shift of a member's end from the turn, in "
+        "(a long board lies along the boards it abuts)")
+    width_tolerance: float = Field(0.02, ge=0, le=0.1, description="Largest relative width error")
+    max_bow_in: float = Field(0.25, ge=0, le=1.5, description="Largest bow of a long vertical, in")
+    overrides: dict[str, MemberPlacement] = Field(
+        default_factory=dict, description="component_id -> exact placement (replaces the draw)")
+
+
+class PoseError(_Strict):
+    """A pose error: the reported pose is the true one moved by this (camera frame)."""
+
+    shift_m: tuple[float, float, float] = Field((0.0, 0.0, 0.0), description="Camera shift, m")
+    rotation_deg: tuple[float, float, float] = Field(
+        (0.0, 0.0, 0.0), description="Rotation vector of the camera, degrees")
+
+
+class MarkerCover(_Strict):
+    """Something lying over a calibration marker (a rag, an offcut, a glove)."""
+
+    marker_id: int = Field(..., ge=0, le=1023)
+    share: float = Field(0.6, gt=0, le=1.5, description="Covered share of the marker side")
+    kind: Literal["rag", "board", "glove"] = "rag"
+
+
 class SceneSpec(_Strict):
     """One synthetic scene: the render is a pure function of the design, installed set and this."""
 
@@ -47,6 +87,12 @@ class SceneSpec(_Strict):
     tarp_color: tuple[float, float, float] | None = Field(None, description="Outdoor tarp RGB 0..1")
     lumber_tone: float | None = Field(None, ge=-1, le=1, description="-1 pale .. 1 dark/red lumber")
     sensor_effects: bool = Field(True, description="Noise, blur, JPEG, depth holes; off = ideal")
+    placement: PlacementSpec = Field(default_factory=PlacementSpec)
+    reported_pose: Literal["true", "nominal", "error"] = Field(
+        "true", description="Pose the frame carries: the true one (an oracle, for unit tests), "
+        "the workcell's nominal one, or the true one moved by pose_error (stale or bumped)")
+    pose_error: PoseError = Field(default_factory=PoseError)
+    covers: list[MarkerCover] = Field(default_factory=list, description="Markers covered")
     seed: int = Field(0, ge=0)
 
 

@@ -81,6 +81,11 @@ def test_dataset_folders_are_frames_with_truth(design, tmp_path):
         assert frame.truth["installed"] == [c for c in design.ids() if c in set(item["installed"])]
         assert set(frame.truth["visible"]) == set(item["installed"])
         assert frame.truth["setting"] == item["setting"]
+        # the site's view: camera.json is not the true pose, members lie a little off
+        assert frame.truth["pose_source"] in ("nominal", "stale", "bumped")
+        assert np.abs(frame.camera.T() - np.asarray(frame.truth["T_camera_design"])).max() > 1e-4
+        assert set(frame.truth["placement"]) == set(item["installed"])
+        assert frame.truth["misplaced"] == []
     index = json.loads((tmp_path / "dataset.json").read_text())
     assert len(index["frames"]) == 3
 
@@ -99,3 +104,16 @@ def test_cli_renders_one_frame_and_rejects_unknown_ids(design, tmp_path, capsys)
     assert "nope" in capsys.readouterr().err
     assert main(["sim", "render", "--design", str(tmp_path / "missing.json"), "--out",
                  str(out)]) == 2
+
+
+def test_site_conditions_mix_pose_sources_and_covered_markers(design):
+    from appliance.sim.dataset import site_conditions
+    from appliance.sim.scene import SceneSpec
+
+    rng = np.random.default_rng(0)
+    drawn = [site_conditions(SceneSpec(), [0, 1, 2, 3, 4, 5], "cluttered", rng) for _ in range(200)]
+    sources = [s for _, s in drawn]
+    assert {"nominal", "stale", "bumped"} == set(sources)
+    covered = [len(scene.covers) for scene, _ in drawn]
+    assert 0.25 < np.mean([c > 0 for c in covered]) < 0.55 and max(covered) >= 3
+    assert all(scene.placement.crew for scene, _ in drawn)

@@ -9,7 +9,7 @@ import numpy as np
 
 from appliance.camera.frame import CameraInfo, Frame
 from appliance.design.model import Design
-from appliance.sim.render import clutter, objects, sensor, shading, static
+from appliance.sim.render import clutter, objects, placement, sensor, shading, static
 from appliance.sim.render.raster import Prim, Raster, View
 from appliance.sim.scene import SceneSpec
 from appliance.workcell import Workcell, camera_transform, load_workcell
@@ -19,7 +19,8 @@ TARP_COLORS = [(0.13, 0.30, 0.62), (0.20, 0.42, 0.22), (0.45, 0.47, 0.48), (0.55
 
 
 def scene_camera(design: Design, scene: SceneSpec, workcell: Workcell) -> CameraInfo:
-    """Intrinsics from the workcell, pose from the scene: over the frame centre plus offset."""
+    """Intrinsics from the workcell, the true pose from the scene: over the frame centre plus
+    offset."""
     x0, y0, x1, y1 = (v * objects.INCH for v in design.extent())
     c = scene.camera
     target = ((x0 + x1) / 2 + c.offset[0], (y0 + y1) / 2 + c.offset[1])
@@ -27,6 +28,28 @@ def scene_camera(design: Design, scene: SceneSpec, workcell: Workcell) -> Camera
     w = workcell.camera
     return CameraInfo(width=w.width, height=w.height, fx=w.fx, fy=w.fy, cx=w.cx, cy=w.cy,
                       depth_scale=w.depth_scale, T_camera_design=T.round(9).tolist())
+
+
+def nominal_pose(design: Design, workcell: Workcell) -> np.ndarray:
+    """A freshly mounted camera's assumed pose: the workcell's height, yaw and tilt over the
+    frame's centre (3.8 m straight above it by default)."""
+    x0, y0, x1, y1 = (v * objects.INCH for v in design.extent())
+    w = workcell.camera
+    return camera_transform(((x0 + x1) / 2, (y0 + y1) / 2), w.height_m, w.yaw_deg, w.tilt_deg,
+                            w.tilt_azimuth_deg)
+
+
+def reported_pose(design: Design, scene: SceneSpec, workcell: Workcell,
+                  true_T: np.ndarray) -> np.ndarray:
+    """The pose the frame carries in camera.json (scene.reported_pose)."""
+    if scene.reported_pose == "nominal":
+        return nominal_pose(design, workcell)
+    if scene.reported_pose == "true":
+        return true_T
+    E = np.eye(4)
+    E[:3, :3] = cv2.Rodrigues(np.radians(np.asarray(scene.pose_error.rotation_deg, float)))[0]
+    E[:3, 3] = scene.pose_error.shift_m
+    return E @ true_T
 
 
 def render_frame(design: Design, installed: Iterable[str], scene: SceneSpec,
@@ -47,7 +70,12 @@ def render_frame(design: Design, installed: Iterable[str], scene: SceneSpec,
 
     env: list[Prim] = objects.environment(workcell, scene.setting, table_kind, rng, tarp_color)
     prims = list(env)
-    prims += objects.design_prims(design, installed_set, np.random.default_rng([scene.seed, 2]), tone)
+    placed = placement.place(design, scene.placement, np.random.default_rng([scene.seed, 6]))
+    prims += objects.design_prims(design, installed_set, np.random.default_rng([scene.seed, 2]),
+                                  tone, placed)
+    cover_rng = np.random.default_rng([scene.seed, 8])
+    for cover in scene.covers:
+        prims += objects.marker_cover(workcell, cover.marker_id, cover.share, cover.kind, cover_rng)
     crng = np.random.default_rng([scene.seed, 3])
     if scene.clutter:
         uninstalled = [c for c in design.components if c.component_id not in installed_set]
@@ -77,26 +105,40 @@ def render_frame(design: Design, installed: Iterable[str], scene: SceneSpec,
     true_z = np.where(np.isfinite(raster.z), raster.z, np.float32(0))
     depth = sensor.depth_pipeline(true_z, srng, cam.fx, scene.setting, cam.depth_scale,
                                   scene.sensor_effects, glare=glare, dark=dark)
+    truth_ids = sorted(installed_set, key=design.ids().index)
     truth = {
-        "installed": sorted(installed_set, key=design.ids().index),
+        "installed": truth_ids,
         "setting": scene.setting,
         "clutter": scene.clutter,
         "people": scene.people,
         "visible": visible,
         "seed": scene.seed,
         "scene": scene.model_dump(mode="json"),
+        "T_camera_design": cam.T().round(9).tolist(),
+        "pose_source": scene.reported_pose,
+        "markers_covered": sorted({c.marker_id for c in scene.covers}),
+        "placement": {cid: placed[cid].truth() for cid in truth_ids},
+        "misplaced": [cid for cid in truth_ids if placed[cid].misplaced],
     }
+    shown = reported_pose(design, scene, workcell, cam.T())
+    cam = cam.model_copy(update={"T_camera_design": shown.round(9).tolist()})
     return Frame(color=color, depth=depth, camera=cam, truth=truth,
                  meta={"true_depth_m": true_z, "ids": raster.ids})
 
 
 def _visible_shares(raster: Raster, prims: list[Prim], installed: set[str]) -> dict[str, float]:
-    """Visible share of each installed member's top face (occlusion and image border)."""
-    out: dict[str, float] = {}
+    """Visible share of each installed member's top face (occlusion and image border); a
+    member drawn in pieces (bowed) counts its pieces together, weighted by their pixels."""
+    seen: dict[str, float] = {}
+    total: dict[str, float] = {}
     for pid, prim in enumerate(prims):
         if prim.top and prim.component in installed:
-            out[prim.component] = round(min(raster.visible_share(pid), 1.0), 4)
-    return out
+            weight = float(raster.covers[pid][0]) if pid in raster.covers else 0.0
+            share = min(raster.visible_share(pid), 1.0)
+            cid = prim.component
+            seen[cid] = seen.get(cid, 0.0) + share * max(weight, 1e-9)
+            total[cid] = total.get(cid, 0.0) + max(weight, 1e-9)
+    return {cid: round(seen[cid] / total[cid], 4) for cid in seen}
 
 
 Lighting = tuple[np.ndarray, np.ndarray | None, np.ndarray, np.ndarray | None]

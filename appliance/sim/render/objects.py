@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 
 from appliance.design.model import Component, Design
+from appliance.sim.render.placement import Placed
 from appliance.sim.render.raster import Prim
 from appliance.workcell import Workcell
 
@@ -100,19 +101,46 @@ def _signed_area(p: np.ndarray) -> float:
     return 0.5 * float(np.dot(p[:, 0], np.roll(p[:, 1], -1)) - np.dot(p[:, 1], np.roll(p[:, 0], -1)))
 
 
-def member_prims(comp: Component, rng: np.random.Generator, tone: float) -> list[Prim]:
-    """One framing member as a box extruded from its footprint over its z range (metres)."""
-    corners = np.asarray(comp.geometry.corners, float) * INCH
+def member_prims(comp: Component, rng: np.random.Generator, tone: float,
+                 placed: Placed | None = None) -> list[Prim]:
+    """One framing member as a box extruded from its footprint over its z range (metres),
+    lying where ``placed`` says (default: exactly on its design footprint)."""
+    corners = np.asarray(comp.geometry.corners if placed is None else placed.corners, float) * INCH
     z0, z1 = (v * INCH for v in comp.geometry.z_range)
     if comp.type == "diagonal_brace":
         z1 += 0.001  # let-in brace: drawn flush but above the studs it crosses
-    ang = np.radians(comp.geometry.orientation_deg)
-    axis = np.array([np.cos(ang), np.sin(ang), 0.0])
+    if placed is None:
+        ang = np.radians(comp.geometry.orientation_deg)
+        axis = np.array([np.cos(ang), np.sin(ang), 0.0])
+    else:
+        axis = np.array([placed.axis[0], placed.axis[1], 0.0])
     params = wood_params(rng, tone)
-    params["width"] = comp.geometry.width * INCH
-    fp = corners
-    return prism(fp, z0, z1, "wood", "wood", params, end="endgrain", long_axis=axis,
+    params["width"] = comp.geometry.width * INCH * (1.0 if placed is None else placed.width_scale)
+    if placed is not None and placed.bow_in:
+        return _bowed(corners, axis, z0, z1, params, placed.bow_in * INCH, comp.component_id)
+    return prism(corners, z0, z1, "wood", "wood", params, end="endgrain", long_axis=axis,
                  component=comp.component_id)
+
+
+def _bowed(corners: np.ndarray, axis: np.ndarray, z0: float, z1: float, params: dict[str, Any],
+           bow: float, component: str, pieces: int = 4) -> list[Prim]:
+    """A member bowed sideways by ``bow`` (m) at mid-length, as ``pieces`` straight prisms."""
+    u = axis[:2]
+    v = np.array([-u[1], u[0]])
+    t = corners @ u
+    s = corners @ v
+    t0, t1, s0, s1 = float(t.min()), float(t.max()), float(s.min()), float(s.max())
+    knots = np.linspace(t0, t1, pieces + 1)
+    lateral = bow * (1.0 - ((2 * knots - t0 - t1) / (t1 - t0)) ** 2)
+    prims: list[Prim] = []
+    for k in range(pieces):
+        a, b = knots[k], knots[k + 1]
+        la, lb = lateral[k], lateral[k + 1]
+        fp = np.array([a * u + (s0 + la) * v, b * u + (s0 + lb) * v, b * u + (s1 + lb) * v,
+                       a * u + (s1 + la) * v])
+        prims += prism(fp, z0, z1, "wood", "wood", params, end="endgrain", long_axis=axis,
+                       component=component)
+    return prims
 
 
 def wood_params(rng: np.random.Generator, tone: float) -> dict[str, Any]:
@@ -169,11 +197,52 @@ def environment(workcell: Workcell, setting: str, table_kind: str, rng: np.rando
 
 
 def design_prims(design: Design, installed: set[str], rng: np.random.Generator,
-                 tone: float) -> list[Prim]:
-    """The installed members of the design."""
+                 tone: float, placement: dict[str, Placed] | None = None) -> list[Prim]:
+    """The installed members of the design, where the crew laid them."""
     out: list[Prim] = []
+    placement = placement or {}
     for comp in design.components:
-        prims = member_prims(comp, rng, tone)  # draw for every member: stable per-board looks
+        placed = placement.get(comp.component_id)
+        prims = member_prims(comp, rng, tone, placed)  # every member: stable per-board looks
         if comp.component_id in installed:
             out.extend(prims)
     return out
+
+
+def marker_cover(workcell: Workcell, marker_id: int, share: float, kind: str,
+                 rng: np.random.Generator) -> list[Prim]:
+    """A rag, an offcut or a glove lying over ``share`` of a marker's side."""
+    from appliance.sim.render.clutter import _board
+
+    marker = next((m for m in workcell.markers if m.id == marker_id), None)
+    if marker is None:
+        raise ValueError(f"marker cover: the workcell has no marker {marker_id}")
+    side = workcell.marker_size_m
+    phi = rng.uniform(0, 2 * math.pi)
+    d = np.array([math.cos(phi), math.sin(phi)])
+    mc = np.asarray(marker.center, float)
+    if kind == "glove":
+        c = mc + d * (0.5 - share) * side + d * 0.06
+        return [ellipsoid(np.r_[c, 0.02], np.diag([0.09, 0.05, 0.02]) @ _rz(phi), "paint",
+                          {"variant": 1, "offset": (0.0, 0.0), "spec": 0.1,
+                           "tint": np.array(rng.choice([(0.85, 0.75, 0.2), (0.3, 0.3, 0.32),
+                                                        (0.9, 0.9, 0.85)]))})]
+    if kind == "board":
+        length = rng.uniform(0.3, 0.6)
+        c = mc + d * ((0.5 - share) * side + 0.07)
+        return _board(float(c[0]), float(c[1]), 0.0, length, phi + math.pi / 2, rng, 0.0)
+    size = rng.uniform(1.0, 1.6) * side
+    c = mc + d * ((0.5 - share) * side + size / 2)
+    turn = phi + rng.normal(0, 0.3)
+    u = np.array([math.cos(turn), math.sin(turn)]) * size / 2
+    w = np.array([-u[1], u[0]])
+    fp = np.array([c - u - w, c + u - w, c + u + w, c - u + w])
+    tint = np.array(rng.choice([(0.7, 0.15, 0.1), (0.2, 0.3, 0.6), (0.85, 0.85, 0.8),
+                                (0.35, 0.33, 0.3)]))
+    return prism(fp, 0.0, float(rng.uniform(0.004, 0.012)), "paint", "paint",
+                 {"variant": 2, "offset": (0.0, 0.0), "tint": tint, "spec": 0.05})
+
+
+def _rz(a: float) -> np.ndarray:
+    return np.array([[math.cos(a), -math.sin(a), 0.0], [math.sin(a), math.cos(a), 0.0],
+                     [0.0, 0.0, 1.0]])
