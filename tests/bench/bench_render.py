@@ -11,7 +11,9 @@ import statistics
 import time
 
 from appliance.sim.render import render_frame, textures
-from appliance.sim.scene import SceneSpec
+from appliance.sim.scene import PlacementSpec, SceneSpec
+
+CREW = PlacementSpec(crew=True)  # members as a crew lays them (bowed studs are drawn in pieces)
 
 
 def _design():
@@ -34,9 +36,9 @@ def main() -> None:
     ids = design.ids()
     _warm_textures()
     cases = {
-        "clean_indoor": lambda s: SceneSpec(seed=s),
-        "cluttered_indoor": lambda s: SceneSpec(seed=s, clutter=True, people=2),
-        "outdoor": lambda s: SceneSpec(seed=s, setting="outdoor"),
+        "clean_indoor": lambda s: SceneSpec(seed=s, placement=CREW),
+        "cluttered_indoor": lambda s: SceneSpec(seed=s, clutter=True, people=2, placement=CREW),
+        "outdoor": lambda s: SceneSpec(seed=s, setting="outdoor", placement=CREW),
     }
     for name, make in cases.items():
         render_frame(design, ids, make(100))
