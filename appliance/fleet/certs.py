@@ -22,13 +22,13 @@ class Issued:
     cert: Path
 
 
-def _key():  # type: ignore[no-untyped-def]
+def new_key():  # type: ignore[no-untyped-def]
     from cryptography.hazmat.primitives.asymmetric import ec
 
     return ec.generate_private_key(ec.SECP256R1())
 
 
-def _write_key(key: object, path: Path) -> None:
+def write_key(key: object, path: Path) -> None:
     from cryptography.hazmat.primitives import serialization
 
     data = key.private_bytes(serialization.Encoding.PEM,  # type: ignore[attr-defined]
@@ -60,7 +60,7 @@ def make_ca(out_dir: Path, name: str = "Framewright fleet CA") -> Issued:
     from cryptography import x509
     from cryptography.hazmat.primitives import hashes
 
-    key = _key()
+    key = new_key()
     now = dt.datetime.now(dt.timezone.utc)
     cert = (x509.CertificateBuilder().subject_name(_name(name)).issuer_name(_name(name))
             .public_key(key.public_key()).serial_number(x509.random_serial_number())
@@ -71,7 +71,7 @@ def make_ca(out_dir: Path, name: str = "Framewright fleet CA") -> Issued:
                                          False), critical=True)
             .sign(key, hashes.SHA256()))
     issued = Issued(out_dir / "ca.key", out_dir / "ca.crt")
-    _write_key(key, issued.key)
+    write_key(key, issued.key)
     _write_cert(cert, issued.cert)
     return issued
 
@@ -97,7 +97,7 @@ def issue(ca_dir: Path, common_name: str, out_dir: Path, stem: str,
     from cryptography.x509.oid import ExtendedKeyUsageOID
 
     ca_key, ca_cert = _load_ca(ca_dir)
-    key = _key()
+    key = new_key()
     now = dt.datetime.now(dt.timezone.utc)
     builder = (x509.CertificateBuilder().subject_name(_name(common_name))
                .issuer_name(ca_cert.subject).public_key(key.public_key())
@@ -119,11 +119,37 @@ def issue(ca_dir: Path, common_name: str, out_dir: Path, stem: str,
     builder = builder.add_extension(x509.ExtendedKeyUsage([usage]), critical=False)
     cert = builder.sign(ca_key, hashes.SHA256())
     issued = Issued(out_dir / f"{stem}.key", out_dir / f"{stem}.crt")
-    _write_key(key, issued.key)
+    write_key(key, issued.key)
     _write_cert(cert, issued.cert)
     if out_dir.resolve() != ca_dir.resolve():  # the client needs the CA to check the broker
         (out_dir / "ca.crt").write_bytes((ca_dir / "ca.crt").read_bytes())
     return issued
+
+
+def sign_csr(ca_dir: Path, csr_file: Path, out: Path) -> Path:
+    """The office signs a box's certificate signing request (client certificate, CN kept)."""
+    from cryptography import x509
+    from cryptography.hazmat.primitives import hashes
+    from cryptography.x509.oid import ExtendedKeyUsageOID
+
+    ca_key, ca_cert = _load_ca(ca_dir)
+    try:
+        csr = x509.load_pem_x509_csr(csr_file.read_bytes())
+    except (OSError, ValueError) as exc:
+        raise FleetInputError(csr_file, f"not a certificate signing request: {exc}") from None
+    if not csr.is_signature_valid:
+        raise FleetInputError(csr_file, "the request's signature does not verify")
+    now = dt.datetime.now(dt.timezone.utc)
+    cert = (x509.CertificateBuilder().subject_name(csr.subject).issuer_name(ca_cert.subject)
+            .public_key(csr.public_key()).serial_number(x509.random_serial_number())
+            .not_valid_before(now - dt.timedelta(minutes=5))
+            .not_valid_after(now + dt.timedelta(days=365 * YEARS))
+            .add_extension(x509.BasicConstraints(ca=False, path_length=None), critical=True)
+            .add_extension(x509.ExtendedKeyUsage([ExtendedKeyUsageOID.CLIENT_AUTH]),
+                           critical=False)
+            .sign(ca_key, hashes.SHA256()))
+    _write_cert(cert, out)
+    return out
 
 
 def box_user(site: str, cell: str) -> str:

@@ -32,6 +32,11 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     who.add_argument("--office", action="store_true", help="the office's client certificate")
     who.add_argument("--broker", nargs="+", metavar="HOST", help="the broker's server certificate")
     issue.set_defaults(func=_issue)
+    sign = cmds.add_parser("sign", help="sign a box's box.csr with the fleet CA")
+    sign.add_argument("csr", type=Path)
+    sign.add_argument("--ca", type=Path, required=True, help="folder with ca.key and ca.crt")
+    sign.add_argument("--out", type=Path, required=True, help="the box.crt to write")
+    sign.set_defaults(func=_sign)
     acl = cmds.add_parser("acl", help="the mosquitto ACL for a list of cells")
     acl.add_argument("--cell", action="append", required=True, help="SITE/CELL (repeat)")
     acl.add_argument("--out", type=Path, default=None, help="write here (default: stdout)")
@@ -102,6 +107,13 @@ def _issue(args: argparse.Namespace) -> int:
     else:
         issued = issue(args.ca, args.broker[0], args.out, "broker", tuple(args.broker))
     print(json.dumps({"key": str(issued.key), "cert": str(issued.cert)}))
+    return 0
+
+
+def _sign(args: argparse.Namespace) -> int:
+    from appliance.fleet.certs import sign_csr
+
+    print(f"{sign_csr(args.ca, args.csr, args.out)}: signed (copy it and ca.crt to the box)")
     return 0
 
 

@@ -15,4 +15,5 @@ STEPS: tuple[str, ...] = (
     "appliance.provision.site",
     "appliance.provision.secrets",
     "appliance.provision.can",
+    "appliance.provision.fleet",
 )
