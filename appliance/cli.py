@@ -22,6 +22,7 @@ COMMAND_MODULES = (
     "appliance.service.commands",
     "appliance.provision.commands",
     "appliance.fleet.commands",
+    "appliance.updates.commands",
 )
 
 

@@ -40,6 +40,7 @@ class AppServices:
 
     loop: ServiceLoop
     auth: Authenticator
+    updates: Any = None  # appliance.updates.staging.Updates, when field updates are on
 
 
 class HttpError(Exception):
@@ -262,5 +263,12 @@ def create_app(config: Any, services: AppServices) -> FastAPI:
         loop.request_calibration()
         loop.event("calibration", "info", f"calibration requested by {who}", durable=True)
         return {"queued": True, "calibration": loop.store.calibration()}
+
+    if services.updates is not None:
+        from appliance.updates.http import update_routes
+
+        router = update_routes(services.updates, read, require_write, HttpError)
+        app.include_router(router)
+        app.include_router(router, prefix="/v1")
 
     return app

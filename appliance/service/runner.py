@@ -162,27 +162,6 @@ def bind_world(loop: ServiceLoop) -> None:
         world.confirm = loop.confirm
 
 
-def usb_watcher(config: Any, base: Path, build: BuildServices,
-                loop: ServiceLoop) -> Callable[[], None] | None:
-    """The USB design-update check run between cycles (None when disabled)."""
-    usb = config.service.usb
-    if not usb.enabled:
-        return None
-    from appliance.service.usb import DesignWatcher
-
-    def switch(design: Design, version: int) -> None:
-        loop.switch_design(build(config, design, base), version)
-        bind_world(loop)
-
-    watcher = DesignWatcher(usb.mount_dir, usb.poll_s, loop.store, read_design_file, switch,
-                            loop.event)
-
-    def poll() -> None:
-        watcher.poll()
-
-    return poll
-
-
 def run_service(config: Any, base: Path, build: BuildServices, *, max_cycles: int | None = None,
                 until_done: bool = False, host: str | None = None, port: int | None = None,
                 quiet: bool = False) -> int:
@@ -212,7 +191,10 @@ def run_service(config: Any, base: Path, build: BuildServices, *, max_cycles: in
 
     loop.fleet = start_cell_link(config, base, loop, store.path)
     auth = make_authenticator(settings.auth, say)
-    app = create_app(config, AppServices(loop, auth))
+    from appliance.updates.service import attach
+
+    hooks = attach(config, base, build, loop, bind_world)
+    app = create_app(config, AppServices(loop, auth, updates=hooks.updates))
     http = start_http(app, host or settings.http.host, settings.http.port if port is None else port)
     say(f"status page: {http.url}")
     stop = threading.Event()
@@ -224,14 +206,15 @@ def run_service(config: Any, base: Path, build: BuildServices, *, max_cycles: in
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGTERM, signal.SIGINT)}
     progress = Progress(loop) if not quiet else None
     try:
-        loop.run(stop, max_cycles=max_cycles, until_done=until_done, after_cycle=progress,
-                 between=usb_watcher(config, base, build, loop))
+        loop.run(stop, max_cycles=max_cycles, until_done=until_done,
+                 after_cycle=hooks.then(progress), between=hooks.between)
     finally:
         loop.stopping.set()
         http.stop()
         if loop.fleet is not None:
             loop.fleet.stop()
         loop.shutdown()
+        hooks.updates.ledger.close()
         for s, handler in previous.items():
             signal.signal(s, handler)
     say(f"stopped after cycle {loop.cycle_no}: {len(loop.installed)}/"

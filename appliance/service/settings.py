@@ -7,6 +7,8 @@ from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from appliance.updates.settings import UpdateSettings
+
 
 class _S(BaseModel):
     model_config = ConfigDict(extra="forbid")
@@ -89,6 +91,7 @@ class ServiceSettings(_S):
     auth: AuthSettings = Field(default_factory=AuthSettings)
     led: LedSettings = Field(default_factory=VirtualLedSettings)
     usb: UsbSettings = Field(default_factory=UsbSettings)
+    updates: UpdateSettings = Field(default_factory=UpdateSettings)
     sim_crew: SimCrewSettings = Field(default_factory=SimCrewSettings)
     contradict_cycles: int = Field(
         5, ge=1, le=1000,

@@ -1,0 +1,222 @@
+"""Signed bundles (.fwb): header, manifest, Ed25519 signature, then the payload files.
+
+Layout (big-endian): ``FWB1`` | format u8 | key id 8 bytes | manifest length u32 |
+signature length u16 | manifest (JSON) | signature | payload files back to back in manifest
+order. The signature covers every byte before it (header and manifest); the manifest holds
+each payload file's size and SHA-256. A bundle is verified in that order — signature, then
+the manifest, then every payload digest — before any byte of the payload is parsed.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import re
+import struct
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal
+
+from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PrivateKey
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from appliance.updates.errors import BundleRefused
+from appliance.updates.keys import TrustStore, key_id
+
+MAGIC = b"FWB1"
+FORMAT = 1
+HEADER = struct.Struct(">4sB8sIH")
+SIGNATURE_LEN = 64
+MAX_MANIFEST = 64 * 1024
+MAX_BUNDLE = 256 * 1024 * 1024
+VERSION_RE = r"^[0-9]{1,9}(\.[0-9]{1,9}){0,3}$"
+NAME_RE = r"^[A-Za-z0-9][A-Za-z0-9._-]{0,119}$"
+Kind = Literal["design", "config", "package"]
+Role = Literal["design", "config", "package"]
+
+
+class _M(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class Target(_M):
+    """Where a bundle may be installed: one site, or every box of a fleet."""
+
+    site: str | None = Field(None, min_length=1, max_length=80)
+    fleet: str | None = Field(None, min_length=1, max_length=80)
+
+    @model_validator(mode="after")
+    def _one(self) -> Target:
+        if (self.site is None) == (self.fleet is None):
+            raise ValueError("target names exactly one of site or fleet")
+        return self
+
+
+class PayloadFile(_M):
+    """One file carried by a bundle."""
+
+    name: str = Field(..., pattern=NAME_RE)
+    role: Role
+    size: int = Field(..., ge=0, le=MAX_BUNDLE)
+    sha256: str = Field(..., pattern=r"^[0-9a-f]{64}$")
+
+
+class Manifest(_M):
+    """What a bundle is, for whom, and the digests of its payload."""
+
+    format: Literal[1] = 1
+    kind: Kind
+    version: str = Field(..., pattern=VERSION_RE, description="dotted numbers, compared as such")
+    created: str = Field(..., max_length=40, description="UTC, ISO 8601")
+    target: Target
+    key_id: str = Field(..., pattern=r"^[0-9a-f]{16}$")
+    files: tuple[PayloadFile, ...] = Field(..., min_length=1, max_length=16)
+    note: str = Field("", max_length=400)
+
+    @model_validator(mode="after")
+    def _files(self) -> Manifest:
+        names = [f.name for f in self.files]
+        if len(set(names)) != len(names):
+            raise ValueError("payload file names repeat")
+        roles = [f.role for f in self.files]
+        if self.kind == "package" and roles != ["package"]:
+            raise ValueError("a package bundle holds exactly one .deb")
+        if self.kind == "design" and roles.count("design") != 1:
+            raise ValueError("a design bundle holds exactly one design file")
+        if self.kind == "config" and roles != ["config"]:
+            raise ValueError("a config bundle holds exactly one site configuration")
+        if self.kind != "package" and "package" in roles:
+            raise ValueError("only a package bundle carries a .deb")
+        return self
+
+    def file(self, role: Role) -> PayloadFile | None:
+        """The payload file with this role."""
+        return next((f for f in self.files if f.role == role), None)
+
+
+def version_key(version: str) -> tuple[int, ...]:
+    """A version as numbers, so that 1.10 > 1.9, 7 > 6 and 4.0 == 4."""
+    if not re.match(VERSION_RE, version):
+        raise ValueError(f"not a version: {version!r}")
+    parts = [int(p) for p in version.split(".")]
+    while len(parts) > 1 and parts[-1] == 0:
+        parts.pop()
+    return tuple(parts)
+
+
+@dataclass(frozen=True)
+class Verified:
+    """A bundle whose signature, target, version and every payload digest were checked."""
+
+    manifest: Manifest
+    payload: dict[str, bytes]
+    sha256: str
+    size: int
+
+    def data(self, role: Role) -> bytes | None:
+        """The bytes of the payload file with this role."""
+        f = self.manifest.file(role)
+        return self.payload[f.name] if f is not None else None
+
+
+def pack(key: Ed25519PrivateKey | None, kind: Kind, version: str, target: Target,
+         files: list[tuple[str, Role, bytes]], note: str = "", created: str | None = None) -> bytes:
+    """A bundle's bytes; `key=None` makes an unsigned one (only tests and tools need that)."""
+    kid = key_id(key.public_key()) if key is not None else b"\0" * 8
+    manifest = Manifest(
+        kind=kind, version=version, target=target, key_id=kid.hex(), note=note,
+        created=created or time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        files=tuple(PayloadFile(name=n, role=r, size=len(b), sha256=hashlib.sha256(b).hexdigest())
+                    for n, r, b in files))
+    body = json.dumps(manifest.model_dump(mode="json", exclude_none=True), sort_keys=True,
+                      separators=(",", ":")).encode()
+    sig_len = SIGNATURE_LEN if key is not None else 0
+    signed = HEADER.pack(MAGIC, FORMAT, kid, len(body), sig_len) + body
+    signature = key.sign(signed) if key is not None else b""
+    return signed + signature + b"".join(b for _, _, b in files)
+
+
+def _read(source: Path | bytes, name: str, max_bytes: int) -> bytes:
+    if isinstance(source, (bytes, bytearray, memoryview)):
+        data = bytes(source)
+    else:
+        try:
+            size = source.stat().st_size
+            if size > max_bytes:
+                raise BundleRefused(name, "too_large", f"{size} bytes, at most {max_bytes}")
+            with source.open("rb") as f:
+                data = f.read(max_bytes + 1)
+        except OSError as exc:
+            raise BundleRefused(name, "unreadable", str(exc.strerror or exc)) from None
+    if len(data) > max_bytes:
+        raise BundleRefused(name, "too_large", f"{len(data)} bytes, at most {max_bytes}")
+    return data
+
+
+def _signed_manifest(data: bytes, name: str, trust: TrustStore) -> Manifest:
+    """Check the header and signature, then (only then) parse the manifest."""
+    if len(data) < HEADER.size or data[:4] != MAGIC:
+        raise BundleRefused(name, "malformed", "no FWB1 header")
+    magic, fmt, kid, mlen, slen = HEADER.unpack_from(data)
+    if fmt != FORMAT:
+        raise BundleRefused(name, "malformed", f"bundle format {fmt}, this box reads {FORMAT}")
+    if slen == 0:
+        raise BundleRefused(name, "unsigned", "the bundle carries no signature")
+    if slen != SIGNATURE_LEN or mlen > MAX_MANIFEST or HEADER.size + mlen + slen > len(data):
+        raise BundleRefused(name, "tampered", "header lengths do not fit the file")
+    end = HEADER.size + mlen
+    try:
+        trust.check(kid, data[end:end + slen], data[:end])
+    except ValueError as exc:
+        reason = str(exc)
+        detail = {"revoked_key": f"key {kid.hex()} is revoked on this box",
+                  "wrong_key": f"key {kid.hex()} is not among the trusted keys",
+                  "tampered": f"the signature of key {kid.hex()} does not match"}[reason]
+        raise BundleRefused(name, reason, detail) from None  # type: ignore[arg-type]
+    try:
+        manifest = Manifest.model_validate_json(data[HEADER.size:end])
+    except ValidationError as exc:  # signed, but not by our tools: still refused
+        first = exc.errors()[0]
+        where = ".".join(str(p) for p in first["loc"]) or "manifest"
+        raise BundleRefused(name, "malformed", f"manifest {where}: {first['msg']}") from None
+    if manifest.key_id != kid.hex():
+        raise BundleRefused(name, "tampered", "the manifest names another key")
+    return manifest
+
+
+def verify(source: Path | bytes, trust: TrustStore, *, site: str | None = None,
+           fleet: str | None = None, installed: dict[str, str] | None = None,
+           max_bytes: int = MAX_BUNDLE, name: str | None = None) -> Verified:
+    """Verify a bundle (a path or its bytes); raises BundleRefused with the reason.
+
+    `site`/`fleet`: this box (None skips the target check); `installed`: kind -> the version
+    in force, and a bundle not newer than it is refused (anti-rollback).
+    """
+    label = name or (str(source) if isinstance(source, Path) else "bundle")
+    data = _read(source, label, max_bytes)
+    manifest = _signed_manifest(data, label, trust)
+    target = manifest.target
+    if site is not None or fleet is not None:
+        if not ((target.site is not None and target.site == site)
+                or (target.fleet is not None and target.fleet == fleet)):
+            want = f"site {target.site}" if target.site else f"fleet {target.fleet}"
+            here = f"site {site}" + (f", fleet {fleet}" if fleet else "")
+            raise BundleRefused(label, "other_site", f"made for {want}, this box is {here}")
+    floor = (installed or {}).get(manifest.kind)
+    if floor is not None and version_key(manifest.version) <= version_key(floor):
+        raise BundleRefused(label, "older", f"{manifest.kind} version {manifest.version} is not "
+                                            f"newer than the installed {floor}")
+    offset = HEADER.size + HEADER.unpack_from(data)[3] + SIGNATURE_LEN
+    payload: dict[str, bytes] = {}
+    for f in manifest.files:
+        chunk = data[offset:offset + f.size]
+        if len(chunk) != f.size:
+            raise BundleRefused(label, "tampered", f"{f.name} is cut short (half-written?)")
+        if hashlib.sha256(chunk).hexdigest() != f.sha256:
+            raise BundleRefused(label, "tampered", f"{f.name} does not match its SHA-256")
+        payload[f.name] = chunk
+        offset += f.size
+    if offset != len(data):
+        raise BundleRefused(label, "tampered", f"{len(data) - offset} bytes after the payload")
+    return Verified(manifest, payload, hashlib.sha256(data).hexdigest(), len(data))

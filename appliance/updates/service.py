@@ -1,0 +1,86 @@
+"""Field updates inside the running service: the ledger next to the store, the USB transport,
+activation at the loop's safe points and healthy-cycle counting."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from appliance.design.model import Design
+from appliance.updates.ledger import Ledger
+from appliance.updates.staging import Updates
+
+
+@dataclass
+class UpdateHooks:
+    """What the runner calls: between cycles (safe point) and after each cycle."""
+
+    updates: Updates
+    between: Callable[[], None]
+    after_cycle: Callable[[], None]
+
+    def then(self, other: Callable[[], None] | None) -> Callable[[], None]:
+        """after_cycle followed by another per-cycle callback."""
+        def both() -> None:
+            self.after_cycle()
+            if other is not None:
+                other()
+        return both
+
+
+def job_idle(loop: Any) -> bool:
+    """No job in progress: the frame not started or complete, and every robot idle."""
+    with loop.lock:
+        started = bool(loop.installed)
+        done = loop.done
+    return (not started or done) and loop._robots_idle()
+
+
+def attach(config: Any, base: Path, build: Callable[[Any, Design, Path], Any],
+           loop: Any, bind: Callable[[Any], None] | None = None) -> UpdateHooks:
+    """Field updates for a running loop (`build` makes the stages of a design version)."""
+    settings = config.service.updates
+
+    def attention(key: str, message: str | None) -> None:
+        if message is None:
+            loop.health.clear_attention(key)
+        else:
+            loop.health.raise_attention(key, message)
+        loop.led.show(loop.health.led_pattern())
+
+    updates = Updates(settings, Ledger(loop.store.path), site=config.site_name, event=loop.event,
+                      team=config.team, design_settings=config.design_import.model_dump(mode="json"),
+                      attention=attention)
+
+    def switch(design: Design, source: str) -> int:
+        services = build(config, design, base)
+        version = loop.store.add_design(design.model_dump(mode="json"), source)
+        loop.switch_design(services, version)
+        if bind is not None:
+            bind(loop)
+        return version
+
+    updates.switch = switch
+    updates.adopt(loop.design_version, loop.services.design, str(config.design))
+    pending = updates.ledger.by_status("pending")
+    if pending:
+        attention("update-pending", f"design version {pending[-1].version} "
+                  f"({pending[-1].frame_id}) waits for the crew to accept it")
+    watcher = None
+    if config.service.usb.enabled:
+        from appliance.service.usb import BundleWatcher
+
+        watcher = BundleWatcher(config.service.usb.mount_dir, config.service.usb.poll_s, updates,
+                                loop.event)
+
+    def between() -> None:
+        if watcher is not None:
+            watcher.poll()
+        updates.safe_point(idle=job_idle(loop))
+
+    def after_cycle() -> None:
+        updates.after_cycle(healthy=loop.health.overall() == "ok")
+
+    return UpdateHooks(updates, between, after_cycle)

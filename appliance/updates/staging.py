@@ -1,0 +1,250 @@
+"""Staging and activation of designs: verified -> imported (worker) -> checked -> pending ->
+active at a safe point (crew accept, or automatically when idle) -> good after N healthy cycles.
+
+Any stored entry can be re-activated; a refusal is an event, an attention line (LED) and a
+ledger row, and nothing that is in force changes.
+"""
+
+from __future__ import annotations
+
+import logging
+import queue
+import threading
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from appliance.design.model import Design, parse_design
+from appliance.errors import BadInputError
+from appliance.updates.bundle import Verified, verify, version_key
+from appliance.updates.checks import design_problems
+from appliance.updates.errors import BundleRefused, UpdateError
+from appliance.updates.keys import TrustStore
+from appliance.updates.ledger import Entry, Ledger
+from appliance.updates.settings import UpdateSettings
+from appliance.updates.worker import import_limited
+
+log = logging.getLogger(__name__)
+
+EventFn = Callable[..., None]
+#: store the design as the version in force and switch the loop to it -> store version
+SwitchFn = Callable[[Design, str], int]
+ATTENTION_REFUSED = "update-refused"
+ATTENTION_PENDING = "update-pending"
+
+
+@dataclass
+class Staged:
+    """What `receive` did with a bundle."""
+
+    entry: Entry
+    again: bool = False  # the same bundle was staged before
+
+
+class Updates:
+    """The box's side of field updates for one running service."""
+
+    def __init__(self, settings: UpdateSettings, ledger: Ledger, *, site: str,
+                 event: EventFn, team: Any = None, design_settings: dict[str, Any] | None = None,
+                 attention: Callable[[str, str | None], None] | None = None,
+                 trust: TrustStore | None = None) -> None:
+        self.settings, self.ledger, self.site = settings, ledger, site
+        self.event, self.team = event, team
+        self.design_settings = design_settings or {}
+        self.attention = attention or (lambda key, message: None)
+        self._trust = trust
+        self._queue: queue.Queue[tuple[int, str]] = queue.Queue()
+        self._lock = threading.Lock()  # one bundle staged at a time
+        self.switch: SwitchFn | None = None
+
+    # -- trust and versions ----------------------------------------------------------------
+    def trust(self) -> TrustStore:
+        """The trusted keys (re-read each time, so a revocation applies at once)."""
+        if self._trust is not None:
+            return self._trust
+        try:
+            return TrustStore.load(self.settings.keys_dir)
+        except BadInputError as exc:
+            log.error("no trusted keys: %s", exc.one_line())
+            return TrustStore(source=str(self.settings.keys_dir))
+
+    def installed(self) -> dict[str, str]:
+        """kind -> the highest version staged so far (bundles not newer are refused)."""
+        out = {}
+        for kind in ("design", "config", "package"):
+            top = self.ledger.highest(kind)
+            if top is not None:
+                out[kind] = top
+        return out
+
+    def verify(self, source: Path | bytes, name: str | None = None) -> Verified:
+        """Verify a bundle against this box's keys, site and fleet (not yet the version)."""
+        return verify(source, self.trust(), site=self.site, fleet=self.settings.fleet,
+                      max_bytes=self.settings.max_bundle_mb * 1024 * 1024, name=name)
+
+    # -- receiving -------------------------------------------------------------------------
+    def receive(self, source: Path | bytes, origin: str, name: str | None = None) -> Staged:
+        """Verify and stage a bundle from `origin` ("usb:<file>", "mqtt:<topic>").
+
+        Raises BundleRefused (after recording it and raising the event) when refused.
+        """
+        label = name or (source.name if isinstance(source, Path) else origin)
+        try:
+            verified = self.verify(source, label)
+            return self.stage(verified, origin, label)
+        except BundleRefused as exc:
+            self.refuse(exc, origin)
+            raise
+
+    def stage(self, verified: Verified, origin: str, name: str = "bundle") -> Staged:
+        """Hold a verified design bundle as pending (import in a worker, then the checks)."""
+        with self._lock:
+            known = self.ledger.find_bundle(verified.sha256)
+            m = verified.manifest
+            if known is not None:
+                self.event("update", "info", f"{name}: {m.kind} version {m.version} is already "
+                           f"known ({known.status})", {"entry": known.id, "origin": origin})
+                return Staged(known, again=True)
+            floor = self.installed().get(m.kind)
+            if floor is not None and version_key(m.version) <= version_key(floor):
+                raise BundleRefused(name, "older", f"{m.kind} version {m.version} is not newer "
+                                                   f"than the installed {floor}")
+            if m.kind != "design":
+                raise BundleRefused(name, "malformed", f"a {m.kind} bundle is not a design; "
+                                    "hand it to the software slots")
+            design = self._import(verified, name)
+            entry = self.ledger.add("design", m.version, origin, verified.sha256, "pending",
+                                    frame_id=design.frame_id, design=design.model_dump(mode="json"),
+                                    note=m.note or None)
+        self.attention(ATTENTION_REFUSED, None)
+        self.attention(ATTENTION_PENDING, f"design version {m.version} ({design.frame_id}) from "
+                       f"{origin} waits for the crew to accept it")
+        self.event("update", "info", f"{name}: design version {m.version} ({design.frame_id}, "
+                   f"{len(design.components)} components) staged, waiting for acceptance",
+                   {"entry": entry.id, "version": m.version, "origin": origin})
+        return Staged(entry)
+
+    def _import(self, verified: Verified, name: str) -> Design:
+        f = verified.manifest.file("design")
+        assert f is not None
+        suffix = Path(f.name).suffix.lower()
+        data = import_limited(verified.payload[f.name], suffix, f"{name}:{f.name}",
+                              self.settings.import_limits, self.design_settings)
+        try:
+            design = parse_design(data, f"{name}:{f.name}")
+        except BadInputError as exc:
+            raise BundleRefused(name, "import", exc.one_line()) from None
+        problems = design_problems(design, self.team)
+        if problems:
+            raise BundleRefused(name, "check", "; ".join(problems))
+        return design
+
+    def refuse(self, exc: BundleRefused, origin: str) -> None:
+        """Record a refusal: a ledger row, an event and an attention line (LED)."""
+        line = exc.one_line()
+        self.ledger.add("unknown", "", origin, "", "refused", problem=line)
+        self.attention(ATTENTION_REFUSED, line)
+        self.event("update", "attention", line, {"reason": exc.reason, "origin": origin})
+
+    # -- activation (requests from any thread, applied on the loop thread) -----------------
+    def accept(self, entry_id: int, who: str) -> Entry:
+        """Queue an entry for activation at the next safe point (crew accept or re-activate)."""
+        entry = self.ledger.get(entry_id)
+        if entry is None or entry.kind != "design":
+            raise BadInputError("update", f"no design entry {entry_id}")
+        if entry.status not in ("pending", "inactive", "active"):
+            raise BadInputError("update", f"entry {entry_id} is {entry.status}; it cannot be "
+                                          "activated")
+        self._queue.put((entry_id, who))
+        return entry
+
+    def decline(self, entry_id: int, who: str) -> Entry:
+        """The crew turns a pending design down; it stays listed as refused."""
+        entry = self.ledger.get(entry_id)
+        if entry is None or entry.status != "pending":
+            raise BadInputError("update", f"no pending entry {entry_id}")
+        self.ledger.set_status(entry_id, "refused", f"declined by {who}")
+        self._pending_attention()
+        self.event("update", "info", f"design version {entry.version} declined by {who}",
+                   {"entry": entry_id})
+        return entry
+
+    def rollback(self, who: str) -> Entry:
+        """Queue the design in force before the current one."""
+        active = self.ledger.active()
+        earlier = [e for e in self.ledger.entries() if e.status == "inactive"
+                   and e.activated_at is not None
+                   and (active is None or (e.activated_at or 0) < (active.activated_at or 0))]
+        if not earlier:
+            raise BadInputError("update", "no earlier design to roll back to")
+        target = max(earlier, key=lambda e: e.activated_at or 0)
+        return self.accept(target.id, f"{who} (rollback)")
+
+    def safe_point(self, idle: bool) -> Entry | None:
+        """Between cycles: apply one queued activation, or auto-activate when idle."""
+        try:
+            entry_id, who = self._queue.get_nowait()
+        except queue.Empty:
+            pending = self.ledger.by_status("pending")
+            if not (self.settings.auto_activate and idle and pending):
+                return None
+            entry_id, who = pending[-1].id, "auto (no job in progress)"
+        return self._activate(entry_id, who)
+
+    def _activate(self, entry_id: int, who: str) -> Entry | None:
+        entry = self.ledger.get(entry_id)
+        data = self.ledger.design(entry_id)
+        if entry is None or data is None or self.switch is None:
+            return None
+        design = parse_design(data, f"update entry {entry_id}")
+        try:
+            version = self.switch(design, f"update:{entry_id}:{entry.origin}")
+        except (BadInputError, UpdateError, OSError) as exc:
+            self.event("update", "attention", f"design version {entry.version} could not be "
+                       f"switched in: {exc}", {"entry": entry_id})
+            return None
+        self.ledger.activate(entry_id, version, who)
+        for older in self.ledger.by_status("pending"):
+            if version_key(older.version or "0") <= version_key(entry.version or "0"):
+                self.ledger.set_status(older.id, "inactive")
+        self._pending_attention()
+        self.event("update", "info", f"design version {entry.version or entry.origin} "
+                   f"({entry.frame_id}) active, accepted by {who}",
+                   {"entry": entry_id, "design_version": version, "who": who})
+        return self.ledger.get(entry_id)
+
+    def _pending_attention(self) -> None:
+        pending = self.ledger.by_status("pending")
+        if pending:
+            p = pending[-1]
+            self.attention(ATTENTION_PENDING, f"design version {p.version} ({p.frame_id}) "
+                           "waits for the crew to accept it")
+        else:
+            self.attention(ATTENTION_PENDING, None)
+
+    def after_cycle(self, healthy: bool) -> None:
+        """Count healthy cycles of the design in force; mark it good after N."""
+        active = self.ledger.active()
+        if active is None or active.good_at is not None or not healthy:
+            return
+        if self.ledger.healthy_cycle(active.id, self.settings.good_after_cycles):
+            self.event("update", "info", f"design version {active.version or active.origin} "
+                       f"marked good after {self.settings.good_after_cycles} healthy cycles",
+                       {"entry": active.id})
+
+    def adopt(self, design_version: int, design: Design, source: str) -> None:
+        """Make sure the design in force at start has an entry (the configured one, say)."""
+        active = self.ledger.active()
+        if active is not None and active.design_version == design_version:
+            return
+        entry = self.ledger.add("design", "", source, "", "pending", frame_id=design.frame_id,
+                                design=design.model_dump(mode="json"))
+        self.ledger.activate(entry.id, design_version, "start-up")
+
+    def listing(self) -> dict[str, Any]:
+        """Pending, active, good, inactive and refused entries for the page and the API."""
+        entries = [e.as_dict() for e in self.ledger.entries()]
+        return {"entries": entries, "auto_activate": self.settings.auto_activate,
+                "good_after_cycles": self.settings.good_after_cycles,
+                "queued": self._queue.qsize()}
