@@ -22,8 +22,9 @@ log = logging.getLogger(__name__)
 
 #: an offered bundle bigger than this is refused unread
 MAX_OFFER_BYTES = 64 * 1024 * 1024
-#: (bundle bytes, topic) -> None; raises FramewrightError with a one-line reason to refuse
-OfferHandler = Callable[[bytes, str], None]
+#: (bundle bytes, origin "mqtt:<topic>") -> anything; verifies and stages the bundle exactly as
+#: a USB stick's, and raises FramewrightError after recording and reporting a refusal itself
+OfferHandler = Callable[[bytes, str], object]
 EventSink = Callable[[str, str, str, dict[str, Any]], None]
 
 
@@ -46,6 +47,7 @@ class CellLink:
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self.offers_refused = 0
+        self.offers_taken = 0
 
     def _message(self, topic: str, payload: bytes, _retain: bool) -> None:
         if not payload:  # an emptied retained offer
@@ -71,11 +73,11 @@ class CellLink:
                         f"design offered over MQTT refused: {len(payload)} bytes is too big", data)
             return
         try:
-            self.on_offer(payload, topic)
-        except FramewrightError as exc:
+            self.on_offer(payload, f"mqtt:{topic}")
+            self.offers_taken += 1
+        except FramewrightError as exc:  # the update path has stored and shown the refusal
             self.offers_refused += 1
-            self._event("update_refused", "attention",
-                        f"design offered over MQTT refused: {exc}", data)
+            log.warning("design offered on %s refused: %s", topic, exc)
 
     def step(self) -> None:
         """One tick: queue what is due, hand queued messages to the broker, check offers."""
@@ -115,7 +117,7 @@ class CellLink:
         """Counters for /metrics."""
         return {"sent": self.drainer.sent, "acked": self.drainer.acked,
                 "dropped": self.outbox.dropped, "connects": self.link.connects,
-                "offers_refused": self.offers_refused}
+                "offers_taken": self.offers_taken, "offers_refused": self.offers_refused}
 
     def stop(self) -> None:
         """Flush briefly, say 'offline' (retained) and disconnect."""

@@ -187,13 +187,12 @@ def run_service(config: Any, base: Path, build: BuildServices, *, max_cycles: in
     loop.settings_site = config.site_name
     bind_world(loop)
     loop.resume()
-    from appliance.fleet.service import start_cell_link
-
-    loop.fleet = start_cell_link(config, base, loop, store.path)
     auth = make_authenticator(settings.auth, say)
+    from appliance.fleet.service import start_cell_link
     from appliance.updates.service import attach
 
     hooks = attach(config, base, build, loop, bind_world)
+    loop.fleet = start_cell_link(config, base, loop, store.path, hooks.updates.receive)
     app = create_app(config, AppServices(loop, auth, updates=hooks.updates))
     http = start_http(app, host or settings.http.host, settings.http.port if port is None else port)
     say(f"status page: {http.url}")
