@@ -19,7 +19,7 @@ from appliance.design.walls import WallMember
 UNIT_FACTORS = {"inch": 1.0, "foot": 1 / 12, "mm": 25.4, "cm": 2.54, "m": 0.0254}
 INSUNITS_CODES = {"inch": 1, "foot": 2, "mm": 4, "cm": 5, "m": 6}
 ROLE_LAYERS = {"plate": "PLATES", "stud": "STUDS", "opening": "OPENING", "header": "HEADER",
-               "brace": "BRACING"}
+               "brace": "BRACING", "blocking": "BLOCKING"}
 
 
 @dataclass
@@ -39,6 +39,11 @@ class DrawingStyle:
     annotate: bool = True  # TEXT labels, DIMENSIONs, title block border
     title: str = "Gable Wall Framing - Frame 1"
     lumber_note: str = "2x6 SPF @ 24 in O.C."
+    general_note: str = "ALL FRAMING 2x6 SPF UNLESS NOTED. HEADER (2) 2x10."
+    ply_layers: bool = True  # plies on their own layers (HEADER_PLY2, ...); False: one layer
+    rotation_deg: float = 0.0  # the whole wall drawn turned about the origin
+    mirror_y: bool = False  # with nest: the wall block inserted upside down (yscale -1)
+    labels: bool = True  # member labels (with annotate)
 
 
 def write_drawing(members: list[WallMember], path: str | Path, style: DrawingStyle | None = None) -> Path:
@@ -48,8 +53,8 @@ def write_drawing(members: list[WallMember], path: str | Path, style: DrawingSty
     doc = ezdxf.new("R2010", setup=True)
     code = INSUNITS_CODES[style.units] if style.insunits == -1 else (style.insunits or 0)
     doc.header["$INSUNITS"] = code
-    for name in ("PLATES", "STUDS", "OPENING", "HEADER", "HEADER_PLY2", "BRACING", "TEXT",
-                 "DIMS", "TITLE"):
+    for name in ("PLATES", "STUDS", "OPENING", "HEADER", "HEADER_PLY2", "HEADER_PLY3", "BRACING",
+                 "BLOCKING", "TEXT", "DIMS", "TITLE"):
         if name not in doc.layers:
             doc.layers.add(name)
     msp = doc.modelspace()
@@ -60,7 +65,10 @@ def write_drawing(members: list[WallMember], path: str | Path, style: DrawingSty
     else:
         target = msp
         scale, offset = 1.0, np.array(style.origin)
-        to_units = lambda p: (p[0] * factor + offset[0], p[1] * factor + offset[1])  # noqa: E731
+        c, sn = np.cos(np.radians(style.rotation_deg)), np.sin(np.radians(style.rotation_deg))
+        to_units = lambda p: (  # noqa: E731
+            float((c * p[0] - sn * p[1]) * factor + offset[0]),
+            float((sn * p[0] + c * p[1]) * factor + offset[1]))
     edges = None
     if style.split_lines:
         raw = _all_edges(members)
@@ -70,7 +78,8 @@ def write_drawing(members: list[WallMember], path: str | Path, style: DrawingSty
     for index, member in enumerate(members):
         kind = style.kinds.get(member.role, "lwpolyline")
         for ply in range(member.plies):
-            layer = ROLE_LAYERS[member.role] if ply == 0 else f"HEADER_PLY{ply + 1}"
+            layer = ROLE_LAYERS[member.role] if ply == 0 or not style.ply_layers \
+                else f"HEADER_PLY{ply + 1}"
             pts = [to_units(p) for p in member.corners]
             if kind == "lines":
                 _add_lines(target, pts, layer, edges, index)
@@ -82,7 +91,8 @@ def write_drawing(members: list[WallMember], path: str | Path, style: DrawingSty
                 target.add_lwpolyline(pts, close=True, dxfattribs={"layer": layer})
     if style.nest:
         msp.add_blockref("WALL_FRAME", tuple(offset), dxfattribs={
-            "xscale": scale, "yscale": scale, "layer": "0"})
+            "xscale": scale, "yscale": -scale if style.mirror_y else scale, "layer": "0",
+            "rotation": style.rotation_deg})
     if style.annotate:
         _annotate(msp, members, style, factor)
     path = Path(path)
@@ -166,9 +176,11 @@ def _annotate(msp, members: list[WallMember], style: DrawingStyle, factor: float
     ox, oy = style.origin
     pts = np.array([p for m in members for p in m.corners])
     (x0, y0), (x1, y1) = pts.min(axis=0), pts.max(axis=0)
-    u = lambda x, y: (x * factor + ox, y * factor + oy)  # noqa: E731
+    cs, sn = np.cos(np.radians(style.rotation_deg)), np.sin(np.radians(style.rotation_deg))
+    u = lambda x, y: (float((cs * x - sn * y) * factor + ox),  # noqa: E731
+                      float((sn * x + cs * y) * factor + oy))
     h = 1.2 * factor
-    for m in members:
+    for m in members if style.labels else []:
         c = np.mean(np.array(m.corners), axis=0)
         text = msp.add_text(m.label, height=h, dxfattribs={"layer": "TEXT"})
         text.set_placement(u(c[0], c[1]), align=TextEntityAlignment.MIDDLE_CENTER)
@@ -188,6 +200,6 @@ def _annotate(msp, members: list[WallMember], style: DrawingStyle, factor: float
     for text_value, y, th in ((style.title, by0 + 20, 3.0), (style.lumber_note, by0 + 5, 2.5)):
         text = msp.add_text(text_value, height=th * factor, dxfattribs={"layer": "TITLE"})
         text.set_placement(u(tx0 + 5, y), align=TextEntityAlignment.LEFT)
-    note = msp.add_mtext("ALL FRAMING 2x6 SPF UNLESS NOTED. HEADER (2) 2x10.",
+    note = msp.add_mtext(style.general_note,
                          dxfattribs={"layer": "TEXT", "char_height": 2 * factor})
     note.set_location(u(bx0 + 5, by0 + 10))

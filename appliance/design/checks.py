@@ -1,14 +1,13 @@
-"""Consistency checks on reconstructed members: the frame cluster, plies and bad drawings."""
+"""Consistency checks on reconstructed members: the frame cluster and bad drawings."""
 
 from __future__ import annotations
 
 import logging
-import re
 
 import numpy as np
 
 from appliance.design.classify import orientation
-from appliance.design.geometry import overlaps, polygon_area, same_polygon, touches
+from appliance.design.geometry import overlaps, touches
 from appliance.design.members import Member
 from appliance.design.reader import Drawing
 from appliance.design.segments import Line
@@ -93,102 +92,6 @@ def open_polylines(drawing: Drawing, lines: list[Line], scale: float, members: l
             raise BadInputError(drawing.source, (
                 f"open polyline (handle {op.handle}, layer {op.layer}) does not close: a member "
                 f"outline has a gap of {gap:.3g} in between its first and last vertex"))
-
-
-def _lumber_like(pts: np.ndarray, dims: tuple[float, ...], tol: float) -> bool:
-    """A quadrilateral whose width across its longest edge is a lumber dimension."""
-    edges = np.hypot(*(np.roll(pts, -1, axis=0) - pts).T)
-    width = polygon_area(pts) / max(float(edges.max()), 1e-9)
-    return bool(np.min(np.abs(np.array(dims) - width)) <= 5 * tol)
-
-
-def assign_plies(drawing: Drawing, scale: float, members: list[Member], tol: float,
-                 dims: tuple[float, ...] = (1.5, 3.5, 5.5, 7.25, 9.25, 11.25)) -> None:
-    """Coincident closed outlines on different layers are plies; on one layer, duplicates."""
-    if not drawing.outlines:
-        return
-    box = _boxes(members)
-    x0, y0 = box[:, :2].min(axis=0)
-    x1, y1 = box[:, 2:].max(axis=0)
-    max_area = max(float(np.prod(b[2:] - b[:2])) for b in box)
-    centers = np.array([m.corners.mean(axis=0) for m in members])
-    matched: dict[int, list] = {}
-    for outline in drawing.outlines:
-        pts = outline.points * scale
-        c = pts.mean(axis=0)
-        near = np.nonzero(np.hypot(*(centers - c).T) < 1.0)[0]
-        hit = next((k for k in near if same_polygon(members[k].corners, pts, 2 * tol)), None)
-        if hit is not None:
-            matched.setdefault(int(hit), []).append(outline)
-            continue
-        lo, hi = pts.min(axis=0), pts.max(axis=0)
-        inside = lo[0] >= x0 - tol and lo[1] >= y0 - tol and hi[0] <= x1 + tol and hi[1] <= y1 + tol
-        if (inside and len(pts) == 4 and float(np.prod(hi - lo)) <= 2 * max_area
-                and _lumber_like(pts, dims, tol)
-                and (any(overlaps(members[k].corners, pts, 2 * tol) for k in range(len(members)))
-                     or any(o is not outline and len(o.points) == 4
-                            and overlaps(o.points * scale, pts, 2 * tol) for o in drawing.outlines))):
-            raise BadInputError(drawing.source, (
-                f"outline (handle {outline.handle}, layer {outline.layer}) overlaps other members "
-                f"and forms no member near ({c[0]:.2f}, {c[1]:.2f}) in (duplicate or misdrawn)"))
-    for k, outs in matched.items():
-        layers = [o.layer for o in outs]
-        for i, layer in enumerate(layers):
-            if layer in layers[:i]:
-                first = outs[layers.index(layer)]
-                raise BadInputError(drawing.source, (
-                    f"overlapping duplicate outlines: handles {first.handle} and {outs[i].handle} "
-                    f"on layer {layer} draw the same member twice"))
-        if len(outs) > 1:
-            if orientation(members[k]) != "h":
-                raise BadInputError(drawing.source, (
-                    f"overlapping duplicate outlines: handles {outs[0].handle} and {outs[1].handle} "
-                    "draw the same non-horizontal member twice (only headers are built up in plies)"))
-            members[k].plies = len(outs)
-            members[k].ply_layers = layers
-            members[k].ply_handles = [{o.handle} for o in outs]
-
-
-def line_plies(members: list[Member], lines: list[Line]) -> None:
-    """LINE-drawn built-up members: both long sides drawn again on another layer are plies."""
-    for m in members:
-        if m.plies > 1 or orientation(m) != "h" or m.width <= 1.5 + 1e-6:
-            continue
-        lo, hi = m.span
-        need = 0.95 * (hi - lo)
-        a = lines[m.low].layer_coverage(lo, hi)
-        b = lines[m.high].layer_coverage(lo, hi)
-        layers = sorted(k for k in a if a[k] >= need and b.get(k, 0.0) >= need)
-        if len(layers) > 1:
-            m.plies = len(layers)
-            m.ply_layers = layers
-            m.ply_handles = [{h for ln in (lines[m.low], lines[m.high]) for p0, p1, h, lay in ln.pieces
-                              if lay == layer and min(p1, hi) - max(p0, lo) > 0} for layer in layers]
-            log.info("member at y=%.3f drawn on %d layers: %d plies", m.corners[:, 1].min(),
-                     len(layers), len(layers))
-
-
-_PLY_NOTE = re.compile(r"\((\d)\)|\b(\d)\s*-?\s*PLY\b|\b(DOUBLE|TRIPLE)\b", re.IGNORECASE)
-
-
-def text_plies(members: list[Member], drawing: Drawing, scale: float) -> None:
-    """A single header outline labelled '(2) 2x10', '2-PLY' or 'DOUBLE' is built up in plies."""
-    for m in members:
-        if m.plies > 1 or orientation(m) != "h" or m.width <= 1.5 + 1e-6:
-            continue
-        (x0, y0), (x1, y1) = m.corners.min(axis=0) - 2.0, m.corners.max(axis=0) + 2.0
-        for (text, _), (px, py) in zip(drawing.texts, drawing.text_points, strict=True):
-            if not (x0 <= px * scale <= x1 and y0 <= py * scale <= y1):
-                continue
-            hit = _PLY_NOTE.search(text)
-            if hit:
-                word = (hit.group(3) or "").upper()
-                n = int(hit.group(1) or hit.group(2) or (2 if word == "DOUBLE" else 3))
-                if 1 < n <= 4:
-                    m.plies = n
-                    m.ply_handles = [set(m.handles) for _ in range(n)]
-                    log.info("header at y=%.3f labelled %r: %d plies", y0 + 2.0, text, n)
-                    break
 
 
 def no_overlaps(members: list[Member], source: str, tol: float) -> None:

@@ -39,6 +39,8 @@ class FrameRoles:
     studs: list[int]
     braces: list[int]
     openings: list[OpeningParts]
+    blocking: list[int] = field(default_factory=list)
+    side_by_side: list[int] = field(default_factory=list)  # studs touching another stud
 
 
 def orientation(m: Member, tol_deg: float = 2.0) -> str:
@@ -105,6 +107,10 @@ def classify(members: list[Member], tol: float) -> FrameRoles:
         return any(separation(cap, members[j].corners) <= tol for j in others)
 
     full = {k for k in verticals if touches_end(k, bottoms, False) and touches_end(k, tops, True)}
+    blocking = _blocking(horizontals, verticals, full, members, boxes, tol)
+    for k in blocking:
+        types[k] = "blocking"
+    horizontals = [k for k in horizontals if k not in blocking]
     openings = _openings(horizontals, verticals, full, members, boxes, bottoms, tol)
     for op in openings:
         types[op.header] = "header"
@@ -132,7 +138,29 @@ def classify(members: list[Member], tol: float) -> FrameRoles:
     for k in horizontals:
         if not types[k]:
             types[k] = "sill_plate"
-    return FrameRoles(types, bottoms, tops, studs, braces, openings)
+    paired = [k for k in studs if any(j != k and types[j] in {"stud", "king_stud"}
+                                      and separation(members[k].corners, members[j].corners) <= tol
+                                      for j in verticals)]
+    return FrameRoles(types, bottoms, tops, studs, braces, openings, blocking, paired)
+
+
+def _blocking(horizontals, verticals, full, members, boxes, tol: float) -> list[int]:
+    """Thin horizontals spanning from one full-height vertical to the next, with nothing
+    standing on them or hanging from them: blocking and fire blocks."""
+    out = []
+    for k in horizontals:
+        m, box = members[k], boxes[k]
+        if m.width > 1.5 + tol:
+            continue
+        order = np.argsort(m.corners[:, 0])
+        ends = (m.corners[order[:2]], m.corners[order[2:]])
+        if not all(any(separation(e, members[j].corners) <= tol for j in full) for e in ends):
+            continue
+        on_faces = [j for j in verticals if j not in full and _x_overlap(boxes[j], box) > tol
+                    and (abs(boxes[j][1] - box[3]) <= tol or abs(boxes[j][3] - box[1]) <= tol)]
+        if not on_faces:
+            out.append(k)
+    return out
 
 
 def _grow_layers(seed: list[int], members, boxes, orient, tol: float, upward: bool) -> None:

@@ -1,7 +1,8 @@
-"""DXF -> segments -> member rectangles -> typed components -> component array A (SCM).
+"""Design file -> members -> typed components -> component array A (SCM).
 
-`import_design(path)` is the one entry point (docs/interfaces.md); every problem with the
-drawing is a one-line :class:`BadInputError` naming the file.
+`import_design(path)` is the one entry point (docs/interfaces.md): DXF elevation drawings,
+BTLx fabrication data and IFC models (by extension); every problem with the file is a
+one-line :class:`BadInputError` naming the file.
 """
 
 from __future__ import annotations
@@ -9,91 +10,49 @@ from __future__ import annotations
 import logging
 from pathlib import Path
 
-import numpy as np
-
-from appliance.design import checks, physical, scm
+from appliance.design import physical, scm, sizing
+from appliance.design.audit import Audit
 from appliance.design.classify import classify, orientation
-from appliance.design.members import Member, pair_members
+from appliance.design.formats import Source, read_source
 from appliance.design.model import Design, parse_design
 from appliance.design.naming import name_components
-from appliance.design.reader import Drawing, read_drawing
-from appliance.design.segments import merge_lines
 from appliance.design.settings import DesignSettings
 from appliance.design.topology import check_acyclic, connected, derive_rules
-from appliance.design.units import decide_scale
 from appliance.errors import BadInputError
 
 log = logging.getLogger(__name__)
 
 
-def import_design(path: str | Path, settings: DesignSettings | None = None) -> Design:
-    """Read a wall elevation DXF and return its component array as a validated SCM Design."""
+def import_design(path: str | Path, settings: DesignSettings | None = None,
+                  lumber: str | None = None) -> Design:
+    """Read a wall design (DXF, BTLx or IFC) and return its component array as an SCM Design.
+
+    ``lumber`` ('2x4', '38x89') is the command line's size: it beats the site settings and
+    the drawing's text.
+    """
     settings = settings or DesignSettings()
-    path = Path(path)
-    drawing = read_drawing(path)
-    src = str(path)
-    members, note = reconstruct(drawing, settings)
-    return build_design(drawing, members, note, settings, frame_name(drawing, path), src)
+    audit = Audit(str(path))
+    source = read_source(path, settings, audit)
+    return build_design(source, settings, lumber, audit)
 
 
-def reconstruct(drawing: Drawing, settings: DesignSettings) -> tuple[list[Member], str]:
-    """Members of the frame (inches, design frame) and the units decision."""
-    src = drawing.source
-    if not drawing.starts:
-        if drawing.texts:
-            raise BadInputError(src, f"the drawing has only annotation ({len(drawing.texts)} "
-                                     "texts) and no line geometry in model space")
-        if drawing.skipped:
-            kinds = ", ".join(sorted(drawing.skipped))
-            raise BadInputError(src, f"no lines or polylines in model space (only {kinds})")
-        raise BadInputError(src, "the drawing is empty (no entities in model space)")
-    starts, ends = np.array(drawing.starts), np.array(drawing.ends)
-    pts = np.concatenate([starts, ends])
-    extent = float(np.max(pts.max(axis=0) - pts.min(axis=0))) or 1.0
-    raw_lines = merge_lines(starts, ends, drawing.handles, 1e-6 * extent)
-    decision = decide_scale(raw_lines, drawing.insunits, settings.lumber_dims_in,
-                            settings.tolerance_in, src)
-    if decision is None:
-        raise BadInputError(src, f"no framing member found: {len(starts)} line segments form no "
-                                 "pair of parallel edges a lumber thickness apart")
-    s = decision.inches_per_unit
-    lines = merge_lines(starts * s, ends * s, drawing.handles, settings.merge_tolerance_in,
-                        drawing.layers)
-    members = pair_members(lines, settings.lumber_dims_in, settings.tolerance_in)
-    if not members:
-        raise BadInputError(src, f"no framing member found: {len(starts)} line segments form no "
-                                 "closed lumber-sized rectangle")
-    members = checks.largest_cluster(members, settings.tolerance_in)
-    checks.open_polylines(drawing, lines, s, members, settings)
-    checks.assign_plies(drawing, s, members, settings.tolerance_in, settings.lumber_dims_in)
-    checks.line_plies(members, lines)
-    checks.text_plies(members, drawing, s)
-    checks.no_overlaps(members, src, settings.tolerance_in)
-    origin = np.concatenate([m.corners for m in members]).min(axis=0)
-    for m in members:
-        m.corners = m.corners - origin
-    log.info("%s: %d members (%s)", src, len(members), decision.note)
-    return members, decision.note
-
-
-def frame_name(drawing: Drawing, path: Path) -> str:
-    """The title: the tallest text that is not a lumber note, else the file name."""
-    texts = [(h, -i, t.strip()) for i, (t, h) in enumerate(drawing.texts)
-             if t.strip() and not physical.wall_lumber([t], "") and len(t.strip()) <= 80]
-    return max(texts)[2] if texts else path.stem
-
-
-def build_design(drawing: Drawing, members: list[Member], note: str, settings: DesignSettings,
-                 name: str, src: str) -> Design:
-    """Type, name, z, mass, topology and rules -> the SCM Design."""
-    tol = settings.tolerance_in
+def build_design(source: Source, settings: DesignSettings, lumber: str | None,
+                 audit: Audit) -> Design:
+    """Type, name, size, z, mass, topology and rules -> the SCM Design."""
+    src, members, tol = source.path, source.members, settings.tolerance_in
     roles = classify(members, tol)
-    named = name_components(members, roles)
     if not roles.bottom_plates:
         raise BadInputError(src, "no bottom plate: the frame has no horizontal member at its base")
-    lumber = physical.wall_lumber([t for t, _ in drawing.texts], settings.lumber)
-    depth = physical.constants(lumber, settings)["wall_depth_in"]
-    z = {n.component_id: physical.z_range(n, depth, settings) for n in named}
+    named = name_components(members, roles)
+    if roles.blocking:
+        audit.add("BLOCKING", f"{len(roles.blocking)} horizontal(s) between studs typed as blocking",
+                  sorted(h for k in roles.blocking for h in members[k].handles))
+    if roles.side_by_side:
+        audit.add("DOUBLE_STUD", f"{len(roles.side_by_side)} studs stand side by side with "
+                  "another (double studs, corner assemblies): each is its own component")
+    wall, where = sizing.wall_size(source, settings, lumber, audit)
+    sizing.size_members(named, source, wall, where, audit)
+    z = {n.component_id: physical.z_range(n, members[n.member], settings) for n in named}
     links = connected(named, members, z, tol)
     rules = derive_rules(named, members, links, tol)
     prereq = {cid: sorted({r for rule in rs for r in rule["requires"]}) for cid, rs in rules.items()}
@@ -107,17 +66,25 @@ def build_design(drawing: Drawing, members: list[Member], note: str, settings: D
     for n in named:
         m = members[n.member]
         mass = physical.mass_kg(m, z[n.component_id], settings.density_kg_m3)
-        comps.append(scm.component(n, m, z[n.component_id], mass, settings.material, rect_no,
-                                   groups, links[n.component_id], rules[n.component_id]))
+        comp = scm.component(n, m, z[n.component_id], mass, settings.material, rect_no,
+                             groups, links[n.component_id], rules[n.component_id])
+        comp["lumber"] = {"size": m.lumber, "depth_in": round(z[n.component_id][1]
+                                                              - z[n.component_id][0], 4),
+                          "source": m.lumber_source}
+        comps.append(comp)
     unexpected = [k for k in range(len(members)) if not roles.types[k]]
     if unexpected:
-        log.warning("%s: %d members could not be typed", src, len(unexpected))
-    constants = physical.constants(lumber, settings)
-    constants["units_decision"] = note
+        audit.add("UNTYPED", f"{len(unexpected)} members could not be typed",
+                  sorted(h for k in unexpected for h in members[k].handles),
+                  level=logging.WARNING)
+    constants = physical.constants(wall, where, settings)
+    constants["units_decision"] = source.units_note
     constants["angled_members"] = sum(1 for m in members if orientation(m) == "a")
+    constants["lumber_summary"] = sizing.summary(named, source)
+    constants["import_audit"] = audit.entries
     data = {
-        "frame_id": name,
-        "wall_name": name,
+        "frame_id": source.name,
+        "wall_name": source.name,
         "units": "inch",
         "source_file": Path(src).name,
         "construction_constants": constants,

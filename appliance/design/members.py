@@ -24,6 +24,10 @@ class Member:
     plies: int = 1
     ply_layers: list[str] = field(default_factory=list)
     ply_handles: list[set[str]] = field(default_factory=list)
+    z_plies: list[tuple[float, float]] | None = None  # per ply, from a 3-D model (BTLx, IFC)
+    depth_in: float | None = None  # lumber depth (z extent) once sized
+    lumber: str | None = None  # the size that set depth_in ("2x4", "38x89", "model")
+    lumber_source: str = ""  # command_line | site_config | drawing_label | drawing_note | ...
 
     @property
     def length(self) -> float:

@@ -23,6 +23,7 @@ ComponentType = Literal[
     "sill_plate",
     "cripple",
     "diagonal_brace",
+    "blocking",
 ]
 COMPONENT_TYPES: tuple[str, ...] = ComponentType.__args__  # type: ignore[attr-defined]
 
@@ -37,6 +38,7 @@ TYPE_COLORS: dict[str, tuple[int, int, int]] = {
     "diagonal_brace": (255, 0, 255),
     "cripple": (138, 43, 226),
     "sill_plate": (0, 128, 0),
+    "blocking": (139, 69, 19),
 }
 
 

@@ -53,12 +53,15 @@ def _pieces(ks: list[int], members: list[Member]) -> list[list[int]]:
     return runs
 
 
-def _layered(base: str, ks: list[int], ctype: str, opening: str | None, out: list[Named]) -> None:
-    if len(ks) == 1:
+def _layered(base: str, ks: list[int], ctype: str, opening: str | None, out: list[Named],
+             members: list[Member]) -> None:
+    """Side-by-side layers and stacked plies of one member: `_layer_1`, `_layer_2`, ..."""
+    parts = [(k, p) for k in ks for p in range(members[k].plies)]
+    if len(parts) == 1:
         out.append(Named(ks[0], 0, base, ctype, None, 1, opening))
         return
-    for i, k in enumerate(ks, start=1):
-        out.append(Named(k, 0, f"{base}_layer_{i}", ctype, base, i, opening))
+    for i, (k, p) in enumerate(parts, start=1):
+        out.append(Named(k, p, f"{base}_layer_{i}", ctype, base, i, opening))
 
 
 def _plates(ks: list[int], members: list[Member], base: str, out: list[Named],
@@ -66,10 +69,10 @@ def _plates(ks: list[int], members: list[Member], base: str, out: list[Named],
     runs = _pieces(ks, members)
     if raked and len(runs) == 2:
         for run, side in zip(runs, ("left", "right"), strict=True):
-            _layered(f"{base}_{side}", run, base, None, out)
+            _layered(f"{base}_{side}", run, base, None, out, members)
         return
     for r, run in enumerate(runs, start=1):
-        _layered(base if len(runs) == 1 else f"{base}_{r}", run, base, None, out)
+        _layered(base if len(runs) == 1 else f"{base}_{r}", run, base, None, out, members)
 
 
 def name_components(members: list[Member], roles: FrameRoles) -> list[Named]:
@@ -101,15 +104,9 @@ def name_components(members: list[Member], roles: FrameRoles) -> list[Named]:
                 cid, group = (base, None) if len(ks) == 1 else (f"{base}_{i}", base)
                 verticals.append((_cx(members[k]), Named(k, 0, cid, "trimmer", group, i, name)))
         out.extend(v for _, v in sorted(verticals, key=lambda t: t[0]))
-        plies = members[op.header].plies
-        if plies == 1:
-            out.append(Named(op.header, 0, f"{name}_header", "header", None, 1, name))
-        else:
-            for p in range(plies):
-                out.append(Named(op.header, p, f"{name}_header_layer_{p + 1}", "header",
-                                 f"{name}_header", p + 1, name))
+        _layered(f"{name}_header", [op.header], "header", name, out, members)
         if op.sill is not None:
-            out.append(Named(op.sill, 0, f"{name}_sill_plate", "sill_plate", None, 1, name))
+            _layered(f"{name}_sill_plate", [op.sill], "sill_plate", name, out, members)
         for part, ks in (("down", op.cripples_down), ("up", op.cripples_up)):
             for i, k in enumerate(ks, start=1):
                 out.append(Named(k, 0, f"{name}_cripple_{part}_{i}", "cripple", None, 1, name))
@@ -119,7 +116,10 @@ def name_components(members: list[Member], roles: FrameRoles) -> list[Named]:
         out.append(Named(k, 0, f"cripple_{i}", "cripple", None, 1, None))
     sills = [k for k in range(len(members)) if k not in named and roles.types[k] == "sill_plate"]
     for i, k in enumerate(sorted(sills, key=lambda k: _cx(members[k])), start=1):
-        out.append(Named(k, 0, f"sill_plate_{i}", "sill_plate", None, 1, None))
+        _layered(f"sill_plate_{i}", [k], "sill_plate", None, out, members)
+    blocks = sorted(roles.blocking, key=lambda k: (_cx(members[k]), _cy(members[k])))
+    for i, k in enumerate(blocks, start=1):
+        _layered(f"blocking_{i}", [k], "blocking", None, out, members)
     braces = sorted(roles.braces, key=lambda k: _cx(members[k]))
     if len(braces) == 1:
         out.append(Named(braces[0], 0, "diagonal_brace", "diagonal_brace", None, 1, None))

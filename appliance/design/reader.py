@@ -7,6 +7,7 @@ MINSERT arrays); annotation entities are kept only as text for construction hint
 from __future__ import annotations
 
 import logging
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -21,6 +22,9 @@ ANNOTATION = {"TEXT", "MTEXT", "DIMENSION", "ARC_DIMENSION", "LARGE_RADIAL_DIMEN
               "POINT", "VIEWPORT", "IMAGE", "WIPEOUT", "ACAD_TABLE"}
 MAX_DEPTH = 16
 SOLID_LINETYPES = {"CONTINUOUS", ""}
+# layers that carry no framing: sheathing, finishes, hidden and dashed construction lines
+IGNORED_LAYER = re.compile(r"SHEATH|SHTG|OSB|PLYWOOD|GYP|DRYWALL|CLADDING|SIDING|INSUL|MEMBRANE|"
+                           r"HIDDEN|DASHED|PHANTOM|WRB", re.IGNORECASE)
 
 
 @dataclass
@@ -57,6 +61,14 @@ class Drawing:
     text_points: list[tuple[float, float]] = field(default_factory=list)  # insertion points
     skipped: dict[str, int] = field(default_factory=dict)
     dashed_layers: set[str] = field(default_factory=set)
+    ignored_layers: dict[str, int] = field(default_factory=dict)  # layer -> entities ignored
+    arcs: list[Outline] = field(default_factory=list)  # polylines with bulges (arc segments)
+    mirrored: dict[str, float] = field(default_factory=dict)  # top INSERT -> length drawn mirrored
+    length: float = 0.0  # total length of the segments
+
+    def ignore(self, layer: str) -> None:
+        """Count one entity left out because of its layer or linetype."""
+        self.ignored_layers[layer] = self.ignored_layers.get(layer, 0) + 1
 
     def add_segment(self, p, q, handle: str, layer: str) -> None:
         """Record one straight piece (zero-length pieces are dropped)."""
@@ -66,6 +78,7 @@ class Drawing:
         self.ends.append((float(q[0]), float(q[1])))
         self.handles.append(handle)
         self.layers.append(layer)
+        self.length += float(np.hypot(p[0] - q[0], p[1] - q[1]))
 
 
 def read_drawing(path: str | Path) -> Drawing:
@@ -118,14 +131,22 @@ def _dashed(entity, layer: str, drawing: Drawing, parent_dashed: bool) -> bool:
 
 
 def _flatten(entity, drawing: Drawing, handle: str, parent_layer: str, depth: int,
-             parent_dashed: bool = False) -> None:
+             parent_dashed: bool = False, mirrored: bool = False) -> None:
     """Add one entity (recursing into block references) to the drawing."""
     kind = entity.dxftype()
     layer = _layer(entity, parent_layer)
     dashed = _dashed(entity, layer, drawing, parent_dashed)
-    if dashed and kind in {"LINE", "LWPOLYLINE", "POLYLINE"}:
-        drawing.skipped["dashed"] = drawing.skipped.get("dashed", 0) + 1
+    if kind in {"LINE", "LWPOLYLINE", "POLYLINE"} and (dashed or IGNORED_LAYER.search(layer)):
+        if dashed:
+            drawing.skipped["dashed"] = drawing.skipped.get("dashed", 0) + 1
+        drawing.ignore(layer)
         return
+    if kind in {"LWPOLYLINE", "POLYLINE"} and _has_arc(entity):
+        pts = [(v[0], v[1]) for v in (entity.vertices_in_wcs() if kind == "LWPOLYLINE"
+                                      else entity.points_in_wcs())]
+        drawing.arcs.append(Outline(np.array(pts, dtype=float), handle, layer))
+        return
+    before = drawing.length
     if kind == "LINE":
         drawing.add_segment(entity.dxf.start, entity.dxf.end, handle, layer)
     elif kind == "LWPOLYLINE":
@@ -141,9 +162,10 @@ def _flatten(entity, drawing: Drawing, handle: str, parent_layer: str, depth: in
         if depth >= MAX_DEPTH:
             raise BadInputError(drawing.source, f"block references nested deeper than {MAX_DEPTH}")
         for grid_index, insert in enumerate(entity.multi_insert()):
+            flip = _mirrored(insert) if depth == 0 else mirrored
             for k, child in enumerate(insert.virtual_entities()):
                 _flatten(child, drawing, f"{handle}:{grid_index}.{k}" if entity.mcount > 1
-                         else f"{handle}:{k}", layer, depth + 1, dashed)
+                         else f"{handle}:{k}", layer, depth + 1, dashed, flip)
     elif kind == "TEXT":
         drawing.texts.append((entity.dxf.get("text", ""), float(entity.dxf.get("height", 0) or 0)))
         drawing.text_points.append(_text_point(entity))
@@ -152,6 +174,23 @@ def _flatten(entity, drawing: Drawing, handle: str, parent_layer: str, depth: in
         drawing.text_points.append(_text_point(entity))
     else:
         drawing.skipped[kind] = drawing.skipped.get(kind, 0) + 1
+    if kind != "INSERT" and depth > 0 and mirrored and drawing.length > before:
+        top = handle.split(":")[0]
+        drawing.mirrored[top] = drawing.mirrored.get(top, 0.0) + drawing.length - before
+
+
+def _has_arc(entity) -> bool:
+    """A polyline with bulges: some of its segments are arcs."""
+    if entity.dxftype() == "LWPOLYLINE":
+        return bool(entity.has_arc)
+    return any(abs(float(v.dxf.get("bulge", 0) or 0)) > 1e-9 for v in entity.vertices)
+
+
+def _mirrored(insert) -> bool:
+    """The block reference flips the drawing (negative determinant in the drawing plane)."""
+    m = insert.matrix44()
+    ux, uy = m.ux, m.uy
+    return ux.x * uy.y - ux.y * uy.x < 0
 
 
 def _add_polyline(drawing: Drawing, pts: list[tuple[float, float]], closed: bool, handle: str,

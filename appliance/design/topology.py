@@ -93,6 +93,11 @@ def derive_rules(named: list[Named], members: list[Member], links: dict[str, lis
                 add(c.component_id, "sill_between_trimmers", "attachment", at_ends)
             elif c.type == "header" and not under:
                 add(c.component_id, "header_between_kings", "attachment", at_ends)
+        if c.type == "blocking" and c.ply == 0:
+            ends = _end_caps(m)
+            between = [o.component_id for o in near if o.type in VERTICAL_TYPES
+                       and any(separation(e, members[o.member].corners) <= tol for e in ends)]
+            add(c.component_id, "block_between_studs", "attachment", between)
         if c.type == "diagonal_brace":
             ends = _end_caps(m)
             req = [o.component_id for o in near if o.type != "diagonal_brace" and (

@@ -62,6 +62,8 @@ class WallSpec:
     openings: list[Opening] = field(default_factory=list)
     braces: list[Brace] = field(default_factory=list)
     peak_height: float | None = None  # gable end: top plates raked up to this height
+    blocking_y: float | None = None  # a row of blocking between full-height verticals
+    double_ends: bool = False  # a second stud beside each end stud (corner assembly)
 
 
 def rect(x0: float, y0: float, x1: float, y1: float) -> list[Point]:
@@ -148,9 +150,29 @@ def build_wall(spec: WallSpec) -> list[WallMember]:
             continue
         top_l, top_r = stud_top(sx), stud_top(sx + T)
         members.append(WallMember([(sx, T), (sx + T, T), (sx + T, top_r), (sx, top_l)], "stud", "STUD"))
+    if spec.double_ends:
+        for sx in (T, spec.length - 2 * T):
+            members.append(WallMember(rect(sx, T, sx + T, top_y), "stud", "STUD"))
+    if spec.blocking_y is not None:
+        members.extend(_blocking(members, spec.blocking_y, top_y))
     for br in spec.braces:
         members.append(WallMember(_brace(br.x_bottom, T, br.x_top, top_y), "brace", "BRACE"))
     return members
+
+
+def _blocking(members: list[WallMember], y: float, top_y: float) -> list[WallMember]:
+    """Blocks at height y between neighbouring full-height verticals (studs, king studs)."""
+    xs = sorted(min(p[0] for p in m.corners) for m in members
+                if m.role in {"stud", "opening"} and m.label in {"STUD", "KING"}
+                and abs(min(p[1] for p in m.corners) - T) < 1e-6
+                and abs(max(p[1] for p in m.corners) - top_y) < 1e-6)
+    out = []
+    for a, b in zip(xs[:-1], xs[1:], strict=True):
+        if b - a > T + 1e-6 and not any(m.role == "opening" and m.label == "HEADER"
+                                        and min(p[0] for p in m.corners) < b
+                                        and max(p[0] for p in m.corners) > a + T for m in members):
+            out.append(WallMember(rect(a + T, y, b, y + T), "blocking", "BLOCKING"))
+    return out
 
 
 def _rake_line(spec: WallSpec):
