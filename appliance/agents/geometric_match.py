@@ -30,7 +30,7 @@ from appliance.state.reconcile import covered
 
 #: Appendix A 3.2: the order in which member kinds are matched.
 STAGES: tuple[tuple[str, tuple[str, ...]], ...] = (
-    ("horizontals", ("bottom_plate", "sill_plate", "header", "top_plate")),
+    ("horizontals", ("bottom_plate", "sill_plate", "header", "top_plate", "blocking")),
     ("opening verticals", ("king_stud", "trimmer", "cripple")),
     ("studs", ("stud",)),
     ("diagonals", ("diagonal_brace",)),

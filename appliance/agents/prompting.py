@@ -30,6 +30,7 @@ COLOR_NAMES: dict[tuple[int, int, int], str] = {
     (255, 0, 255): "Magenta",
     (138, 43, 226): "Violet",
     (0, 128, 0): "Green",
+    (139, 69, 19): "Brown",
 }
 MATCH_STATUSES: tuple[str, ...] = MatchStatus.__args__  # type: ignore[attr-defined]
 INFERENCE_TYPES: tuple[str, ...] = InferenceType.__args__  # type: ignore[attr-defined]

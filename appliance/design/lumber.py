@@ -77,3 +77,13 @@ def wall_lumber(texts: list[str]) -> tuple[Lumber, str] | None:
         return None
     best = max(counts.items(), key=lambda kv: (len(kv[1]), -kv[0].depth_in))
     return best[0], " ".join(best[1][0].split())[:60]
+
+
+def nominal_for(width_in: float, wall: Lumber) -> str:
+    """The size whose depth a built-up member shows in the elevation ('2x10' for 9.25 in)."""
+    if wall.name.startswith("2x"):
+        for n, depth in NOMINAL_DEPTHS.items():
+            if abs(depth - width_in) <= 0.05:
+                return f"2x{n}"
+    return f"{wall.name.split('x')[0]}x{round(width_in * 25.4)}" if not wall.name.startswith(
+        "2x") else f"{width_in:g} in"

@@ -69,6 +69,7 @@ def size_members(named: list[Named], source: Source, wall: Lumber, where: str,
         m.depth_in, m.lumber, m.lumber_source = wall.depth_in, wall.name, where
         if ctype in PLY_TYPES or m.plies > 1:
             m.lumber_source = "plies"
+            m.lumber = lum.nominal_for(m.width, wall)
             if label is not None:
                 m.lumber = label.name
                 if abs(label.depth_in - m.width) > 0.05:
