@@ -49,6 +49,9 @@ class CanopenSettings(BaseModel):
     sync_period_ms: int = Field(
         0, ge=0, le=10_000, description="SYNC producer period; 0 = no SYNC (PDOs event-driven)"
     )
+    box_node_id: int = Field(
+        127, ge=1, le=127, description="the box's own node id (its heartbeat is 0x700 + this)"
+    )
     twins: bool = Field(
         False, description="start a CiA 402 slave-node twin per robot in its own process (no hardware)"
     )

@@ -151,6 +151,10 @@ class CobotContract:
         assert rig.wait_for(lambda: not _running(rig, handle), self.motion_s)
         assert isinstance(rig.driver.poll(handle).error, CobotProtectiveStopError)
         assert rig.driver.status().mode is RobotMode.PROTECTIVE_STOP
+        rig.driver.halt()  # halting does not release a protective stop; a reset does
+        assert not rig.wait_for(lambda: rig.driver.status().available, 4 * rig.heartbeat_s)
+        rig.driver.reset()
+        assert rig.wait_for(lambda: rig.driver.status().available, self.motion_s)
 
     def test_a_silent_robot_is_lost_within_two_heartbeats(self, rig: Rig) -> None:
         handle = rig.driver.start(Motion("move", "stud_1", TARGET))

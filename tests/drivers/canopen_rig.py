@@ -1,0 +1,70 @@
+"""A CANopen driver and its CiA 402 twin on an in-process python-can virtual bus."""
+
+from __future__ import annotations
+
+import itertools
+import time
+from collections.abc import Callable
+
+import canopen
+
+from appliance.execution.settings import ActionDurations, CanopenSettings
+from drivers.cobots.canopen.driver import CanopenCobot
+from drivers.cobots.canopen.network import eds_path
+from drivers.cobots.canopen.twin import ArmTwin
+
+_channels = itertools.count()
+
+
+def wait_for(predicate: Callable[[], bool], timeout_s: float) -> bool:
+    """Poll predicate every 5 ms until it holds or the time is up."""
+    end = time.monotonic() + timeout_s
+    while not predicate():
+        if time.monotonic() > end:
+            return False
+        time.sleep(0.005)
+    return True
+
+
+class CanopenRig:
+    """Twins on their own Network (the robots' side), drivers on the box's."""
+
+    def __init__(self, names: tuple[str, ...] = ("r",), heartbeat_ms: int = 50,
+                 speed_mps: float = 1.0, connect: bool = True) -> None:
+        self.channel = f"fw-test-{next(_channels)}"
+        self.heartbeat_s = heartbeat_ms / 1000
+        self.settings = CanopenSettings(interface="virtual", channel=self.channel,
+                                        heartbeat_ms=heartbeat_ms, sdo_timeout_s=0.3)
+        self.robots = canopen.Network()
+        self.robots.NOTIFIER_CYCLE = 0.05
+        self.robots.connect(interface="virtual", channel=self.channel)
+        self.twins = {n: ArmTwin(i + 1, eds_path("framewright-arm"), self.robots, speed_mps)
+                      for i, n in enumerate(names)}
+        self.drivers = {n: CanopenCobot(n, i + 1, self.settings,
+                                        ActionDurations(move=2, pick=2, install=2, co_pick=2,
+                                                        co_install=2, put_back=2, retreat=2))
+                        for i, n in enumerate(names)}
+        if connect:
+            for d in self.drivers.values():
+                d.connect(2.0)
+        self.driver = self.drivers[names[0]]
+        self.twin = self.twins[names[0]]
+
+    def wait_for(self, predicate: Callable[[], bool], timeout_s: float) -> bool:
+        return wait_for(predicate, timeout_s)
+
+    def inject(self, kind: str) -> None:
+        self.twin.inject(kind)
+
+    def peer_moving(self) -> bool:
+        return self.twin.moving
+
+    def peer_target(self) -> list[float] | None:
+        return self.twin.target
+
+    def close(self) -> None:
+        for d in self.drivers.values():
+            d.close()
+        for t in self.twins.values():
+            t.close()
+        self.robots.disconnect()
