@@ -98,6 +98,11 @@ class LlamaCppBackend(AgentBackend):
         log.info("llama_cpp loaded %s in %d ms", model.path.name, self.stats["load_ms"])
         return self._llm
 
+    def load(self) -> None:
+        """Verify and load the model now (the service does it in the background at start)."""
+        with self._lock:
+            self._load()
+
     def complete(self, messages: list[dict[str, Any]], schema: dict[str, Any]) -> str:
         """The model's reply text, constrained by `schema`."""
         with self._lock:

@@ -7,7 +7,7 @@ from typing import Any
 
 from appliance.provision.core import Provision
 
-NETWORK = """# Written by `framewright provision` from /etc/framewright/site.yaml (execution.can).
+NETWORK = """# Written by `framewright provision` from /etc/framewright/site.yaml (execution.canopen).
 [Match]
 Name={channel}
 
@@ -30,8 +30,8 @@ def network_file(can: dict[str, Any]) -> str:
 def run(ctx: Provision) -> list[str]:
     """Write /etc/systemd/network/80-framewright-<channel>.network when cobots are on CAN."""
     execution = ctx.data.get("site", {}).get("execution", {})
-    can = execution.get("can", {})
-    if execution.get("driver") != "can" or can.get("interface") != "socketcan":
+    can = execution.get("canopen", {})
+    if execution.get("driver") != "canopen" or can.get("interface") != "socketcan":
         return []
     path = ctx.under(f"/etc/systemd/network/80-framewright-{can['channel']}.network")
     wrote = ctx.write(path, network_file(can), 0o644, replace=True)

@@ -31,7 +31,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--lan-read-only", choices=("yes", "no"),
                    help="read-only pages without the PIN on the LAN")
     g.add_argument("--led", help="LED class device name in /sys/class/leds ('none': virtual)")
-    g.add_argument("--cobot-driver", choices=("virtual", "can"), help="how cobots are reached")
+    g.add_argument("--cobot-driver", choices=("virtual", "canopen", "ur"),
+                   help="how cobots are reached")
     g.add_argument("--can-channel", help="CAN interface of the cobots (e.g. can0)")
     g.add_argument("--can-bitrate", type=int, help="CAN bitrate, bit/s")
 
@@ -48,7 +49,7 @@ def _defaults() -> dict[str, Any]:
 def _current(site: dict[str, Any]) -> dict[str, Any]:
     """The answers an existing site file already gives."""
     svc, ex = site.get("service", {}), site.get("execution", {})
-    http, led, can = svc.get("http", {}), svc.get("led", {}), ex.get("can", {})
+    http, led, can = svc.get("http", {}), svc.get("led", {}), ex.get("canopen", {})
     found = {"site_name": site.get("site_name"), "design": site.get("design"),
              "camera": site.get("camera", {}).get("type"), "http_host": http.get("host"),
              "http_port": http.get("port"), "led": led.get("name"),
@@ -92,8 +93,8 @@ def compose(existing: dict[str, Any], a: dict[str, Any]) -> dict[str, Any]:
     site["service"] = svc
     ex = dict(site.get("execution") or {})
     ex["driver"] = a["cobot_driver"]
-    if a["cobot_driver"] == "can":
-        ex["can"] = {**(ex.get("can") or {}), "interface": "socketcan",
+    if a["cobot_driver"] == "canopen":
+        ex["canopen"] = {**(ex.get("canopen") or {}), "interface": "socketcan",
                      "channel": a["can_channel"], "bitrate": int(a["can_bitrate"])}
     site["execution"] = ex
     return site

@@ -82,6 +82,16 @@ class Health:
                 return True
         return False
 
+    def down(self, name: str, detail: str) -> None:
+        """The part is known to be missing now (no need to count failures)."""
+        with self._lock:
+            part = self._part(name)
+            if part.status != "down":
+                part.since = time.time()
+            part.status, part.failures, part.detail = "down", max(part.failures,
+                                                                  self.fault_after), detail
+        log.error("%s down: %s", name, detail)
+
     def raise_attention(self, key: str, message: str) -> None:
         """Something a person should look at (cleared with `clear_attention`)."""
         with self._lock:

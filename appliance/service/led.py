@@ -17,6 +17,7 @@ Patterns (what the crew sees on the box):
 
 from __future__ import annotations
 
+import logging
 import threading
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
@@ -24,6 +25,7 @@ from typing import Any, Literal
 
 from appliance.loading import load_class
 
+log = logging.getLogger(__name__)
 PatternName = Literal["booting", "running", "attention", "degraded", "fault", "off"]
 
 
@@ -53,6 +55,7 @@ class StatusLed(ABC):
         self._lock = threading.Lock()
         self._pattern: PatternName = "off"
         self.changes = 0
+        self.problem = ""  # why the LED cannot show what it should (shown on /health)
 
     @property
     def pattern(self) -> PatternName:
@@ -66,7 +69,12 @@ class StatusLed(ABC):
         with self._lock:
             if name == self._pattern:
                 return
-            self._apply(PATTERNS[name])
+            try:
+                self._apply(PATTERNS[name])
+            except OSError as exc:  # a failing LED never stops the service
+                if not self.problem:
+                    log.error("status LED: %s", exc)
+                self.problem = f"status LED cannot be written: {exc}"
             self._pattern = name
             self.changes += 1
 

@@ -9,7 +9,9 @@ from __future__ import annotations
 import logging
 import os
 import socket
+import threading
 import time
+from collections import deque
 
 log = logging.getLogger(__name__)
 
@@ -39,7 +41,10 @@ class Notifier:
         watched = usec is not None and (pid is None or pid == str(os.getpid()))
         self.watchdog_s: float | None = int(usec) / 1e6 if watched and usec else None
         self._last_ping = 0.0
-        self.sent: list[str] = []
+        self._busy_since: float | None = None
+        self._pinger: threading.Thread | None = None
+        self._stop = threading.Event()
+        self.sent: deque[str] = deque(maxlen=200)  # the latest notices (tests, debugging)
         self._daemon = None
         if self.address:
             try:
@@ -72,13 +77,56 @@ class Notifier:
         return self.notify(f"STATUS={' '.join(text.split())[:200]}")
 
     def watchdog(self, force: bool = False) -> bool:
-        """Ping the watchdog (at most every half interval) — call it from the loop only."""
+        """The loop starts a cycle: with the liveness thread running this only marks the loop
+        busy (the thread pings); without it, ping (at most every half interval)."""
         now = time.monotonic()
+        if self._pinger is not None and not force:
+            self._busy_since = now
+            return False
         interval = (self.watchdog_s or 0) / 2
         if not force and now - self._last_ping < interval:
             return False
         self._last_ping = now
         return self.notify("WATCHDOG=1")
+
+    def idle(self) -> None:
+        """The loop finished a cycle (or its work between cycles) and is waiting."""
+        self._busy_since = None
+
+    def busy(self) -> None:
+        """The loop thread starts work other than a cycle (between cycles)."""
+        self._busy_since = time.monotonic()
+
+    def alive(self, stall_s: float) -> bool:
+        """Whether the loop is waiting, or busy for less than `stall_s`."""
+        since = self._busy_since
+        return since is None or time.monotonic() - since < stall_s
+
+    def start_liveness(self, stall_fraction: float = 0.75) -> bool:
+        """Ping the watchdog from a thread every quarter interval while the loop is alive: a
+        slow part on another thread never costs a ping, a loop stuck in one piece of work for
+        `stall_fraction` of the interval is no longer pinged (and systemd kills it)."""
+        if not self.address or not self.watchdog_s or self._pinger is not None:
+            return False
+        interval, stall_s = self.watchdog_s / 4, self.watchdog_s * stall_fraction
+
+        def run() -> None:
+            while not self._stop.wait(interval):
+                if self.alive(stall_s):
+                    self.notify("WATCHDOG=1")
+                else:
+                    log.error("loop busy for %.1f s: watchdog not pinged",
+                              time.monotonic() - (self._busy_since or time.monotonic()))
+
+        self._pinger = threading.Thread(target=run, name="watchdog", daemon=True)
+        self._pinger.start()
+        return True
+
+    def stop_liveness(self) -> None:
+        """Stop the watchdog thread."""
+        self._stop.set()
+        if self._pinger is not None:
+            self._pinger.join(timeout=5)
 
     def stopping(self) -> bool:
         """Clean shutdown has begun."""

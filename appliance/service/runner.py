@@ -18,11 +18,14 @@ from appliance.design.model import Design, parse_design
 from appliance.errors import BadInputError, FramewrightError
 from appliance.service.app import AppServices, create_app
 from appliance.service.auth import Authenticator, load_secret
+from appliance.service.health import Health
 from appliance.service.led import StatusLed, VirtualLed, create_led
 from appliance.service.loop import ServiceLoop
 from appliance.service.notify import Notifier
+from appliance.service.parts import sync_health
 from appliance.service.ports import Services
-from appliance.state.store import Store
+from appliance.service.worker import Worker
+from appliance.state.store import Store, StoreError
 
 log = logging.getLogger(__name__)
 
@@ -65,13 +68,48 @@ def set_store_aside(path: Path) -> Path | None:
     return kept
 
 
-def open_led(settings: Any) -> StatusLed:
-    """The configured LED; a missing device is logged and replaced by a virtual LED."""
+def open_led(settings: Any, health: Health | None = None) -> StatusLed:
+    """The configured LED; a missing device is logged, shown on /health and replaced by a
+    virtual LED."""
     try:
         return create_led(settings)
     except (FramewrightError, OSError, ImportError) as exc:
         log.error("status LED unavailable (%s); using a virtual LED", exc)
+        if health is not None:
+            health.down("led", f"status LED unavailable: {exc}; shown on the status page only")
         return VirtualLed()
+
+
+def open_store(path: Path, health: Health) -> tuple[Store, str | None]:
+    """The store; one that cannot be opened or fails its check is set aside (kept, never
+    deleted) and a fresh one started. Returns the store and what happened, if anything."""
+    try:
+        store = Store(path)
+        store.check()
+        return store, None
+    except StoreError as exc:
+        problem = str(exc)
+    try:
+        kept = set_store_aside(path)
+        store = Store(path)
+    except (StoreError, OSError) as exc:  # not even a fresh one: run on, but in fault
+        log.error("no store can be opened at %s: %s", path, exc)
+        health.down("store", f"cannot open a store at {path}: {exc}")
+        return Store(":memory:"), None
+    where = f"kept as {kept.name}" if kept is not None else "nothing to keep"
+    message = f"the store could not be opened ({problem}); {where}, a fresh one was started"
+    health.raise_attention("store", message)
+    return store, message
+
+
+def watchdog_deadlines(config: Any, watchdog_s: float) -> None:
+    """No VLM request may take more than a quarter of the watchdog interval."""
+    limit = watchdog_s / 4
+    for backend in config.agents.chain:
+        if getattr(backend, "timeout_s", None) is not None and backend.timeout_s > limit:
+            log.info("%s timeout %.1f s capped at %.1f s (watchdog %.0f s)", backend.type,
+                     backend.timeout_s, limit, watchdog_s)
+            backend.timeout_s = limit
 
 
 def design_in_force(store: Store, config: Any) -> tuple[int, Design]:
@@ -162,6 +200,14 @@ def bind_world(loop: ServiceLoop) -> None:
         world.confirm = loop.confirm
 
 
+def reflect_parts(loop: ServiceLoop) -> None:
+    """Parts still opening (camera, cobots, model) and LED trouble onto /health."""
+    sync_health(loop.health, loop.services.extra.get("parts") or {})
+    problem = getattr(loop.led, "problem", "")
+    if problem:
+        loop.health.degraded("led", problem)
+
+
 def run_service(config: Any, base: Path, build: BuildServices, *, max_cycles: int | None = None,
                 until_done: bool = False, host: str | None = None, port: int | None = None,
                 quiet: bool = False) -> int:
@@ -172,9 +218,11 @@ def run_service(config: Any, base: Path, build: BuildServices, *, max_cycles: in
         print(text, flush=True)  # the address, a run's PIN and the summary even with --quiet
 
     notifier = Notifier()
-    led = open_led(settings.led)
+    health = Health(settings.fault_after)
+    led = open_led(settings.led, health)
     led.show("booting")
-    store = Store(store_path(settings.store, base))
+    watchdog_deadlines(config, notifier.watchdog_s or settings.watchdog_s)
+    store, store_problem = open_store(store_path(settings.store, base), health)
     try:
         version, design = design_in_force(store, config)
         services = build(config, design, base)
@@ -183,10 +231,13 @@ def run_service(config: Any, base: Path, build: BuildServices, *, max_cycles: in
         store.add_event("fault", "fault", f"cannot start: {exc.one_line()}")
         store.close()
         raise
-    loop = ServiceLoop(settings, store, services, version, led, notifier)
+    loop = ServiceLoop(settings, store, services, version, led, notifier, health=health)
     loop.settings_site = config.site_name
+    if store_problem is not None:
+        loop.event("store", "attention", store_problem)
     bind_world(loop)
     loop.resume()
+    reflect_parts(loop)
     auth = make_authenticator(settings.auth, say)
     from appliance.fleet.service import start_cell_link
     from appliance.updates.service import attach
@@ -204,12 +255,33 @@ def run_service(config: Any, base: Path, build: BuildServices, *, max_cycles: in
 
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGTERM, signal.SIGINT)}
     progress = Progress(loop) if not quiet else None
+    worker = Worker()
+    per_cycle = hooks.then(progress)
+
+    def after_cycle() -> None:
+        notifier.idle()
+        reflect_parts(loop)
+        per_cycle()
+
+    def between() -> None:
+        notifier.busy()  # a loop stuck here is not pinged either
+        worker.drain()
+        if hooks.poll is not None and hooks.safe_point is not None:
+            worker.submit("usb", hooks.poll)  # reading and verifying a stick: in the worker
+            hooks.safe_point()
+        else:
+            hooks.between()
+        notifier.idle()
+
+    notifier.start_liveness()
     try:
-        loop.run(stop, max_cycles=max_cycles, until_done=until_done,
-                 after_cycle=hooks.then(progress), between=hooks.between)
+        loop.run(stop, max_cycles=max_cycles, until_done=until_done, after_cycle=after_cycle,
+                 between=between)
     finally:
+        notifier.stop_liveness()
         loop.stopping.set()
         http.stop()
+        worker.join()
         if loop.fleet is not None:
             loop.fleet.stop()
         loop.shutdown()

@@ -13,7 +13,9 @@ from typing import Any
 
 from appliance.design.model import Design
 from appliance.service.estimator import PipelineEstimator
+from appliance.service.parts import BackgroundCamera, connect_later
 from appliance.service.ports import Services
+from appliance.service.preload import Preloading
 from appliance.service.simworld import ExecutionAdapter, SimWorld
 
 log = logging.getLogger(__name__)
@@ -28,7 +30,8 @@ def _chain(config: Any) -> Any:
     backends = []
     for settings in config.agents.chain:
         try:
-            backends.append(create_backend(settings))
+            backend = create_backend(settings)
+            backends.append(Preloading(backend) if hasattr(backend, "load") else backend)
         except (BackendUnavailableError, ImportError, OSError) as exc:
             log.error("agent back-end %s unavailable at start: %s", settings.type, exc)
     if not backends:
@@ -53,10 +56,10 @@ def build_services(config: Any, design: Design, base: Path) -> Services:
     sim = config.camera.type == "sim"
     world = SimWorld(design, config.service.sim_crew) if sim else None
     clock = world.clock if world is not None else None
-    drivers = {}
+    drivers, parts = {}, {}
     for robot in config.team.robots:
         driver = open_driver(robot, config.execution, clock=clock)
-        driver.connect()
+        parts[robot.name] = connect_later(robot.name, driver)  # a missing bus is retried
         drivers[robot.name] = driver
     targets = build_targets(design, config.team, config.execution, workcell)
     executor = ExecutionAdapter(Executor(drivers, design, targets), drivers, world)
@@ -69,6 +72,9 @@ def build_services(config: Any, design: Design, base: Path) -> Services:
         return camera
 
     chain = _chain(config)
+    for backend in chain.backends:
+        if isinstance(backend, Preloading):
+            parts[f"model:{backend.name}"] = backend  # checksum and load progress on /health
     estimator = PipelineEstimator(design, config, chain)
     planner = Planner(design, config.team)
     prerequisites = prerequisites_of(design)
@@ -95,11 +101,12 @@ def build_services(config: Any, design: Design, base: Path) -> Services:
         return result.T_camera_design.tolist(), float(result.error_in)
 
     services = Services(
-        design=design, camera=make_camera(), estimator=estimator, planner=planner,
+        design=design, camera=BackgroundCamera(make_camera), estimator=estimator, planner=planner,
         executor=executor, detect_event=detect, frontier=frontier, calibrate=calibrate,
         before_cycle=world.before_cycle if world is not None else None,
-        reopen_camera=make_camera, restore=world.restore if world is not None else None,
-        extra={"chain": chain, "world": world},
+        reopen_camera=lambda: BackgroundCamera(make_camera, first_wait_s=0.0),
+        restore=world.restore if world is not None else None,
+        extra={"chain": chain, "world": world, "parts": parts},
     )
     if world is not None:
         world.executor = executor

@@ -143,6 +143,15 @@ class Store:
         """Record the last finished loop cycle (resume carries on from it)."""
         self._set_meta("last_cycle", str(cycle))
 
+    def check(self) -> None:
+        """A quick integrity check (StoreError when the database is damaged)."""
+        try:
+            result = str(self._rows("PRAGMA quick_check(1)")[0][0])
+        except sqlite3.Error as exc:
+            raise StoreError(f"{self.path}: damaged: {exc}") from None
+        if result != "ok":
+            raise StoreError(f"{self.path}: damaged: {result}")
+
     def journal_mode(self) -> str:
         """The SQLite journal mode in force (``wal``)."""
         return str(self._rows("PRAGMA journal_mode")[0][0])

@@ -20,6 +20,10 @@ class UpdateHooks:
     updates: Updates
     between: Callable[[], None]
     after_cycle: Callable[[], None]
+    #: `between` in two: the USB look (slow; the runner runs it in its worker thread) and the
+    #: safe point (activation; on the loop thread)
+    poll: Callable[[], Any] | None = None
+    safe_point: Callable[[], None] | None = None
 
     def then(self, other: Callable[[], None] | None) -> Callable[[], None]:
         """after_cycle followed by another per-cycle callback."""
@@ -75,12 +79,18 @@ def attach(config: Any, base: Path, build: Callable[[Any, Design, Path], Any],
         watcher = BundleWatcher(config.service.usb.mount_dir, config.service.usb.poll_s, updates,
                                 loop.event)
 
-    def between() -> None:
+    def poll() -> None:
         if watcher is not None:
             watcher.poll()
+
+    def safe_point() -> None:
         updates.safe_point(idle=job_idle(loop))
+
+    def between() -> None:
+        poll()
+        safe_point()
 
     def after_cycle() -> None:
         updates.after_cycle(healthy=loop.health.overall() == "ok")
 
-    return UpdateHooks(updates, between, after_cycle)
+    return UpdateHooks(updates, between, after_cycle, poll, safe_point)

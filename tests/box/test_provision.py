@@ -52,12 +52,12 @@ def test_running_again_changes_nothing_and_a_flag_changes_only_its_key(tmp_path,
 
 
 def test_cobots_on_can_get_a_networkd_file_at_the_site_bitrate(tmp_path):
-    _provision(tmp_path, "--cobot-driver", "can", "--can-channel", "can1",
+    _provision(tmp_path, "--cobot-driver", "canopen", "--can-channel", "can1",
                "--can-bitrate", "250000")
     network = (tmp_path / "etc/systemd/network/80-framewright-can1.network").read_text()
     assert "Name=can1" in network and "BitRate=250000" in network
     config, _ = load_config(tmp_path / "etc/framewright/site.yaml")
-    assert config.execution.can.bitrate == 250000 and config.execution.driver == "can"
+    assert config.execution.canopen.bitrate == 250000 and config.execution.driver == "canopen"
 
 
 @pytest.mark.parametrize("flags", [("--pin-digits", "4"), ("--http-port", "70000")])

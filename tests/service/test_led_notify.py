@@ -32,24 +32,37 @@ def test_every_documented_pattern_exists_and_virtual_led_records_changes():
     assert set(PATTERNS) >= {"booting", "running", "attention", "degraded", "fault", "off"}
 
 
-def test_sysfs_led_blinks_with_the_timer_trigger_and_is_steady_when_running(tmp_path):
+def test_sysfs_led_keeps_the_timer_trigger_and_shows_every_pattern_with_the_delays(tmp_path):
     d = _fake_led(tmp_path)
     led = create_led(SysfsLedSettings(type="sysfs", name="framewright:status", root=tmp_path))
     led.show("fault")
     assert (d / "trigger").read_text().strip() == "timer"
     assert (d / "delay_on").read_text().strip() == "100"
     assert (d / "delay_off").read_text().strip() == "100"
-    led.show("running")
-    assert (d / "trigger").read_text().strip() == "none"
-    assert (d / "brightness").read_text().strip() == "255"
+    (d / "trigger").write_text("none [timer] heartbeat")  # as the kernel shows it
+    led.show("running")  # steady on: the timer stays (the delay files are not recreated)
+    assert (d / "trigger").read_text() == "none [timer] heartbeat"
+    assert (d / "delay_off").read_text().strip() == "0"
+    assert int((d / "delay_on").read_text()) > 0
     led.close()
-    assert (d / "brightness").read_text().strip() == "0"
+    assert (d / "delay_on").read_text().strip() == "0"
+    assert int((d / "delay_off").read_text()) > 0
+    assert led.problem == ""
 
 
-def test_sysfs_led_without_timer_trigger_shows_steady_light(tmp_path):
+def test_sysfs_led_without_timer_trigger_blinks_in_software(tmp_path):
+    import time
+
     d = _fake_led(tmp_path, timer=False)
     led = create_led(SysfsLedSettings(type="sysfs", name="framewright:status", root=tmp_path))
-    led.show("attention")
+    led.show("fault")  # 100 ms on, 100 ms off
+    seen, deadline = set(), time.monotonic() + 5
+    while seen != {"0", "255"} and time.monotonic() < deadline:
+        seen.add((d / "brightness").read_text().strip())
+        time.sleep(0.01)
+    assert seen == {"0", "255"} and "timer trigger" in led.problem
+    led.show("running")
+    time.sleep(0.25)  # a blink in flight must not overwrite the steady light
     assert (d / "brightness").read_text().strip() == "255"
 
 
