@@ -58,7 +58,7 @@ def test_sysfs_led_without_timer_trigger_blinks_in_software(tmp_path):
     led.show("fault")  # 100 ms on, 100 ms off
     seen, deadline = set(), time.monotonic() + 5
     while seen != {"0", "255"} and time.monotonic() < deadline:
-        seen.add((d / "brightness").read_text().strip())
+        seen.add((d / "brightness").read_text().strip() or "0")  # "": read mid-write
         time.sleep(0.01)
     assert seen == {"0", "255"} and "timer trigger" in led.problem
     led.show("running")
