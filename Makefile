@@ -14,7 +14,7 @@ else
 LLAMA_CMAKE :=
 endif
 
-.PHONY: setup test run bench lint clean apt
+.PHONY: fleet-soak setup test run bench lint clean apt
 
 setup: $(STAMP)
 
@@ -40,6 +40,10 @@ test: setup
 RUN_ARGS ?= --fresh
 run: setup
 	$(VENV)/bin/framewright run $(RUN_ARGS)
+
+# The fleet outage test with the one-minute outage of issue 16 (make test uses 3 s).
+fleet-soak: setup
+	FLEET_OUTAGE_S=60 $(PY) -m pytest -q tests/fleet/test_link.py -k outage
 
 bench: setup
 	$(PY) -m tests.bench.run_all

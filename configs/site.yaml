@@ -12,3 +12,8 @@ team:
   robots:
     - {name: cobot_1, payload_kg: 11.0}
     - {name: cobot_2, payload_kg: 11.0}
+# The fleet link (off by default; `framewright provision --fleet-broker HOST` turns it on):
+# fleet:
+#   enabled: true
+#   cell: table2                       # site id defaults to site_name
+#   broker: {host: broker.plant.local, port: 8883}   # TLS files from /etc/framewright/fleet/

@@ -55,7 +55,11 @@ class Outbox:
             self._db = sqlite3.connect(str(self.path), check_same_thread=False,
                                        isolation_level=None, timeout=10.0)
             self._db.execute("PRAGMA journal_mode=WAL")
-            self._db.execute("PRAGMA synchronous=FULL")
+            # NORMAL (no fsync per commit) is enough here and spares the eMMC: a power cut can
+            # only roll back the last transactions whole, and then the cursor rolls back with
+            # the rows it moved past (they are queued again from the service's own fsync'd
+            # tables), or an acknowledged message is sent again (the receiver knows its msg_id)
+            self._db.execute("PRAGMA synchronous=NORMAL")
             self._db.executescript(_SCHEMA)
         except (OSError, sqlite3.Error) as exc:
             raise FleetError(f"{self.path}: cannot open the fleet queue: {exc}") from None

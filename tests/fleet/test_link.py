@@ -132,3 +132,10 @@ def test_a_cell_cannot_write_another_cells_topics(broker: Broker, office: Board)
         assert office.cells[("siteA", "cell1")].received >= 1
     finally:
         cell.stop()
+
+
+def test_the_shipped_acl_example_is_what_the_generator_writes(repo_root: Path) -> None:
+    from appliance.fleet.broker import acl_text
+
+    shipped = (repo_root / "image-build/mosquitto/acl.example").read_text()
+    assert shipped.strip() == acl_text([("plant1", "table1"), ("plant1", "table2")]).strip()
