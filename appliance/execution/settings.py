@@ -57,6 +57,36 @@ class CanopenSettings(BaseModel):
     )
 
 
+class URSettings(BaseModel):
+    """Universal Robots e-Series controllers (driver 'ur', through ur-rtde; each robot's `host`)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    frequency_hz: float = Field(125.0, ge=1, le=500, description="RTDE rate the box asks for (e-Series: up to 500)")
+    speed_l: float = Field(0.25, gt=0, le=3.0, description="tool speed of straight (moveL) segments, m/s")
+    accel_l: float = Field(1.2, gt=0, le=150, description="tool acceleration of moveL segments, m/s^2")
+    speed_j: float = Field(1.05, gt=0, le=3.14, description="joint speed of travel (moveJ) segments, rad/s")
+    accel_j: float = Field(1.4, gt=0, le=40, description="joint acceleration of travel segments, rad/s^2")
+    stop_decel: float = Field(2.0, gt=0, le=150, description="deceleration of a cancel or halt (stopL), m/s^2")
+    keepalive_hz: float = Field(20.0, ge=2, le=250, description="how often the box kicks the controller's RTDE watchdog")
+    watchdog_hz: float = Field(
+        4.0, ge=0.5, le=100, description="the controller stops the program when not kicked this often"
+    )
+    lost_after_s: float = Field(0.3, gt=0, le=10, description="no new RTDE state this long = robot lost")
+    gripper_io: Literal["tool", "standard"] = Field("tool", description="digital output bank of the gripper")
+    gripper_output: int = Field(0, ge=0, le=7, description="digital output that closes the gripper (high = closed)")
+    gripper_input: int | None = Field(
+        None, ge=0, le=7, description="digital input (same bank) that confirms the grip; null = none"
+    )
+    grip_s: float = Field(0.5, gt=0, le=10, description="time the gripper takes to close or open, s")
+    tcp: list[float] = Field(
+        default_factory=lambda: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0], min_length=6, max_length=6,
+        description="TCP offset from the flange [x, y, z m, rx, ry, rz rotation vector]",
+    )
+    connect_timeout_s: float = Field(15.0, gt=0, le=120, description="reach, power on and start the script")
+    power_on: bool = Field(True, description="power on and release the brakes at connect when safety allows")
+
+
 class RobotCell(BaseModel):
     """Where one robot stands and how it is reached."""
 
@@ -131,6 +161,7 @@ class ExecutionSettings(BaseModel):
         0.0, ge=0, le=1, description="virtual cobots: probability that an action fails"
     )
     canopen: CanopenSettings = Field(default_factory=CanopenSettings)
+    ur: URSettings = Field(default_factory=URSettings)
     robots: dict[str, RobotCell] = Field(
         default_factory=dict, description="per robot (by team name): base pose, home, driver"
     )

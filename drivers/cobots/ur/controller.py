@@ -57,12 +57,13 @@ class Controller:
     version: tuple[int, int, int, int] = (5, 15, 2, 118000)
     timing: Timing = field(default_factory=Timing)
     remote_control: bool = True
+    home_q: tuple[float, ...] = HOME_Q
     clock: Callable[[], float] = time.monotonic
 
     def __post_init__(self) -> None:
         self.lock = threading.RLock()
         self.arm = Arm(self.model)
-        self.q = np.array(HOME_Q, float)
+        self.q = np.array(self.home_q, float)
         self.robot_mode = p.POWER_OFF
         self.safety_mode = p.NORMAL
         self.pending_mode: tuple[float, int] | None = None
@@ -81,6 +82,7 @@ class Controller:
         self.input_updates: dict[str, float] = {}
         self.watchdogs: list[Watchdog] = []
         self.payload = 0.0
+        self.last_target: list[float] | None = None
         self.events: list[Event] = []
         self.started = self.clock()
         self._cache: tuple[float, np.ndarray] | None = None
@@ -139,6 +141,7 @@ class Controller:
             now = self.clock()
             self.q = self.joints().copy()
             self.move = Move(self.arm, kind, self.q, target, v, a, now, self.speed_fraction)
+            self.last_target = list(target) if kind == "movel" else self.arm.fk(target)
             self._cache = None
             self.note(kind, f"to {[round(x, 4) for x in target]} in {self.move.profile.duration:.3f} s")
             return self.move
@@ -223,6 +226,32 @@ class Controller:
             self.pstop_at = None
             self.note("protective stop unlocked")
             return "Protective stop releasing"
+
+    def restart_safety(self) -> None:
+        """The dashboard's 'restart safety': a fault or violation clears, the arm is powered off."""
+        with self.lock:
+            if self.safety_mode in (p.FAULT, 8):
+                self.safety_mode = p.NORMAL
+                self.stop_program("safety restarted")
+                self.pending_mode = None
+                self.robot_mode = p.POWER_OFF
+                self.note("safety restarted")
+
+    def reset_twin(self) -> None:
+        """Back to the start state (for test rigs): normal safety, powered, home pose, outputs off."""
+        with self.lock:
+            self.stop_program("twin reset")
+            self.move = None
+            self._cache = None
+            self.q = np.array(self.home_q, float)
+            self.safety_mode = p.NORMAL
+            self.pstop_at = None
+            self.pending_mode = None
+            self.robot_mode = p.RUNNING
+            self.digital_out = 0
+            self.last_target = None
+            self.arm.tcp = np.eye(4)
+            self.note("twin reset")
 
     def power_on(self) -> None:
         """Power the arm (POWER_OFF -> POWER_ON -> IDLE); nothing in an e-stop."""
@@ -346,6 +375,7 @@ class Controller:
                 "q": [round(float(v), 6) for v in q],
                 "tcp": [round(v, 6) for v in self.arm.fk(q)],
                 "digital_out": self.digital_out,
+                "last_target": self.last_target,
                 "tool_out": [(self.digital_out >> 16) & 1, (self.digital_out >> 17) & 1],
                 "watchdogs": [wd.__dict__ for wd in self.watchdogs],
                 "events": [e.__dict__ for e in self.events[-40:]],

@@ -7,7 +7,8 @@ and RTDE (30004) at `--host`, each port shifted by `--port-base`. ur-rtde connec
 port numbers, so two emulators for ur-rtde differ by address (127.0.0.2, 127.0.0.3, ...), all
 loopback. The twin's own control port (default 30010) takes one command per line and answers
 one JSON line: `state`, `protective_stop`, `estop`, `estop system`, `estop release`,
-`drop [seconds]` (cut every connection and refuse new ones), `remote on|off`, `fault`.
+`drop [seconds]` (cut every connection and refuse new ones), `remote on|off`, `fault`,
+`reset` (back to the start state: powered, home pose; for test rigs).
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from typing import Any
 
 from drivers.cobots.ur import protocol as p
 from drivers.cobots.ur.controller import Controller, Timing
-from drivers.cobots.ur.kinematics import DH
+from drivers.cobots.ur.kinematics import DH, HOME_Q
 from drivers.cobots.ur.servers import Listener, handler_for
 
 PORTS = {"dashboard": 29999, "primary": 30001, "secondary": 30002, "realtime": 30003, "rtde": 30004}
@@ -44,6 +45,7 @@ class EmulatorSettings:
     unlock_delay_s: float = 5.0
     power_on_s: float = 0.3
     brake_release_s: float = 0.3
+    home_q: tuple[float, ...] = HOME_Q
 
 
 class Emulator:
@@ -55,7 +57,7 @@ class Emulator:
             raise ValueError(f"the emulator listens on loopback only, not {s.host}")
         timing = Timing(unlock_delay_s=s.unlock_delay_s, power_on_s=s.power_on_s,
                         brake_release_s=s.brake_release_s)
-        self.ctl = Controller(model=s.model, serial=s.serial, timing=timing)
+        self.ctl = Controller(model=s.model, serial=s.serial, timing=timing, home_q=tuple(s.home_q))
         self.claims: dict[str, Any] = {}
         self.claims_lock = threading.Lock()
         self.listeners = {
@@ -117,6 +119,12 @@ class Emulator:
                 ctl.emergency_stop(system=rest[:1] == ["system"])
         elif head == "drop":
             self.drop(float(rest[0]) if rest else 0.0)
+        elif head == "reset":
+            self.ctl.reset_twin()
+            if self.refusing_until:
+                self.refusing_until = 0.0
+                for listener in self.listeners.values():
+                    listener.open()
         elif head == "remote":
             ctl.remote_control = rest[:1] != ["off"]
         elif head == "fault":
@@ -178,6 +186,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--model", default="UR10e", choices=sorted(DH))
     ap.add_argument("--serial", default="20235500001")
     ap.add_argument("--unlock-delay", type=float, default=5.0, help="protective stop unlock delay, s")
+    ap.add_argument("--home-q", type=float, nargs=6, default=list(HOME_Q), help="joint positions at start, rad")
     ap.add_argument("--powered", action="store_true", help="start powered on with brakes released")
     ap.add_argument("--log", action="store_true", help="log controller events to stderr")
     args = ap.parse_args(argv)
@@ -186,6 +195,7 @@ def main(argv: list[str] | None = None) -> int:
     settings = EmulatorSettings(
         host=args.host, port_base=args.port_base, control_port=args.control_port,
         model=args.model, serial=args.serial, unlock_delay_s=args.unlock_delay,
+        home_q=tuple(args.home_q),
     )
     try:
         emu = Emulator(settings).start()

@@ -110,10 +110,11 @@ class RtdeControlProgram:
             self._process(cmd)
 
     def _settled(self, what: Any, now: float) -> bool:
+        """The sync stop ('stop') or motion `what` is over (or was replaced)."""
         move = self.ctl.move
         if what == "stop":
             return move is None or move.profile.done(now)
-        return move is not what or what.profile.done(now)
+        return move is not what or move is None or bool(move.profile.done(now))
 
     def _advance_async(self, now: float) -> None:
         if self.async_move is not None and self._settled(self.async_move, now):

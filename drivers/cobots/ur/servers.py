@@ -10,7 +10,7 @@ from collections.abc import Callable
 from typing import Any
 
 from drivers.cobots.ur import protocol as p
-from drivers.cobots.ur.controller import Controller
+from drivers.cobots.ur.controller import Controller, log
 from drivers.cobots.ur.script import RtdeControlProgram, is_rtde_control_script, run_one_liner
 
 MAX_FREQUENCY = 500.0
@@ -49,8 +49,10 @@ class Listener:
     def _serve(self, conn: socket.socket) -> None:
         try:
             self.handler(conn)
-        except (OSError, ConnectionError, struct.error, ValueError):
+        except (OSError, ConnectionError):
             pass
+        except (struct.error, ValueError, IndexError, UnicodeDecodeError) as exc:
+            log.warning("port %d: bad client data, connection closed: %r", self.port, exc)
         finally:
             with self.lock:
                 self.clients.discard(conn)
@@ -176,7 +178,7 @@ class RtdeSession:
             return
         names, types, st = recipe
         values = p.unflatten(st.unpack(payload[1 : 1 + st.size]), types)
-        self.ctl.apply_inputs(dict(zip(names, values)))
+        self.ctl.apply_inputs(dict(zip(names, values, strict=True)))
 
     def _stream(self) -> None:
         next_t = time.monotonic()
@@ -234,8 +236,6 @@ def dashboard_answer(ctl: Controller, line: str) -> str | None:
     if low == "close popup":
         return "closing popup"
     if low == "stop":
-        if ctl.program is None:
-            return "Failed to execute: stop"
         ctl.stop_program("dashboard stop")
         return "Stopped"
     if low == "pause":
@@ -260,6 +260,7 @@ def dashboard_answer(ctl: Controller, line: str) -> str | None:
     if low == "get operational mode":
         return "NONE"
     if low == "restart safety":
+        ctl.restart_safety()
         return "Restarting safety"
     if low.startswith("load "):
         return f"File not found: {cmd[5:]}"
