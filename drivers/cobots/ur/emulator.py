@@ -26,7 +26,7 @@ from typing import Any
 from drivers.cobots.ur import protocol as p
 from drivers.cobots.ur.controller import Controller, Timing
 from drivers.cobots.ur.kinematics import DH, HOME_Q
-from drivers.cobots.ur.servers import Listener, handler_for
+from drivers.cobots.ur.servers import Listener, handler_for, serve_lines
 
 PORTS = {"dashboard": 29999, "primary": 30001, "secondary": 30002, "realtime": 30003, "rtde": 30004}
 CONTROL_PORT = 30010
@@ -137,19 +137,13 @@ class Emulator:
         return ctl.state()
 
     def _serve_control(self, conn: socket.socket) -> None:
-        buf = b""
-        while True:
-            data = conn.recv(4096)
-            if not data:
-                return
-            buf += data
-            while b"\n" in buf:
-                line, buf = buf.split(b"\n", 1)
-                try:
-                    answer = self.command(line.decode().strip())
-                except (ValueError, IndexError) as exc:
-                    answer = {"error": str(exc)}
-                conn.sendall(json.dumps(answer).encode() + b"\n")
+        def answer(line: str) -> str:
+            try:
+                return json.dumps(self.command(line.strip()))
+            except (ValueError, IndexError) as exc:
+                return json.dumps({"error": str(exc)})
+
+        serve_lines(conn, answer)
 
     def close(self) -> None:
         """Stop the cycle and close every port."""

@@ -275,9 +275,8 @@ def dashboard_answer(ctl: Controller, line: str) -> str | None:
     return f"could not understand: '{cmd}'"
 
 
-def serve_dashboard(ctl: Controller, conn: socket.socket) -> None:
-    """The dashboard server: a greeting, then one answer line per command line."""
-    conn.sendall(b"Connected: Universal Robots Dashboard Server\n")
+def serve_lines(conn: socket.socket, answer: Callable[[str], str | None]) -> None:
+    """A line protocol: one answer line per command line; None ends the connection."""
     buf = b""
     while True:
         data = conn.recv(4096)
@@ -286,11 +285,23 @@ def serve_dashboard(ctl: Controller, conn: socket.socket) -> None:
         buf += data
         while b"\n" in buf:
             line, buf = buf.split(b"\n", 1)
-            answer = dashboard_answer(ctl, line.decode(errors="replace"))
-            if answer is None:
-                conn.sendall(b"Disconnected\n")
+            reply = answer(line.decode(errors="replace"))
+            if reply is None:
                 return
-            conn.sendall(answer.encode() + b"\n")
+            conn.sendall(reply.encode() + b"\n")
+
+
+def serve_dashboard(ctl: Controller, conn: socket.socket) -> None:
+    """The dashboard server: a greeting, then one answer line per command line."""
+    conn.sendall(b"Connected: Universal Robots Dashboard Server\n")
+
+    def answer(line: str) -> str | None:
+        reply = dashboard_answer(ctl, line)
+        if reply is None:
+            conn.sendall(b"Disconnected\n")
+        return reply
+
+    serve_lines(conn, answer)
 
 
 def _version_message(ctl: Controller) -> bytes:
