@@ -1,27 +1,47 @@
-"""py_trees behaviours: cobot actions, the coalition sync point, and the per-robot task queue."""
+"""py_trees behaviours: cobot actions, coalition barriers with timeouts, recovery, the task queue."""
 
 from __future__ import annotations
 
 import itertools
-from collections.abc import Iterator
+import time
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 
 import py_trees
 from py_trees.common import Status
 
-from appliance.execution.driver import CobotDriver, CobotError, Motion, MotionState
+from appliance.execution.driver import (
+    CobotDriver,
+    CobotError,
+    CobotTimeoutError,
+    Motion,
+    MotionState,
+)
 from appliance.execution.targets import RobotTargets
+
+#: the barriers of a cooperative task: lift together, and all placed before anyone lets go
+BARRIERS = ("lift", "placed")
+
+
+@dataclass
+class Barrier:
+    """Who arrived, whether it opened, and when the first member arrived (clock units)."""
+
+    arrived: set[str] = field(default_factory=set)
+    released: bool = False
+    since: float | None = None
 
 
 @dataclass
 class TaskContext:
-    """State shared by every branch of one task: the barrier and the first failure."""
+    """State shared by every branch of one task: barriers, who holds the member, the first failure."""
 
     component_id: str
     coalition: frozenset[str]
     targets: dict[str, RobotTargets] = field(default_factory=dict)
-    arrived: set[str] = field(default_factory=set)
-    released: bool = False
+    barriers: dict[str, Barrier] = field(default_factory=lambda: {b: Barrier() for b in BARRIERS})
+    holding: set[str] = field(default_factory=set)  # robots with the member in the gripper
+    placed: set[str] = field(default_factory=set)  # robots whose end of it is at the place pose
     failure: tuple[str, str, str] | None = None  # robot, action, reason
     error: CobotError | None = None  # the typed cause of the failure, when the driver gave one
     reported: bool = False
@@ -33,19 +53,39 @@ class TaskContext:
         """Whether more than one robot carries the member."""
         return len(self.coalition) > 1
 
-    def commit(self) -> None:
-        """Open the barrier once every coalition member has arrived (end of a tick round)."""
-        if not self.released and self.arrived >= self.coalition:
-            self.released = True
+    @property
+    def released(self) -> bool:
+        """Whether the lift barrier opened (every member picked and ready)."""
+        return self.barriers["lift"].released
+
+    @property
+    def arrived(self) -> set[str]:
+        """Members waiting at (or past) the lift barrier."""
+        return self.barriers["lift"].arrived
+
+    def commit(self) -> bool:
+        """Open every barrier all members reached (end of a tick round); True if one opened now."""
+        opened = False
+        for barrier in self.barriers.values():
+            if not barrier.released and barrier.arrived >= self.coalition:
+                barrier.released = opened = True
+        return opened
 
     def reset(self) -> None:
         """Forget progress (the task is retried from its first action)."""
-        self.arrived.clear()
-        self.released = False
+        self.barriers = {b: Barrier() for b in BARRIERS}
+        self.holding.clear()
+        self.placed.clear()
         self.failure = None
         self.error = None
         self.reported = False
         self.started = None
+
+    def fail(self, robot: str, action: str, reason: str, error: CobotError | None = None) -> None:
+        """Record the first failure (partners abort on their next update)."""
+        if self.failure is None:
+            self.failure = (robot, action, reason)
+            self.error = error
 
     def mark_started(self) -> None:
         """Record that a member began this task (partners then join it before anything else)."""
@@ -82,22 +122,29 @@ class CobotAction(py_trees.behaviour.Behaviour):
             return Status.FAILURE
         if self.refused is not None or self.handle is None:
             reason = self.refused.message if self.refused is not None else "not started"
-            self.task.failure = (self.robot, self.name, reason)
-            self.task.error = self.refused
+            self.task.fail(self.robot, self.name, reason, self.refused)
             self.feedback_message = reason
             return Status.FAILURE
         status = self.driver.poll(self.handle)
         if status.state is MotionState.RUNNING:
             return Status.RUNNING
-        if status.state is MotionState.SUCCEEDED:
-            self.handle = None
-            return Status.SUCCESS
         self.handle = None
+        if status.state is MotionState.SUCCEEDED:
+            self._gripped()
+            return Status.SUCCESS
         reason = status.reason or status.state.value
-        self.task.failure = (self.robot, self.name, reason)
-        self.task.error = status.error
+        self.task.fail(self.robot, self.name, reason, status.error)
         self.feedback_message = reason
         return Status.FAILURE
+
+    def _gripped(self) -> None:
+        grip, kind = self.motion.grip, self.motion.kind
+        if grip == "close":
+            self.task.holding.add(self.robot)
+        elif grip == "open":
+            self.task.holding.discard(self.robot)
+        if kind in ("install", "co_install"):
+            self.task.placed.add(self.robot)
 
     def terminate(self, new_status: Status) -> None:
         """Halted while running (task cancelled or reassigned): tell the cobot to stop."""
@@ -112,28 +159,73 @@ class CobotAction(py_trees.behaviour.Behaviour):
 
 
 class SyncPoint(py_trees.behaviour.Behaviour):
-    """Waits until every coalition member has arrived; all pass on the same tick."""
+    """Waits until every coalition member has arrived; all pass on the same tick; times out."""
 
-    def __init__(self, name: str, robot: str, task: TaskContext) -> None:
+    def __init__(self, name: str, robot: str, task: TaskContext, barrier: str = "lift",
+                 timeout: float = float("inf"), clock: Callable[[], float] = time.monotonic) -> None:
         super().__init__(name)
         self.robot = robot
         self.task = task
+        self.barrier = barrier
+        self.timeout = timeout
+        self.clock = clock
 
     def update(self) -> Status:
-        """Arrive; succeed once the barrier is open; fail if a partner failed."""
+        """Arrive; succeed once the barrier is open; fail if a partner failed or never came."""
         if self.task.failure is not None:
             return Status.FAILURE
-        self.task.arrived.add(self.robot)
-        return Status.SUCCESS if self.task.released else Status.RUNNING
+        barrier = self.task.barriers[self.barrier]
+        barrier.arrived.add(self.robot)
+        if barrier.released:
+            return Status.SUCCESS
+        now = self.clock()
+        if barrier.since is None:
+            barrier.since = now
+        if now - barrier.since >= self.timeout:
+            missing = sorted(self.task.coalition - barrier.arrived)
+            reason = f"{self.barrier} sync timeout: {', '.join(missing)} not there after {self.timeout:g}"
+            self.task.fail(self.robot, self.name, reason,
+                           CobotTimeoutError(self.robot, reason, "sync", self.timeout))
+            self.feedback_message = reason
+            return Status.FAILURE
+        return Status.RUNNING
 
     def terminate(self, new_status: Status) -> None:
         """Leaving the barrier early (halt) withdraws the arrival."""
-        if new_status is Status.INVALID and not self.task.released:
-            self.task.arrived.discard(self.robot)
+        barrier = self.task.barriers[self.barrier]
+        if new_status is Status.INVALID and not barrier.released:
+            barrier.arrived.discard(self.robot)
+
+
+class Recovery(py_trees.composites.Sequence):
+    """Hold, then put the member back (stock, or let go where it lies placed), then retreat.
+
+    Runs before the robot takes new work. A robot that cannot move now (stopped, lost)
+    keeps this subtree pending; it runs once the robot is available again.
+    """
+
+    def __init__(self, robot: str, driver: CobotDriver, ctx: TaskContext,
+                 children: list[py_trees.behaviour.Behaviour]) -> None:
+        super().__init__(name=f"recover {ctx.component_id}", memory=True, children=children)
+        self.robot = robot
+        self.driver = driver
+        self.ctx = ctx
+
+    def tick(self) -> Iterator[py_trees.behaviour.Behaviour]:
+        """Wait (RUNNING) while the robot is unavailable; retry from the start after a failure."""
+        if self.status is Status.FAILURE:
+            self.stop(Status.INVALID)
+            self.ctx.failure = None
+        if not self.driver.status().available:
+            self.status = Status.RUNNING
+            self.feedback_message = f"waiting for {self.robot}: {self.driver.status().why}"
+            yield self
+            return
+        yield from super().tick()
 
 
 class RobotQueue(py_trees.composites.Composite):
-    """A robot's root: finishes the running task, then starts the next in plan order."""
+    """A robot's root: recovery first, then the running task, then the next in plan order."""
 
     def __init__(self, name: str) -> None:
         super().__init__(name, [])
@@ -149,7 +241,7 @@ class RobotQueue(py_trees.composites.Composite):
     def set_order(self, child: py_trees.behaviour.Behaviour, order: int) -> None:
         """Give a task subtree its execution rank and keep children sorted by it."""
         self.order[child] = order
-        self.children.sort(key=lambda c: self.order.get(c, 0))
+        self.children.sort(key=lambda c: (not isinstance(c, Recovery), self.order.get(c, 0)))
 
     def detach(self, child: py_trees.behaviour.Behaviour) -> None:
         """Halt (cancelling any running action) and remove a task subtree."""
@@ -160,6 +252,10 @@ class RobotQueue(py_trees.composites.Composite):
         self.remove_child(child)
         if self.current_child is child:
             self.current_child = None
+
+    def recovering(self) -> bool:
+        """Whether a recovery subtree is still to run."""
+        return any(isinstance(c, Recovery) for c in self.children)
 
     def tick(self) -> Iterator[py_trees.behaviour.Behaviour]:
         """Tick the running task; when it succeeds, start the next pending one."""
@@ -172,12 +268,18 @@ class RobotQueue(py_trees.composites.Composite):
                 return
             self.current_child = child
             yield from child.tick()
+            if isinstance(child, Recovery) and child.status is Status.SUCCESS:
+                self.detach(child)
+                continue
             if child.status is not Status.SUCCESS:
                 self.status = Status.RUNNING
                 yield self
                 return
 
     def _next(self) -> py_trees.behaviour.Behaviour | None:
+        recovery = next((c for c in self.children if isinstance(c, Recovery)), None)
+        if recovery is not None:
+            return recovery
         running = self.current_child
         if running is not None and running in self.children and running.status is Status.RUNNING:
             return running

@@ -23,11 +23,13 @@ if TYPE_CHECKING:
     from appliance.execution.settings import ExecutionSettings
     from appliance.planning.settings import RobotSettings
 
-#: move: to the pick approach; pick/co_pick: grasp at the stock; install/co_install: place;
+#: move: to the pick approach; pick/co_pick: grasp at the stock; install: place and let go;
+#: co_install: place and keep holding (partners let go together, `release`, after all placed);
 #: put_back: return a held member (stock or safe drop); retreat: to the robot's home pose.
-MOTION_KINDS = ("move", "pick", "install", "co_pick", "co_install", "put_back", "retreat")
+MOTION_KINDS = ("move", "pick", "install", "co_pick", "co_install", "release", "put_back",
+                "retreat")
 GRIPS = ("keep", "close", "open")
-DEFAULT_GRIP = {"pick": "close", "co_pick": "close", "install": "open", "co_install": "open",
+DEFAULT_GRIP = {"pick": "close", "co_pick": "close", "install": "open", "release": "open",
                 "put_back": "open"}
 
 
@@ -103,7 +105,7 @@ class Motion:
     """One cobot action for one member: where the tool ends (robot base frame) and what the gripper does.
 
     The driver goes to `target` raised by `approach_m`, then to `target`, acts the gripper,
-    and rises back by `approach_m` (the retreat). `design_target` is the same point in the
+    and rises by `retreat_m` (None = approach_m). `design_target` is the same point in the
     design frame (status page, simulator). `timeout_s`: the motion must finish this long
     after the robot acknowledged it, or it fails with CobotTimeoutError.
     """
@@ -113,6 +115,7 @@ class Motion:
     target: Pose = field(default_factory=Pose)
     approach_m: float = 0.0
     grip: str = ""
+    retreat_m: float | None = None
     partners: tuple[str, ...] = ()
     design_target: Pose | None = None
     timeout_s: float | None = None
@@ -124,8 +127,11 @@ class Motion:
             object.__setattr__(self, "grip", DEFAULT_GRIP.get(self.kind, "keep"))
         if self.grip not in GRIPS:
             raise ValueError(f"unknown grip {self.grip!r}; use one of {GRIPS}")
-        if not 0 <= self.approach_m <= 1.0:
-            raise ValueError(f"approach_m must be within [0, 1] m, got {self.approach_m}")
+        if self.retreat_m is None:
+            object.__setattr__(self, "retreat_m", self.approach_m)
+        for label, value in (("approach_m", self.approach_m), ("retreat_m", self.retreat_m)):
+            if not 0 <= float(value or 0) <= 1.0:
+                raise ValueError(f"{label} must be within [0, 1] m, got {value}")
 
 
 class MotionState(str, Enum):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import itertools
+import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -13,9 +14,9 @@ from py_trees.common import Status
 from appliance.design.model import Design
 from appliance.execution.behaviours import RobotQueue, TaskContext
 from appliance.execution.driver import CobotDriver, open_driver
-from appliance.execution.settings import ExecutionSettings
+from appliance.execution.settings import ExecutionSettings, LivenessSettings
 from appliance.execution.targets import Targets, build_targets
-from appliance.execution.trees import build_branch
+from appliance.execution.trees import build_branch, build_recovery
 from appliance.planning.planner import Plan
 from appliance.planning.settings import TeamSettings
 from appliance.state.events import RobotFailure
@@ -64,6 +65,8 @@ class Executor:
         drivers: Mapping[str, CobotDriver],
         design: Design | None = None,
         targets: Targets | None = None,
+        clock: Callable[[], float] | None = None,
+        liveness: LivenessSettings | None = None,
     ) -> None:
         self.drivers = dict(drivers)
         self.queues = {robot: RobotQueue(robot) for robot in self.drivers}
@@ -74,6 +77,11 @@ class Executor:
         if targets is None and design is not None:
             targets = Targets(design, {})
         self.targets = targets
+        # virtual cobots count in their own clock (cycles in the simulator): barriers use it too
+        own = getattr(next(iter(self.drivers.values()), None), "clock", None)
+        self.clock = clock or (own if callable(own) else time.monotonic)
+        self.liveness = liveness or LivenessSettings()
+        self.recoveries: list[tuple[str, str]] = []  # (robot, component) recovery subtrees built
         self.tick_count = 0
         self._starts = itertools.count()
 
@@ -89,7 +97,7 @@ class Executor:
         """An executor with the configured driver for every robot of the team (not yet connected)."""
         drivers = {r.name: open_driver(r, settings, clock, seed) for r in team.robots}
         targets = build_targets(design, team, settings) if design is not None else None
-        return cls(drivers, design, targets)
+        return cls(drivers, design, targets, clock, settings.liveness)
 
     def connect(self, timeout_s: float = 2.0) -> None:
         """Connect every driver (raises the driver's CobotError on failure)."""
@@ -99,7 +107,7 @@ class Executor:
     def close(self) -> None:
         """Halt every task (cancelling running motions) and close the drivers."""
         for cid in list(self.tasks):
-            self._drop(cid)
+            self._drop(cid, recover=False)
         for driver in self.drivers.values():
             driver.close()
 
@@ -147,15 +155,26 @@ class Executor:
         ctx = TaskContext(cid, coalition, poses, starts=self._starts)
         branches = {}
         for robot in sorted(coalition):
-            branch = build_branch(robot, self.drivers[robot], ctx)
+            branch = build_branch(robot, self.drivers[robot], ctx, self.clock,
+                                  self.liveness.sync_timeout)
             self.queues[robot].enqueue(branch, ctx, order)
             branches[robot] = branch
         self.tasks[cid] = _Task(ctx, order, branches)
 
-    def _drop(self, cid: str) -> None:
+    def _drop(self, cid: str, recover: bool = True) -> None:
         task = self.tasks.pop(cid)
         for robot, branch in task.branches.items():
             self.queues[robot].detach(branch)
+        if recover:
+            self._recover(task)
+
+    def _recover(self, task: _Task) -> None:
+        """Every robot left holding this member puts it back (or lets go where placed) first."""
+        for robot in sorted(task.ctx.holding):
+            recovery = build_recovery(robot, self.drivers[robot], task.ctx)
+            self.queues[robot].enqueue(recovery, recovery.ctx, -1)
+            self.recoveries.append((robot, task.ctx.component_id))
+        task.ctx.holding.clear()
 
     def tick(self) -> TickReport:
         """Tick every robot's tree once, open barriers, and report finished tasks."""
@@ -164,11 +183,10 @@ class Executor:
         for queue in self.queues.values():
             queue.tick_once()
         for task in list(self.tasks.values()):
-            if task.ctx.cooperative and not task.ctx.released:
-                task.ctx.commit()
-                if task.ctx.released:  # all members start Co-Install in this same cycle
-                    for robot in sorted(task.ctx.coalition):
-                        self.queues[robot].tick_once()
+            if task.ctx.cooperative and task.ctx.commit():
+                # a barrier opened: all members go on (Co-Install, Release) in this same cycle
+                for robot in sorted(task.ctx.coalition):
+                    self.queues[robot].tick_once()
         for cid in list(self.tasks):
             task = self.tasks[cid]
             statuses = [b.status for b in task.branches.values()]
@@ -180,6 +198,7 @@ class Executor:
             elif task.ctx.failure is not None and not task.ctx.reported:
                 if Status.RUNNING not in statuses:
                     task.ctx.reported = True
+                    self._recover(task)
                     robot, action, reason = task.ctx.failure
                     report.failures.append(RobotFailure(cid, robots, f"{robot} {action}: {reason}"))
         return report
@@ -194,8 +213,21 @@ class Executor:
         return out
 
     def unavailable(self) -> list[str]:
-        """Robots whose driver reports itself not ok (pass to Planner.update(unavailable=...))."""
-        return sorted(r for r, d in self.drivers.items() if not d.health().get("ok", False))
+        """Robots that cannot take work now (pass to Planner.update(unavailable=...)).
+
+        A robot is unavailable while its driver reports a stop, fault, lost link or no
+        connection, and while it still has a member to put back (recovery pending).
+        """
+        return sorted(self.why_unavailable())
+
+    def why_unavailable(self) -> dict[str, str]:
+        """Robot -> one line for the crew (mode and cause), for every unavailable robot."""
+        out: dict[str, str] = {}
+        for robot, driver in self.drivers.items():
+            status = driver.status()
+            if not status.available:
+                out[robot] = status.why
+        return out
 
     def snapshot(self) -> dict[str, Any]:
         """The trees as JSON (schema 'framewright.execution/1', see show.py)."""

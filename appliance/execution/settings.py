@@ -17,6 +17,9 @@ class ActionDurations(BaseModel):
     install: float = Field(1.0, gt=0, le=3600, description="place and fasten one member alone")
     co_pick: float = Field(1.0, gt=0, le=3600, description="pick a member together")
     co_install: float = Field(1.0, gt=0, le=3600, description="place a member together")
+    release: float = Field(
+        0.0, ge=0, le=3600, description="let go of a placed co-carried member and rise (0 = at once)"
+    )
     put_back: float = Field(1.0, gt=0, le=3600, description="put a held member back (recovery)")
     retreat: float = Field(1.0, gt=0, le=3600, description="go to the home pose (recovery)")
 
@@ -148,8 +151,8 @@ class ExecutionSettings(BaseModel):
     )
     durations_s: ActionDurations = Field(
         default_factory=lambda: ActionDurations(
-            move=6.0, pick=3.0, install=8.0, co_pick=4.0, co_install=10.0, put_back=6.0,
-            retreat=3.0,
+            move=6.0, pick=3.0, install=8.0, co_pick=4.0, co_install=10.0, release=1.5,
+            put_back=6.0, retreat=3.0,
         ),
         description="action durations of the virtual cobots in the live loop, seconds",
     )

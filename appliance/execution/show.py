@@ -6,12 +6,14 @@ JSON snapshot, schema ``framewright.execution/1``::
      "tick": 12,                                 # executor ticks so far
      "robots": [{
         "robot": "cobot_1",
-        "state": "busy" | "waiting" | "idle",    # waiting = at a sync point for partners
+        "state": "busy" | "waiting" | "recovering" | "idle",  # waiting = at a sync point;
+                                                 # recovering = putting a member back
         "current": {"component_id": "stud_3", "action": "Pick"} | null,
         "driver": {...},                         # CobotDriver.health()
         "tasks": [{                              # this robot's queue, in execution order
             "component_id": "stud_3", "robots": ["cobot_1"], "cooperative": false,
             "order": 7, "status": "RUNNING" | "SUCCESS" | "FAILURE" | "INVALID",
+            "recovery": true,                    # only on a recovery subtree (order -1)
             "actions": [{"name": "Move", "status": "SUCCESS"}, ...]}]}]}
 
 ``INVALID`` means not started yet (py_trees' name for it).
@@ -24,7 +26,7 @@ from typing import TYPE_CHECKING, Any
 import py_trees
 from py_trees.common import Status
 
-from appliance.execution.behaviours import SyncPoint
+from appliance.execution.behaviours import Recovery, SyncPoint
 
 if TYPE_CHECKING:
     from appliance.execution.executor import Executor
@@ -45,8 +47,18 @@ def snapshot(executor: Executor) -> dict[str, Any]:
         current = None
         state = "idle"
         for branch in queue.children:
-            cid, task = by_branch[id(branch)]
             actions = [{"name": a.name, "status": a.status.name} for a in branch.children]
+            if isinstance(branch, Recovery):  # put back / let go, then retreat: before new work
+                tasks.append({"component_id": branch.ctx.component_id, "robots": [robot],
+                              "cooperative": False, "order": -1, "recovery": True,
+                              "status": branch.status.name, "actions": actions})
+                if branch.status is Status.RUNNING and current is None:
+                    running = next((a for a in branch.children if a.status is Status.RUNNING), None)
+                    current = {"component_id": branch.ctx.component_id,
+                               "action": running.name if running else "waiting"}
+                    state = "recovering"
+                continue
+            cid, task = by_branch[id(branch)]
             tasks.append(
                 {
                     "component_id": cid,

@@ -1,10 +1,14 @@
-"""Task subtrees: Move -> Pick -> Install alone, or Move -> Co-Pick -> Sync -> Co-Install together."""
+"""Task subtrees: Move -> Pick -> Install alone; together Move -> Co-Pick -> Sync -> Co-Install ->
+Placed -> Release; and the recovery subtree (put back or let go where placed, then retreat)."""
 
 from __future__ import annotations
 
+import time
+from collections.abc import Callable
+
 import py_trees
 
-from appliance.execution.behaviours import CobotAction, SyncPoint, TaskContext
+from appliance.execution.behaviours import CobotAction, Recovery, SyncPoint, TaskContext
 from appliance.execution.driver import CobotDriver, Motion
 
 
@@ -14,17 +18,28 @@ def motion_for(robot: str, kind: str, task: TaskContext, partners: tuple[str, ..
     t = task.targets.get(robot)
     if t is None:  # no design poses (bare executor in tests): a motion without a target
         return Motion(kind, cid, partners=partners)
+    a = t.approach_m
     if kind == "move":
-        return Motion(kind, cid, t.pick.raised(t.approach_m), 0.0, partners=partners,
-                      design_target=t.design_pick.raised(t.approach_m))
+        return Motion(kind, cid, t.pick.raised(a), partners=partners,
+                      design_target=t.design_pick.raised(a))
     if kind in ("pick", "co_pick", "put_back"):
-        return Motion(kind, cid, t.pick, t.approach_m, partners=partners, design_target=t.design_pick)
+        return Motion(kind, cid, t.pick, a, partners=partners, design_target=t.design_pick)
     if kind == "retreat":
-        return Motion(kind, cid, t.home, 0.0, partners=partners)
-    return Motion(kind, cid, t.place, t.approach_m, partners=partners, design_target=t.design_place)
+        return Motion(kind, cid, t.home, partners=partners)
+    if kind == "co_install":  # place and keep holding: no retreat until all are placed
+        return Motion(kind, cid, t.place, a, "keep", 0.0, partners, t.design_place)
+    if kind == "release":
+        return Motion(kind, cid, t.place, 0.0, "open", a, partners, t.design_place)
+    return Motion(kind, cid, t.place, a, partners=partners, design_target=t.design_place)
 
 
-def build_branch(robot: str, driver: CobotDriver, task: TaskContext) -> py_trees.composites.Sequence:
+def build_branch(
+    robot: str,
+    driver: CobotDriver,
+    task: TaskContext,
+    clock: Callable[[], float] = time.monotonic,
+    sync_timeout: float = float("inf"),
+) -> py_trees.composites.Sequence:
     """The subtree one robot runs for one task (its branch of a cooperative task)."""
     cid = task.component_id
     partners = tuple(sorted(task.coalition - {robot}))
@@ -36,11 +51,26 @@ def build_branch(robot: str, driver: CobotDriver, task: TaskContext) -> py_trees
         children: list[py_trees.behaviour.Behaviour] = [
             action("Move", "move"),
             action("Co-Pick", "co_pick"),
-            SyncPoint("Sync", robot, task),
+            SyncPoint("Sync", robot, task, "lift", sync_timeout, clock),
             action("Co-Install", "co_install"),
+            SyncPoint("Placed", robot, task, "placed", sync_timeout, clock),
+            action("Release", "release"),
         ]
         name = f"co-install {cid} [{'+'.join(sorted(task.coalition))}]"
     else:
         children = [action("Move", "move"), action("Pick", "pick"), action("Install", "install")]
         name = f"install {cid}"
     return py_trees.composites.Sequence(name=name, memory=True, children=children)
+
+
+def build_recovery(robot: str, driver: CobotDriver, task: TaskContext) -> Recovery:
+    """Hold (the cancel already stopped it), put the member back or let go where placed, retreat."""
+    ctx = TaskContext(task.component_id, frozenset({robot}),
+                      {robot: task.targets[robot]} if robot in task.targets else {})
+    ctx.holding.add(robot)
+    first = ("Let go", "release") if robot in task.placed else ("Put back", "put_back")
+    children: list[py_trees.behaviour.Behaviour] = [
+        CobotAction(first[0], robot, driver, motion_for(robot, first[1], ctx), ctx),
+        CobotAction("Retreat", robot, driver, motion_for(robot, "retreat", ctx), ctx),
+    ]
+    return Recovery(robot, driver, ctx, children)

@@ -71,7 +71,7 @@ def test_cooperative_task_waits_at_sync_and_co_installs_together() -> None:
         clock.now += 1
     assert start_tick["cobot_1"] == start_tick["cobot_2"]
     first = [m.kind for w, m in drivers["cobot_1"].history if w == "start"]
-    assert first == ["move", "co_pick", "co_install"]
+    assert first == ["move", "co_pick", "co_install", "release"]
 
 
 def test_plan_update_keeps_unchanged_subtrees_as_the_same_objects() -> None:
@@ -132,7 +132,7 @@ def test_snapshot_is_json_with_documented_fields_and_ascii_names_actions() -> No
     states = {r["robot"]: r["state"] for r in snap["robots"]}
     assert set(states.values()) <= {"busy", "waiting", "idle"}
     task = snap["robots"][0]["tasks"][0]
-    assert task["cooperative"] and [a["name"] for a in task["actions"]] == ["Move", "Co-Pick", "Sync", "Co-Install"]
+    assert task["cooperative"] and [a["name"] for a in task["actions"]] == ["Move", "Co-Pick", "Sync", "Co-Install", "Placed", "Release"]
     text = executor.ascii()
     assert "co-install bottom_plate" in text and "Co-Pick" in text
 

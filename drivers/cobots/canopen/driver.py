@@ -2,7 +2,8 @@
 
 At connect: NMT pre-operational, SDO identity and configuration (heartbeat producer 1017h,
 consumer of the box's heartbeat 1016h, profile position mode 6060h), the PDO mapping
-(RPDO1 control + set-point id, RPDO2-4 the Cartesian target, TPDO1 status), NMT start,
+(RPDO1 controlword, set-point id, gripper, approach and retreat; RPDO2-4 the Cartesian
+target; TPDO1 statusword, accepted/completed set-point, gripper, mode), NMT start,
 CiA 402 shutdown / switch on / enable operation. A motion is a profile-position set-point
 (controlword bit 4, acknowledged by statusword bit 12, finished by bit 10 with the
 completed set-point id). EMCY frames become typed errors; a node silent for two of its
@@ -178,7 +179,7 @@ class CanopenCobot(CobotDriver):
     def _map_pdos(self, node: BaseNode402) -> None:
         """RPDO1 control, RPDO2-4 the target pose, TPDO1 the status (cleared and written by SDO)."""
         rows: list[tuple[Any, int, list[tuple[int, int]]]] = [
-            (node.rpdo[1], 0x200, [(0x2103, 0), (0x2102, 0), (0x2101, 0), (0x6060, 0), (0x6040, 0)]),
+            (node.rpdo[1], 0x200, [(0x2103, 0), (0x2102, 0), (0x2101, 0), (0x2104, 0), (0x6040, 0)]),
             (node.rpdo[2], 0x300, [(0x2100, 1), (0x2100, 2)]),
             (node.rpdo[3], 0x400, [(0x2100, 3), (0x2100, 4)]),
             (node.rpdo[4], 0x500, [(0x2100, 5), (0x2100, 6)]),
@@ -235,7 +236,7 @@ class CanopenCobot(CobotDriver):
             if not status.available or node is None:
                 raise status.error or CobotCommandError(self.name, f"not ready ({status.mode.value})")
             self._next += 1
-            ident = (self._next - 1) % 0xFFFF + 1
+            ident = (self._next - 1) % 0xFF + 1  # set-point ids 1..255 (2103h is 8 bits)
             values = [round(v * 1e6) for v in motion.target.as_list()]
             for pdo, pair in zip((node.rpdo[2], node.rpdo[3], node.rpdo[4]), (values[0:2], values[2:4], values[4:6]), strict=True):
                 pdo[0].raw, pdo[1].raw = pair
@@ -243,7 +244,7 @@ class CanopenCobot(CobotDriver):
             control[0].raw = ident
             control[1].raw = GRIP_CODES[motion.grip]
             control[2].raw = round(motion.approach_m * 1000)
-            control[3].raw = 1
+            control[3].raw = round(float(motion.retreat_m or 0.0) * 1000)
             try:
                 self._control(node, CW_ENABLE)  # falling edge of bit 4 first
                 for pdo in (node.rpdo[2], node.rpdo[3], node.rpdo[4]):

@@ -4,6 +4,7 @@ It answers like the device the EDS describes: NMT, SDO, the PDO mapping the mast
 (applied on NMT start), the CiA 402 state machine, profile-position set-point handshake
 with Cartesian targets (2100h-2103h), heartbeat producer (1017h) and consumer of the box's
 heartbeat (1016h: lost -> quick stop, FAULT, EMCY 8130h), EMCY on every fault.
+Travel time: path length (approach, down, up by the retreat) / speed, plus the gripper.
 Run one per process: `python -m drivers.cobots.canopen.twin --node-id 1 --port 29536`.
 """
 
@@ -224,19 +225,21 @@ class ArmTwin:
         raw = [struct.unpack("<i", data.get(0x2100, {}).get(s, b"\0\0\0\0"))[0] for s in range(1, 7)]
         target = [v / 1e6 for v in raw]
         approach = struct.unpack("<H", data.get(0x2101, {}).get(0, b"\0\0"))[0] / 1000
+        retreat = struct.unpack("<H", data.get(0x2104, {}).get(0, b"\0\0"))[0] / 1000
         grip = data.get(0x2102, {}).get(0, b"\0")[0]
-        ident = struct.unpack("<H", data.get(0x2103, {}).get(0, b"\0\0"))[0]
+        ident = data.get(0x2103, {}).get(0, b"\0")[0]
         reach = self.node.sdo[0x2120].raw / 1000
         self.accepted = ident
         self.flags = (self.flags | SETPOINT_ACK) & ~TARGET_REACHED
         if math.dist(target[:3], (0.0, 0.0, 0.0)) > reach:
             self._fault(EMCY_REACH, f"set-point {ident} out of reach")
             return
-        travel = math.dist(self.pose[:3], [target[0], target[1], target[2] + approach]) + 2 * approach
+        travel = math.dist(self.pose[:3], [target[0], target[1], target[2] + approach]) + approach + retreat
         duration = travel / self.speed + (self.grip_s if grip else 0.0)
         self.target = target
+        end = [target[0], target[1], target[2] + retreat, *target[3:]]
         self.motion = {"id": ident, "start": time.monotonic(), "duration": duration,
-                       "from": list(self.pose), "to": target, "grip": grip}
+                       "from": list(self.pose), "to": end, "grip": grip}
         self._event("motion", f"set-point {ident}", target=target, grip=grip)
 
     def _halt_motion(self, why: str) -> None:
