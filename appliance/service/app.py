@@ -9,7 +9,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
-from fastapi import Depends, FastAPI, Request
+from fastapi import APIRouter, Depends, FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import (
     FileResponse,
@@ -23,15 +23,21 @@ from pydantic import BaseModel, ConfigDict, Field
 from appliance import __version__
 from appliance.errors import BadInputError
 from appliance.service.auth import Authenticator
-from appliance.service.hub import sse_format
+from appliance.service.hub import sse_format, stored_event
 from appliance.service.images import png_bytes, render_state
+from appliance.service.limits import BodyLimit
 from appliance.service.loop import ServiceLoop
 from appliance.service.metrics import prometheus_text
 from appliance.state.store import ReplayError, StoreError
 
 STATIC = Path(__file__).resolve().parent / "static"
-STATIC_FILES = {"app.js": "text/javascript", "style.css": "text/css"}
+STATIC_FILES = {"app.js": "text/javascript", "updates.js": "text/javascript",
+                "style.css": "text/css"}
 SESSION_COOKIE = "fw_session"
+#: the stable prefix of the API; the unprefixed paths of version 0.1 keep working
+API_PREFIX = "/v1"
+#: stored events a reconnecting browser is sent at most
+REPLAY_LIMIT = 500
 
 
 @dataclass
@@ -41,6 +47,7 @@ class AppServices:
     loop: ServiceLoop
     auth: Authenticator
     updates: Any = None  # appliance.updates.staging.Updates, when field updates are on
+    tls_fingerprint: str | None = None  # SHA-256 of the box's certificate when serving HTTPS
 
 
 class HttpError(Exception):
@@ -82,11 +89,17 @@ def _is_loopback(host: str) -> bool:
 
 
 def create_app(config: Any, services: AppServices) -> FastAPI:
-    """The FastAPI application for one running service (OpenAPI at /docs and /openapi.json)."""
+    """The FastAPI application for one running service: the page, and the API under /v1 (also
+    at the old unprefixed paths); OpenAPI at /v1/openapi.json, /docs only when configured."""
     loop, auth = services.loop, services.auth
     http = loop.settings.http
     app = FastAPI(title="Framewright appliance", version=__version__,
-                  description="Watches the assembly table, plans and drives the cobots.")
+                  description="Watches the assembly table, plans and drives the cobots. "
+                  f"The API is under {API_PREFIX}/ (the unprefixed paths are kept).",
+                  openapi_url=f"{API_PREFIX}/openapi.json",
+                  docs_url="/docs" if http.docs else None, redoc_url=None)
+    app.add_middleware(BodyLimit, max_bytes=http.max_body_bytes)
+    api = APIRouter()
     image_cache: dict[str, tuple[Any, bytes]] = {}
 
     @app.exception_handler(HttpError)
@@ -107,12 +120,18 @@ def create_app(config: Any, services: AppServices) -> FastAPI:
         pin = request.headers.get("x-crew-pin")
         return token, pin, request.cookies.get(SESSION_COOKIE)
 
+    def audit(who: str, request: Request, what: str | None = None) -> None:
+        loop.event("audit", "info", f"{who} from {_client(request)}: {what or request.method} "
+                   f"{request.url.path}", {"who": who, "client": _client(request),
+                                           "method": request.method, "path": request.url.path})
+
     def require_write(request: Request) -> str:
         if not auth.configured:
             raise HttpError(403, "writes are disabled: no site token or crew PIN is configured")
         token, pin, session = credentials(request)
         result = auth.check(_client(request), token=token, pin=pin, session=session)
         if result.ok:
+            audit(result.who, request)
             return result.who
         if result.retry_after_s > 0:
             raise HttpError(429, result.problem,
@@ -126,30 +145,32 @@ def create_app(config: Any, services: AppServices) -> FastAPI:
 
     read = [Depends(require_read)]
 
-    @app.get("/", include_in_schema=False, dependencies=read)
-    def index() -> FileResponse:
+    @app.get("/", include_in_schema=False)
+    def index() -> FileResponse:  # every LAN client gets the page, with the PIN login in it
         return FileResponse(STATIC / "index.html", media_type="text/html")
 
-    @app.get("/static/{name}", include_in_schema=False, dependencies=read)
+    @app.get("/static/{name}", include_in_schema=False)
     def static(name: str) -> FileResponse:
         if name not in STATIC_FILES:
             raise HttpError(404, f"no static file {name!r}")
         return FileResponse(STATIC / name, media_type=STATIC_FILES[name])
 
-    @app.get("/health", summary="Liveness and what is degraded (503 when it cannot work)")
+    @api.get("/health", summary="Liveness and what is degraded (503 when it cannot work)")
     def health() -> JSONResponse:
         out = loop.health.as_dict()
         out.update(led=loop.led.pattern, cycle=loop.cycle_no, version=__version__,
-                   last_cycle_s=round(loop.timer.last_s.get("cycle", 0.0), 3))
+                   last_cycle_s=round(loop.timer.last_s.get("cycle", 0.0), 3),
+                   tls_fingerprint=services.tls_fingerprint,
+                   read_open=bool(http.lan_read_only))
         if loop.fleet is not None:
             out["fleet"] = loop.fleet.health()
         return JSONResponse(out, status_code=503 if out["status"] == "fault" else 200)
 
-    @app.get("/status", dependencies=read, summary="What the appliance is doing")
+    @api.get("/status", dependencies=read, summary="What the appliance is doing")
     def status() -> dict[str, Any]:
         return loop.status()
 
-    @app.get("/state", dependencies=read, summary="state.json (contracts.md)")
+    @api.get("/state", dependencies=read, summary="state.json (contracts.md)")
     def state() -> dict[str, Any]:
         with loop.lock:
             current = loop.state
@@ -157,22 +178,29 @@ def create_app(config: Any, services: AppServices) -> FastAPI:
             raise HttpError(503, "no state yet: the first cycle has not finished")
         return current
 
-    @app.get("/plan", dependencies=read, summary="The plan in force")
+    @api.get("/plan", dependencies=read, summary="The plan in force")
     def plan() -> dict[str, Any]:
         with loop.lock:
             return {"cycle": loop.cycle_no, "plan": loop.plan_json, "frontier": loop.frontier,
                     "robots": loop.robots}
 
-    @app.get("/confirmations", dependencies=read, summary="Stored crew confirmations")
+    @api.get("/confirmations", dependencies=read, summary="Stored crew confirmations")
     def confirmations(limit: int = 100) -> list[dict[str, Any]]:
         return [c.as_dict() for c in loop.store.confirmations(limit=max(1, min(limit, 1000)))]
 
-    @app.get("/events", dependencies=read, summary="Live updates (server-sent events)")
-    async def events(request: Request, after: int = 0, once: bool = False) -> Response:
+    @api.get("/events", dependencies=read, summary="Live updates (server-sent events); ids are "
+             "store event ids, so Last-Event-ID resumes across restarts")
+    async def events(request: Request, after: int | None = None, once: bool = False) -> Response:
         last = request.headers.get("last-event-id", "")
-        start = int(last) if last.isdigit() else after
+        resume_from = int(last) if last.isdigit() else after
         queue = loop.hub.subscribe()
-        backlog = loop.hub.recent(after_id=start)
+        if resume_from is not None:  # what this client missed, from the store
+            rows = [r for r in loop.store.events(limit=REPLAY_LIMIT) if r["id"] > resume_from]
+            backlog = [stored_event(r) for r in rows]
+            seq = loop.hub.recent()[-1]["seq"] if loop.hub.recent() else 0
+        else:
+            backlog = loop.hub.recent()
+            seq = backlog[-1]["seq"] if backlog else 0
         if once:
             loop.hub.unsubscribe(queue)
             return Response("".join(sse_format(e) for e in backlog),
@@ -181,9 +209,8 @@ def create_app(config: Any, services: AppServices) -> FastAPI:
         async def stream() -> AsyncIterator[str]:
             try:
                 yield "retry: 2000\n\n"
-                sent = start
+                sent = max([e["id"] for e in backlog if e["id"] is not None] or [0])
                 for e in backlog:
-                    sent = e["id"]
                     yield sse_format(e)
                 while not loop.stopping.is_set():
                     try:
@@ -193,9 +220,10 @@ def create_app(config: Any, services: AppServices) -> FastAPI:
                             break
                         yield ": keep-alive\n\n"
                         continue
-                    if e["id"] > sent:
-                        sent = e["id"]
-                        yield sse_format(e)
+                    if e["seq"] <= seq or (e["id"] is not None and e["id"] <= sent):
+                        continue  # already sent from the backlog
+                    sent = e["id"] if e["id"] is not None else sent
+                    yield sse_format(e)
             finally:
                 loop.hub.unsubscribe(queue)
 
@@ -221,32 +249,42 @@ def create_app(config: Any, services: AppServices) -> FastAPI:
                 image_cache[kind] = cached
         return Response(cached[1], media_type="image/png", headers={"Cache-Control": "no-store"})
 
-    @app.get("/design.png", dependencies=read, summary="The design image")
+    @api.get("/design.png", dependencies=read, summary="The design image")
     def design_png() -> Response:
         return _png("design")
 
-    @app.get("/state.png", dependencies=read, summary="The design coloured by status")
+    @api.get("/state.png", dependencies=read, summary="The design coloured by status")
     def state_png() -> Response:
         return _png("state")
 
-    @app.get("/metrics", dependencies=read, summary="Prometheus metrics")
+    @api.get("/metrics", dependencies=read, summary="Prometheus metrics")
     def metrics() -> PlainTextResponse:
         return PlainTextResponse(prometheus_text(loop), media_type="text/plain; version=0.0.4")
 
-    @app.post("/login", summary="Crew PIN -> session cookie for the status page")
+    @api.get("/session", summary="Whether this client may write (a PIN session or the token)")
+    def session_info(request: Request) -> dict[str, Any]:
+        session = request.cookies.get(SESSION_COOKIE)
+        who = auth.session_label(session) if session else None
+        return {"write": who is not None, "who": who, "pin_login": bool(auth.pin)}
+
+    @api.post("/login", summary="Crew PIN -> session cookie for the status page")
     def login(body: LoginRequest, request: Request) -> JSONResponse:
         if not auth.pin:
             raise HttpError(403, "no crew PIN is configured")
         result = auth.check(_client(request), pin=body.pin)
         if not result.ok:
-            status_code = 429 if result.retry_after_s > 0 else 401
-            raise HttpError(status_code, result.problem)
+            if result.retry_after_s > 0:
+                raise HttpError(429, result.problem,
+                                {"Retry-After": str(int(result.retry_after_s) + 1)})
+            raise HttpError(401, result.problem)
+        session = auth.new_session(_client(request))
+        audit(result.who, request, "login")
         response = JSONResponse({"ok": True})
-        response.set_cookie(SESSION_COOKIE, auth.new_session(), httponly=True, samesite="strict",
-                            max_age=12 * 3600)
+        response.set_cookie(SESSION_COOKIE, session, httponly=True, samesite="strict",
+                            max_age=12 * 3600, secure=request.url.scheme == "https")
         return response
 
-    @app.post("/confirm", summary="Confirm a component installed or removed (stored first)")
+    @api.post("/confirm", summary="Confirm a component installed or removed (stored first)")
     def confirm(body: ConfirmRequest, who: str = Depends(require_write)) -> dict[str, Any]:
         try:
             conf = loop.confirm(body.component_id, body.action, body.request_id, who)
@@ -258,7 +296,7 @@ def create_app(config: Any, services: AppServices) -> FastAPI:
             raise HttpError(503, f"not stored, try again: {exc}") from None
         return {"stored": True, "confirmation": conf.as_dict()}
 
-    @app.post("/calibrate", status_code=202, summary="Recalibrate from the markers on the next frame")
+    @api.post("/calibrate", status_code=202, summary="Recalibrate from the markers on the next frame")
     def calibrate(who: str = Depends(require_write)) -> dict[str, Any]:
         loop.request_calibration()
         loop.event("calibration", "info", f"calibration requested by {who}", durable=True)
@@ -267,8 +305,7 @@ def create_app(config: Any, services: AppServices) -> FastAPI:
     if services.updates is not None:
         from appliance.updates.http import update_routes
 
-        router = update_routes(services.updates, read, require_write, HttpError)
-        app.include_router(router)
-        app.include_router(router, prefix="/v1")
-
+        api.include_router(update_routes(services.updates, read, require_write, HttpError))
+    app.include_router(api, prefix=API_PREFIX)
+    app.include_router(api, include_in_schema=False)  # the paths of version 0.1
     return app

@@ -1,4 +1,10 @@
-"""Live updates for /events: a ring of recent events fanned out to server-sent-event clients."""
+"""Live updates for /events: a ring of recent events fanned out to server-sent-event clients.
+
+Each event has a `seq` (this run only) and, when it was stored, `id` = its row in the store's
+events table, so SSE ids are monotonic across restarts and a browser that reconnects with
+Last-Event-ID is sent what it missed from the store. Events not stored (cycle summaries)
+carry no SSE id; the page re-reads /status when it reconnects.
+"""
 
 from __future__ import annotations
 
@@ -18,12 +24,14 @@ class EventHub:
         self._recent: deque[dict[str, Any]] = deque(maxlen=history)
         self._subscribers: list[tuple[asyncio.AbstractEventLoop, asyncio.Queue[dict[str, Any]]]] = []
         self._lock = threading.Lock()
-        self._ids = itertools.count(1)
+        self._seq = itertools.count(1)
 
-    def publish(self, kind: str, data: dict[str, Any]) -> dict[str, Any]:
-        """Send an event to every client and keep it for late-comers."""
+    def publish(self, kind: str, data: dict[str, Any],
+                event_id: int | None = None) -> dict[str, Any]:
+        """Send an event to every client and keep it for late-comers (`event_id`: store row)."""
         with self._lock:
-            event = {"id": next(self._ids), "kind": kind, "time": time.time(), "data": data}
+            event = {"seq": next(self._seq), "id": event_id, "kind": kind, "time": time.time(),
+                     "data": data}
             self._recent.append(event)
             subscribers = list(self._subscribers)
         for loop, queue in subscribers:
@@ -33,11 +41,11 @@ class EventHub:
                 self.unsubscribe(queue)
         return event
 
-    def recent(self, after_id: int = 0, kinds: set[str] | None = None) -> list[dict[str, Any]]:
-        """Kept events newer than `after_id`."""
+    def recent(self, after_seq: int = 0, kinds: set[str] | None = None) -> list[dict[str, Any]]:
+        """Kept events published after `after_seq`."""
         with self._lock:
             return [e for e in self._recent
-                    if e["id"] > after_id and (kinds is None or e["kind"] in kinds)]
+                    if e["seq"] > after_seq and (kinds is None or e["kind"] in kinds)]
 
     def subscribe(self) -> asyncio.Queue[dict[str, Any]]:
         """A queue that receives every event published from now on (call inside a coroutine)."""
@@ -59,5 +67,11 @@ class EventHub:
 
 
 def sse_format(event: dict[str, Any]) -> str:
-    """One server-sent event: id, event name and JSON data."""
-    return f"id: {event['id']}\nevent: {event['kind']}\ndata: {json.dumps(event)}\n\n"
+    """One server-sent event: id (stored events only), event name and JSON data."""
+    head = f"id: {event['id']}\n" if event.get("id") is not None else ""
+    return f"{head}event: {event['kind']}\ndata: {json.dumps(event)}\n\n"
+
+
+def stored_event(row: dict[str, Any]) -> dict[str, Any]:
+    """A row of the store's events table as the hub would have published it."""
+    return {"seq": 0, "id": row["id"], "kind": row["kind"], "time": row["created"], "data": row}

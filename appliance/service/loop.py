@@ -95,7 +95,7 @@ class ServiceLoop:
         record = {"kind": kind, "severity": severity, "message": message, "data": data or {}}
         if durable:
             record = self.store.add_event(kind, severity, message, data)
-        self.hub.publish(kind, record)
+        self.hub.publish(kind, record, event_id=record.get("id") if durable else None)
 
     # -- crew interface (called from HTTP threads) ---------------------------------------
     def confirm(self, component_id: str, action: Literal["installed", "removed"],

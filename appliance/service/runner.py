@@ -133,7 +133,8 @@ def make_authenticator(settings: Any, say: Callable[[str], None]) -> Authenticat
         pin = f"{secrets.randbelow(10**6):06d}"
         say(f"no site token or crew PIN configured: crew PIN for this run is {pin}")
     return Authenticator(token, pin, settings.max_failures, settings.failure_window_s,
-                         settings.lockout_s)
+                         settings.lockout_s, global_failures=settings.global_failures,
+                         max_lockout_s=settings.max_lockout_s)
 
 
 @dataclass
@@ -142,13 +143,14 @@ class HttpServer:
 
     server: Any
     thread: threading.Thread
+    scheme: str = "http"
 
     @property
     def url(self) -> str:
         """Where it listens."""
         sock = self.server.servers[0].sockets[0]
         host, port = sock.getsockname()[:2]
-        return f"http://{host}:{port}/"
+        return f"{self.scheme}://{host}:{port}/"
 
     def stop(self) -> None:
         """Ask uvicorn to exit and wait for it."""
@@ -156,12 +158,14 @@ class HttpServer:
         self.thread.join(timeout=10)
 
 
-def start_http(app: Any, host: str, port: int) -> HttpServer:
-    """Start uvicorn on host:port in a thread and wait until it accepts connections."""
+def start_http(app: Any, host: str, port: int, tls: Any = None) -> HttpServer:
+    """Start uvicorn on host:port in a thread and wait until it accepts connections (HTTPS
+    with `tls`, an appliance.service.tls.Tls)."""
     import uvicorn
 
+    extra = {"ssl_certfile": str(tls.cert), "ssl_keyfile": str(tls.key)} if tls else {}
     config = uvicorn.Config(app, host=host, port=port, log_level="warning", access_log=False,
-                            timeout_graceful_shutdown=2, lifespan="off")
+                            timeout_graceful_shutdown=2, lifespan="off", **extra)
     server = uvicorn.Server(config)
     thread = threading.Thread(target=server.run, name="http", daemon=True)
     thread.start()
@@ -170,7 +174,7 @@ def start_http(app: Any, host: str, port: int) -> HttpServer:
         if not thread.is_alive() or time.monotonic() > deadline:
             raise FramewrightError(f"the HTTP server could not listen on {host}:{port}")
         time.sleep(0.02)
-    return HttpServer(server, thread)
+    return HttpServer(server, thread, "https" if tls else "http")
 
 
 class Progress:
@@ -240,13 +244,17 @@ def run_service(config: Any, base: Path, build: BuildServices, *, max_cycles: in
     reflect_parts(loop)
     auth = make_authenticator(settings.auth, say)
     from appliance.fleet.service import start_cell_link
+    from appliance.service.tls import tls_for
     from appliance.updates.service import attach
 
     hooks = attach(config, base, build, loop, bind_world)
     loop.fleet = start_cell_link(config, base, loop, store.path, hooks.updates.receive)
-    app = create_app(config, AppServices(loop, auth, updates=hooks.updates))
-    http = start_http(app, host or settings.http.host, settings.http.port if port is None else port)
-    say(f"status page: {http.url}")
+    bind = host or settings.http.host
+    tls = tls_for(settings.http, bind, store.path.parent)
+    app = create_app(config, AppServices(loop, auth, updates=hooks.updates,
+                                         tls_fingerprint=tls.fingerprint if tls else None))
+    http = start_http(app, bind, settings.http.port if port is None else port, tls)
+    say(f"status page: {http.url}" + (f" (certificate SHA-256 {tls.fingerprint})" if tls else ""))
     stop = threading.Event()
 
     def on_signal(signum: int, _frame: Any) -> None:

@@ -20,11 +20,21 @@ class HttpSettings(_S):
     host: str = Field("127.0.0.1", description="bind address; 0.0.0.0 to serve the LAN")
     port: int = Field(8080, ge=0, le=65535, description="TCP port (0 = pick a free one)")
     lan_read_only: bool = Field(
-        False,
-        description="read-only endpoints (/, /status, /state.png, ...) need no token; "
-        "writes always do",
+        True,
+        description="read-only endpoints (/status, /state.png, ...) need no login from the LAN; "
+        "writes always do; the page and its assets load for every client either way",
     )
     event_history: int = Field(200, ge=10, le=10000, description="recent events kept for SSE")
+    tls: Literal["auto", "on", "off"] = Field(
+        "auto", description="HTTPS: auto = on whenever the bind address is not loopback")
+    tls_cert: Path | None = Field(
+        None, description="the box's certificate (PEM); default /etc/framewright/tls/box.crt, "
+        "else one is made next to the store on first start")
+    tls_key: Path | None = Field(None, description="its private key (PEM, root-only)")
+    max_body_bytes: int = Field(64 * 1024, ge=1024, le=512 * 1024 * 1024,
+                                description="larger request bodies are refused before reading")
+    docs: bool = Field(False, description="serve /docs (Swagger UI loads its assets from a CDN, "
+                       "so it is off by default; /v1/openapi.json is always served)")
 
 
 class AuthSettings(_S):
@@ -43,7 +53,12 @@ class AuthSettings(_S):
     pin_file: Path | None = Field(None, description="root-only file holding the crew PIN")
     max_failures: int = Field(5, ge=1, le=100, description="failed attempts per client per window")
     failure_window_s: float = Field(60.0, gt=0, le=3600, description="rate-limit window")
-    lockout_s: float = Field(60.0, gt=0, le=86400, description="lock-out after too many failures")
+    lockout_s: float = Field(60.0, gt=0, le=86400, description="first lock-out after too many "
+                             "failures; each further one doubles")
+    max_lockout_s: float = Field(3600.0, gt=0, le=86400, description="longest lock-out")
+    global_failures: int = Field(50, ge=1, le=100000,
+                                 description="failed PINs per window from all clients together "
+                                 "before every PIN login is locked out")
 
 
 class VirtualLedSettings(_S):

@@ -21,7 +21,7 @@ from tests.fixtures.reference_frame import provisional_design
 from tests.service.stages import build_test_services
 
 TOKEN = "test-site-token-0123456789"
-PIN = "4711"
+PIN = "471100"
 
 
 @dataclass

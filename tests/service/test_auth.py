@@ -32,18 +32,18 @@ def test_systemd_credential_wins_over_the_file(tmp_path):
 
 
 def test_token_pin_and_session_are_accepted_and_wrong_ones_are_not():
-    auth = Authenticator("tok-abc", "4711")
+    auth = Authenticator("tok-abc", "471100")
     assert auth.check("a", token="tok-abc").ok
-    assert auth.check("a", pin="4711").who == "pin"
+    assert auth.check("a", pin="471100").who == "pin"
     assert auth.check("a", session=auth.new_session()).ok
     assert not auth.check("a", token="tok-abd").ok
     assert not auth.check("a").ok
 
 
 def test_repeated_failures_lock_the_client_out_even_with_the_right_pin():
-    auth = Authenticator(None, "4711", max_failures=3, window_s=60, lockout_s=60)
+    auth = Authenticator(None, "471100", max_failures=3, window_s=60, lockout_s=60)
     for _ in range(3):
         result = auth.check("10.0.0.9", pin="0000")
     assert result.retry_after_s > 0
-    assert not auth.check("10.0.0.9", pin="4711").ok
-    assert auth.check("10.0.0.10", pin="4711").ok  # another phone is not locked out
+    assert not auth.check("10.0.0.9", pin="471100").ok
+    assert auth.check("10.0.0.10", pin="471100").ok  # another phone is not locked out

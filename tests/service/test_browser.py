@@ -122,7 +122,7 @@ def test_confirm_tap_on_the_status_page_reaches_the_state(svc, browser, tmp_path
         ? done(true) : setTimeout(check, 50);
       check();""")
     assert [(c.component_id, c.action, c.who) for c in svc.store.confirmations()] == [
-        ("bottom_plate", "installed", "session")]
+        ("bottom_plate", "installed", "pin session 1 (127.0.0.1)")]
     svc.cycle()  # the next state update uses the confirmation; the page follows over SSE
     assert "installed" in browser.wait_for(WAIT_INSTALLED)
     assert "bottom_plate" in svc.client.get("/state").json()["installed"]

@@ -129,11 +129,14 @@ def test_events_stream_delivers_live_server_sent_events(svc):
     assert seen[-1]["data"]["data"]["component_id"] == "bottom_plate"
 
 
-def test_events_once_returns_the_backlog_after_an_id(svc):
+def test_events_once_returns_the_stored_events_after_an_id(svc):
     svc.cycle(3)
-    text = svc.client.get("/events", params={"once": True, "after": 1}).text
+    for n in range(3):
+        svc.loop.event("attention", "info", f"note {n}")
+    first = svc.store.events()[-3]["id"]
+    text = svc.client.get("/events", params={"once": True, "after": first}).text
     ids = [int(line[4:]) for line in text.splitlines() if line.startswith("id: ")]
-    assert ids == [2, 3]
+    assert ids == [first + 1, first + 2]
 
 
 def test_status_page_and_its_assets_are_served_by_the_box(svc):
@@ -145,10 +148,12 @@ def test_status_page_and_its_assets_are_served_by_the_box(svc):
     assert svc.client.get("/static/../settings.py").status_code == 404
 
 
-def test_openapi_is_served_and_lists_every_endpoint(svc):
-    paths = set(svc.client.get("/openapi.json").json()["paths"])
-    assert {"/health", "/status", "/state", "/plan", "/events", "/design.png", "/state.png",
-            "/metrics", "/confirm", "/calibrate"} <= paths
+def test_openapi_is_served_under_the_stable_prefix_and_lists_every_endpoint(svc):
+    paths = set(svc.client.get("/v1/openapi.json").json()["paths"])
+    assert {"/v1/health", "/v1/status", "/v1/state", "/v1/plan", "/v1/events", "/v1/design.png",
+            "/v1/state.png", "/v1/metrics", "/v1/confirm", "/v1/calibrate"} <= paths
+    assert svc.client.get("/docs").status_code == 404  # Swagger UI needs a CDN: off by default
+    assert svc.client.get("/status").json() == svc.client.get("/v1/status").json()
 
 
 def _lan_get(app, path, headers=None):
@@ -167,11 +172,14 @@ def test_reads_from_the_lan_need_credentials_unless_opened_by_configuration(svc)
     from appliance.service.app import AppServices, create_app
     from appliance.service.auth import Authenticator
 
-    auth = Authenticator("tok-lan-000000", "4711")
+    auth = Authenticator("tok-lan-000000", "471100")
+    svc.loop.settings.http.lan_read_only = False
     closed = create_app(None, AppServices(svc.loop, auth))
     assert _lan_get(closed, "/status").status_code == 401
-    assert _lan_get(closed, "/status", {"X-Crew-PIN": "4711"}).status_code == 200
+    assert _lan_get(closed, "/status", {"X-Crew-PIN": "471100"}).status_code == 200
     assert _lan_get(closed, "/health").status_code == 200  # liveness is always open
+    assert _lan_get(closed, "/").status_code == 200  # and the page, with its PIN login
+    assert _lan_get(closed, "/static/app.js").status_code == 200
     svc.loop.settings.http.lan_read_only = True
     opened = create_app(None, AppServices(svc.loop, auth))
     assert _lan_get(opened, "/status").status_code == 200

@@ -1,8 +1,11 @@
 // Framewright status page: everything is served by the box (no CDN); live updates over SSE.
 "use strict";
 const $ = (id) => document.getElementById(id);
+const API = "/v1";
 let status = null;
 let pendingConfirm = null;
+let loggedIn = false;
+const onRefresh = [];  // other panels (updates.js) re-read with the status
 
 function requestId() {
   const bytes = new Uint8Array(12);
@@ -74,12 +77,12 @@ function renderComponents() {
 async function confirm(componentId, action, button) {
   if (button) button.disabled = true;
   const body = {component_id: componentId, action, request_id: requestId()};
-  const r = await fetch("/confirm", {method: "POST", headers: {"Content-Type": "application/json"},
+  const r = await fetch(API + "/confirm", {method: "POST", headers: {"Content-Type": "application/json"},
                                      body: JSON.stringify(body), credentials: "same-origin"});
   const reply = await r.json().catch(() => ({error: r.statusText}));
   if (r.status === 401) {
     pendingConfirm = [componentId, action];
-    $("pin-form").hidden = false;
+    showLogin(true);
     text($("confirm-msg"), "Enter the crew PIN to confirm.");
   } else if (r.ok) {
     text($("confirm-msg"), `Stored: ${componentId} ${action}`);
@@ -89,14 +92,23 @@ async function confirm(componentId, action, button) {
   if (button) button.disabled = false;
 }
 
+function showLogin(needed) {
+  loggedIn = !needed;
+  $("pin-form").hidden = !needed;
+  text($("who"), needed ? "read-only view: log in with the crew PIN to confirm or accept"
+                        : "logged in: you can confirm and accept updates");
+  if (needed) $("login").scrollIntoView({block: "nearest"});
+}
+
 $("pin-form").addEventListener("submit", async (ev) => {
   ev.preventDefault();
-  const r = await fetch("/login", {method: "POST", headers: {"Content-Type": "application/json"},
+  const r = await fetch(API + "/login", {method: "POST", headers: {"Content-Type": "application/json"},
                                    body: JSON.stringify({pin: $("pin").value}), credentials: "same-origin"});
   $("pin").value = "";
-  if (!r.ok) { const e = await r.json().catch(() => ({})); text($("confirm-msg"), e.error || "wrong PIN"); return; }
-  $("pin-form").hidden = true;
+  if (!r.ok) { const e = await r.json().catch(() => ({})); text($("who"), e.error || "wrong PIN"); return; }
+  showLogin(false);
   if (pendingConfirm) { const [c, a] = pendingConfirm; pendingConfirm = null; await confirm(c, a, null); }
+  refresh();
 });
 
 function addEvent(ev) {
@@ -111,21 +123,38 @@ function addEvent(ev) {
 }
 
 async function refresh() {
-  const r = await fetch("/status", {credentials: "same-origin"});
+  let r;
+  try { r = await fetch(API + "/status", {credentials: "same-origin"}); } catch (e) { return; }
+  if (r.status === 401) { showLogin(true); return; }  // reads need a login on this site
   if (r.ok) { status = await r.json(); render(); }
-  $("state-img").src = "/state.png?c=" + (status ? status.cycle : Date.now());
+  $("state-img").src = API + "/state.png?c=" + (status ? status.cycle + "-" + status.design_version : Date.now());
+  for (const f of onRefresh) f();
 }
 
+async function checkSession() {
+  const r = await fetch(API + "/session", {credentials: "same-origin"}).catch(() => null);
+  if (r && r.ok) showLogin(!(await r.json()).write);
+}
+
+let source = null;
 function connect() {
-  const source = new EventSource("/events");
+  // EventSource resumes with Last-Event-ID (store ids, monotonic across restarts); when the
+  // box restarts the page says "reconnecting" and re-reads everything once it is back.
+  if (source) source.close();
+  source = new EventSource(API + "/events");
   let timer = null;
   source.addEventListener("cycle", () => { if (!timer) timer = setTimeout(() => { timer = null; refresh(); }, 300); });
   for (const kind of ["confirmation", "replan", "fault", "recovered", "attention", "done",
-                      "design", "calibration", "resumed", "stopped"]) {
-    source.addEventListener(kind, (m) => { addEvent(JSON.parse(m.data)); refresh(); });
+                      "design", "calibration", "resumed", "stopped", "update", "usb", "audit"]) {
+    source.addEventListener(kind, (m) => { const ev = JSON.parse(m.data); if (kind !== "audit") addEvent(ev); refresh(); });
   }
-  source.onerror = () => { const h = $("health"); text(h, "offline"); h.className = "badge fault"; };
+  source.onopen = () => { refresh(); checkSession(); };
+  source.onerror = () => {
+    const h = $("health"); text(h, "reconnecting"); h.className = "badge fault";
+    if (source.readyState === EventSource.CLOSED) setTimeout(connect, 2000);
+  };
 }
 
 refresh();
+checkSession();
 connect();
