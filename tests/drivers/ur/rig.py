@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import random
 import subprocess
 import sys
@@ -46,13 +47,22 @@ class EmulatorProcess:
             self.proc.kill()
 
 
-def spawn_emulator(*args: str, attempts: int = 5) -> EmulatorProcess:
-    """Start an emulator on a random 127.x.y.z (retried when that address is taken)."""
+def _every_cpu() -> None:
+    if hasattr(os, "sched_setaffinity"):
+        os.sched_setaffinity(0, range(os.cpu_count() or 1))
+
+
+def spawn_emulator(*args: str, attempts: int = 5, own_cpu: bool = False) -> EmulatorProcess:
+    """Start an emulator on a random 127.x.y.z (retried when that address is taken).
+
+    own_cpu: not pinned with the caller (the controller is its own computer; for benches).
+    """
     for _ in range(attempts):
         host = f"127.{random.randint(20, 250)}.{random.randint(1, 250)}.{random.randint(2, 250)}"
         proc = subprocess.Popen(
             [sys.executable, "-m", "drivers.cobots.ur.emulator", "--host", host, *args],
             cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
+            preexec_fn=_every_cpu if own_cpu else None,
         )
         assert proc.stdout is not None
         line = proc.stdout.readline()
