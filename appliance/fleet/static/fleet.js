@@ -31,6 +31,7 @@ function cellCard(c) {
   progress.dataset.installed = String(done);
   card.appendChild(progress);
   const health = el("div", "meta");
+  if (!c.online) health.appendChild(document.createTextNode("last known: "));
   health.appendChild(el("span", "badge " + (c.health || ""), c.health || "unknown"));
   health.appendChild(document.createTextNode(" cycle " + (c.cycle ?? "-") +
     (c.last_seen_s !== null ? ", heard " + c.last_seen_s + " s ago" : "")));
