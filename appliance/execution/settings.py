@@ -6,26 +6,8 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-
-class ActionDurations(BaseModel):
-    """How long each cobot action takes (cycles in the simulator, seconds live)."""
-
-    model_config = ConfigDict(extra="forbid")
-
-    move: float = Field(1.0, gt=0, le=3600, description="travel to the lumber stack and back")
-    pick: float = Field(1.0, gt=0, le=3600, description="pick one member alone")
-    install: float = Field(1.0, gt=0, le=3600, description="place and fasten one member alone")
-    co_pick: float = Field(1.0, gt=0, le=3600, description="pick a member together")
-    co_install: float = Field(1.0, gt=0, le=3600, description="place a member together")
-    release: float = Field(
-        0.0, ge=0, le=3600, description="let go of a placed co-carried member and rise (0 = at once)"
-    )
-    put_back: float = Field(1.0, gt=0, le=3600, description="put a held member back (recovery)")
-    retreat: float = Field(1.0, gt=0, le=3600, description="go to the home pose (recovery)")
-
-    def of(self, kind: str) -> float:
-        """The duration of one motion kind (move, pick, install, co_pick, co_install, ...)."""
-        return float(getattr(self, kind))
+# the one action model lives in planning (simulator, executor timing, `plan optimal`)
+from appliance.planning.actions import ActionDurations as ActionDurations
 
 
 class CanopenSettings(BaseModel):
