@@ -43,6 +43,7 @@ def wall_size(source: Source, settings: DesignSettings, override: str | None,
             if where == "drawing_note" else "", "drawing_label": f"the member labels ({text!r})"
             if where == "drawing_label" else ""}[where]
     if source.solid and where in {"drawing_note", "drawing_label", "default"}:
+        found = source.wall_lumber or found
         audit.add("LUMBER_MODEL", "member depths from the model's geometry; "
                   f"{found.name} ({found.depth_in:g} in) is the most common")
         return found, "model"

@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from appliance.design.audit import Audit
+from appliance.design.lumber import Lumber
 from appliance.design.members import Member
 from appliance.design.settings import DesignSettings
 from appliance.errors import BadInputError
@@ -27,6 +28,7 @@ class Source:
     notes: list[str] = field(default_factory=list)  # texts about the whole wall
     units_note: str = ""
     solid: bool = False  # members carry their own z ranges (3-D model)
+    wall_lumber: Lumber | None = None  # a 3-D model's most common member size
 
 
 def read_source(path: str | Path, settings: DesignSettings, audit: Audit) -> Source:
