@@ -65,8 +65,19 @@ def _caps(a: Line, b: Line, cross: list[Line], tol: float) -> list[tuple[float, 
     return [((ua[k] + ub[k]) / 2, float(ua[k]), float(ub[k])) for k in good]
 
 
-def pair_members(lines: list[Line], dims: tuple[float, ...], tol: float) -> list[Member]:
-    """Every closed lumber rectangle / parallelogram / cut quadrilateral in the drawing."""
+def _end(caps: list[tuple[float, float, float]], near: float) -> tuple[float, float, float]:
+    """The mean of the caps within ``near`` of the first one (an end drawn twice, a little
+    apart, is one end)."""
+    group = [c for c in caps if abs(c[0] - caps[0][0]) <= near]
+    return (float(np.mean([c[0] for c in group])), float(np.mean([c[1] for c in group])),
+            float(np.mean([c[2] for c in group])))
+
+
+def pair_members(lines: list[Line], dims: tuple[float, ...], tol: float,
+                 cap_merge: float = 0.0) -> list[Member]:
+    """Every closed lumber rectangle / parallelogram / cut quadrilateral in the drawing.
+
+    Caps within ``cap_merge`` of a member's end are one end drawn twice (their mean)."""
     by_group: dict[int, list[int]] = {}
     for i, line in enumerate(lines):
         by_group.setdefault(line.group, []).append(i)
@@ -97,7 +108,7 @@ def pair_members(lines: list[Line], dims: tuple[float, ...], tol: float) -> list
                 if len(caps) < 2:
                     continue
                 caps.sort()
-                (m0, ua0, ub0), (m1, ua1, ub1) = caps[0], caps[-1]
+                (m0, ua0, ub0), (m1, ua1, ub1) = _end(caps, cap_merge), _end(caps[::-1], cap_merge)
                 if m1 - m0 <= 2 * tol:
                     continue
                 corners = np.array([a.point(ua0), b.point(ub0), b.point(ub1), a.point(ua1)])

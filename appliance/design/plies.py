@@ -80,6 +80,16 @@ def merge_coincident(members: list[Member], ply_tol: float, audit: Audit) -> lis
     return out
 
 
+def _reshape(m: Member, corners: np.ndarray) -> None:
+    """Give a member new corners (the mean of its near-coincident outlines)."""
+    m.corners = corners
+    along = corners @ m.d
+    m.span = (float(along.min()), float(along.max()))
+    n = np.array([-m.d[1], m.d[0]])
+    across = corners @ n
+    m.width = float(across.max() - across.min())
+
+
 def _lumber_like(pts: np.ndarray, dims: tuple[float, ...], tol: float) -> bool:
     """A quadrilateral whose width across its longest edge is a lumber dimension."""
     edges = np.hypot(*(np.roll(pts, -1, axis=0) - pts).T)
@@ -136,6 +146,9 @@ def outline_plies(drawing: Drawing, scale: float, members: list[Member],
         m = members[k]
         handles = [o.handle for o in outs]
         refuse_stacked(m, handles, drawing.source)
+        stack = np.array([_align(m.corners, o.points * scale) for o in outs])
+        if len(stack[0]) == len(m.corners) and float(np.abs(stack - stack[0]).max()) > 1e-6:
+            _reshape(m, stack.mean(axis=0))
         m.plies = len(outs)
         m.ply_layers = [o.layer for o in outs]
         m.ply_handles = [{o.handle} for o in outs]
@@ -147,23 +160,39 @@ def outline_plies(drawing: Drawing, scale: float, members: list[Member],
                   handles)
 
 
+def _copies(line: Line, lo: float, hi: float) -> dict[str, tuple[int, list[str]]]:
+    """Per layer: how many times [lo, hi] is drawn on this line, and the handles drawing it."""
+    total: dict[str, float] = {}
+    handles: dict[str, list[str]] = {}
+    for p0, p1, h, layer in line.pieces:
+        over = min(p1, hi) - max(p0, lo)
+        if over > 0:
+            total[layer] = total.get(layer, 0.0) + over
+            handles.setdefault(layer, []).append(h)
+    span = max(hi - lo, 1e-9)
+    return {k: (int(np.floor(v / span + 0.25)), handles[k]) for k, v in total.items()}
+
+
 def line_plies(members: list[Member], lines: list[Line], audit: Audit) -> None:
-    """LINE-drawn built-up members: both long sides drawn again on another layer are plies."""
+    """LINE-drawn headers and beams whose both long sides are drawn again (on the same layer
+    or on others) are built up in plies. Thin members are left alone: their sides are also
+    their neighbours' sides (trimmers, king studs, plate layers), so a copy cannot be told."""
     for m in members:
-        if m.plies > 1 or orientation(m) != "h" or m.width <= 1.5 + 1e-6:
+        if m.plies > 1 or m.low < 0 or orientation(m) != "h" or m.width <= 1.5 + 1e-6:
             continue
         lo, hi = m.span
-        need = 0.95 * (hi - lo)
-        a = lines[m.low].layer_coverage(lo, hi)
-        b = lines[m.high].layer_coverage(lo, hi)
-        layers = sorted(k for k in a if a[k] >= need and b.get(k, 0.0) >= need)
-        if len(layers) > 1:
-            m.plies = len(layers)
-            m.ply_layers = layers
-            m.ply_handles = [{h for ln in (lines[m.low], lines[m.high]) for p0, p1, h, lay in ln.pieces
-                              if lay == layer and min(p1, hi) - max(p0, lo) > 0} for layer in layers]
-            audit.add("PLY_LAYERS", f"member at y={m.corners[:, 1].min():.3f} drawn on layers "
-                      f"{', '.join(layers)}: {m.plies} plies", sorted(m.handles))
+        a, b = _copies(lines[m.low], lo, hi), _copies(lines[m.high], lo, hi)
+        per_layer = {k: min(a[k][0], b[k][0]) for k in a if k in b and min(a[k][0], b[k][0]) > 0}
+        n = sum(per_layer.values())
+        if n <= 1:
+            continue
+        layers = sorted(per_layer)
+        m.plies = n
+        m.ply_layers = [k for k in layers for _ in range(per_layer[k])]
+        m.ply_handles = [{h for side in (a, b) for h in side[k][1]} for k in m.ply_layers]
+        where = f"layer {layers[0]}" if len(layers) == 1 else f"layers {', '.join(layers)}"
+        audit.add("PLY_LAYERS", f"member at y={m.corners[:, 1].min():.3f} drawn {n} times in "
+                  f"lines on {where}: {n} plies", sorted(m.handles))
 
 
 def apply_labels(members: list[Member], labels: dict[int, list[str]], audit: Audit) -> None:

@@ -168,7 +168,7 @@ def _blocking(members: list[WallMember], y: float, top_y: float) -> list[WallMem
                 and abs(max(p[1] for p in m.corners) - top_y) < 1e-6)
     out = []
     for a, b in zip(xs[:-1], xs[1:], strict=True):
-        if b - a > T + 1e-6 and not any(m.label == "HEADER"
+        if b - a >= 4 * T and not any(m.label == "HEADER"
                                         and min(p[0] for p in m.corners) < b
                                         and max(p[0] for p in m.corners) > a + T for m in members):
             out.append(WallMember(rect(a + T, y, b, y + T), "blocking", "BLOCKING"))

@@ -77,7 +77,8 @@ def _members(drawing: Drawing, settings: DesignSettings
     s = decision.inches_per_unit
     lines = merge_lines(starts * s, ends * s, drawing.handles, settings.merge_tolerance_in,
                         drawing.layers)
-    members = pair_members(lines, settings.lumber_dims_in, settings.tolerance_in)
+    members = pair_members(lines, settings.lumber_dims_in, settings.tolerance_in,
+                           settings.ply_tolerance_in)
     if not members:
         raise BadInputError(src, f"no framing member found: {len(starts)} line segments form no "
                                  "closed lumber-sized rectangle")

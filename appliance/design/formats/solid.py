@@ -172,7 +172,8 @@ def parts_to_source(parts: list[Part], path: str, name: str, units_note: str,
         audit.add("ROTATED", what.replace("drawn", "modelled"))
     kept = checks.largest_cluster(members, tol)
     if len(kept) < len(members):
-        lost = sorted(h for m in members if m not in kept for h in m.handles)
+        keep = {id(m) for m in kept}
+        lost = sorted(h for m in members if id(m) not in keep for h in m.handles)
         raise BadInputError(path, f"part {lost[0]}: outside the wall (touches no other member"
                                   f"{f'; {len(lost) - 1} more like it' if len(lost) > 1 else ''})")
     checks.no_overlaps(members, path, tol)
