@@ -175,6 +175,16 @@ class Controller:
             self.note("program started", name)
             program.start(self.clock())
 
+    def halt_now(self, reason: str) -> None:
+        """A category 0/1 stop (fault, e-stop): the arm stands still at once, power goes."""
+        with self.lock:
+            self.q = self.joints().copy()
+            self.move = None
+            self._cache = None
+            self.stop_program(reason)
+            self.pending_mode = None
+            self.robot_mode = p.POWER_OFF
+
     def stop_program(self, reason: str) -> None:
         """End the running program: the arm stops, every watchdog is removed."""
         with self.lock:
@@ -201,9 +211,7 @@ class Controller:
         with self.lock:
             self.safety_mode = p.SYSTEM_EMERGENCY_STOP if system else p.ROBOT_EMERGENCY_STOP
             self.note("emergency stop", "system" if system else "robot")
-            self.stop_program("emergency stop")
-            self.pending_mode = None
-            self.robot_mode = p.POWER_OFF
+            self.halt_now("emergency stop")
 
     def release_emergency_stop(self) -> None:
         """The e-stop button released: safety normal again, the arm stays powered off."""

@@ -130,8 +130,7 @@ class Emulator:
         elif head == "fault":
             with ctl.lock:
                 ctl.safety_mode = p.FAULT
-                ctl.stop_program("joint fault")
-                ctl.robot_mode = p.POWER_OFF
+                ctl.halt_now("joint fault")
         else:
             return {"error": f"unknown command {head!r}"}
         return ctl.state()
