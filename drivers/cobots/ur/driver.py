@@ -114,7 +114,9 @@ class URCobot(CobotDriver):
         link.open(timeout_s if timeout_s is not None else self.s.connect_timeout_s)
         self.link, self.identity = link, dict(link.identity)
         with self.lock:
-            self.shared = _Shared(connected=True, fresh_at=time.monotonic())
+            old = self.shared  # a reconnect keeps the motions' outcomes and what the gripper holds
+            self.shared = _Shared(connected=True, fresh_at=time.monotonic(), holding=old.holding,
+                                  jobs=old.jobs)
         self.requests = queue.Queue()
         self._refresh(link)
         self.worker = threading.Thread(target=self._run, args=(link, self.requests), daemon=True,
@@ -198,7 +200,10 @@ class URCobot(CobotDriver):
 
     def reset(self) -> None:
         """Clear a recoverable stop or fault (unlock, restart safety, power up, restart the script)."""
-        if self.worker is None or not self.worker.is_alive():
+        if self.worker is None or not self.worker.is_alive() or self.status().mode is RobotMode.LOST:
+            # a lost link's worker may sit in a ur-rtde call for seconds: leave it, start anew
+            self.requests.put(("close", Future()))
+            self.worker = None
             self.connect()
             return
         done: Future[None] = Future()
@@ -257,6 +262,9 @@ class URCobot(CobotDriver):
         next_kick = 0.0
         job: _Job | None = None
         while True:
+            if requests is not self.requests:  # abandoned by reset(): a new worker took over
+                link.close()
+                return
             try:
                 kind, arg = requests.get(timeout=min(period, 0.01))
             except queue.Empty:
