@@ -67,7 +67,8 @@ class AutoProfileSettings(_S):
 class CalibrationSettings(_S):
     """Limits for accepting a marker calibration."""
 
-    min_markers: int = Field(3, ge=2, le=50, description="fewest markers a calibration may use")
+    min_markers: int = Field(
+        2, ge=1, le=50, description="fewest markers a calibration may use (with the table depth)")
     max_error_px: float = Field(2.0, gt=0, le=50, description="largest RMS reprojection error, px")
     max_error_in: float = Field(0.25, gt=0, le=10, description="largest error bound on the table, in")
     moved_px: float = Field(3.0, gt=0, le=100, description="marker shift that means 'moved', px")

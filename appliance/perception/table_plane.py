@@ -9,6 +9,7 @@ noise and the plane uncertainty to the expected error on the table (inches).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -103,19 +104,19 @@ def fit_table_plane(depth_m: np.ndarray, K: np.ndarray, T: np.ndarray,
                       s_c, int(sel.sum()), sigma)
 
 
-def _pose(x: np.ndarray) -> np.ndarray:
+def _pose(x: np.ndarray, T0: np.ndarray) -> np.ndarray:
+    """T0 moved by the local increment x = (rotation vector, translation) in camera frame.
+
+    A local parameterisation: a global rotation vector is singular at 180 degrees, which is
+    exactly where a camera looking straight down sits.
+    """
     import cv2
 
+    dR = cv2.Rodrigues(np.asarray(x[:3], float))[0]
     P = np.eye(4)
-    P[:3, :3] = cv2.Rodrigues(x[:3])[0]
-    P[:3, 3] = x[3:]
+    P[:3, :3] = dR @ T0[:3, :3]
+    P[:3, 3] = dR @ T0[:3, 3] + x[3:]
     return P
-
-
-def _params(T: np.ndarray) -> np.ndarray:
-    import cv2
-
-    return np.concatenate([cv2.Rodrigues(T[:3, :3])[0].ravel(), T[:3, 3]])
 
 
 def plane_residuals(P: np.ndarray, plane: TablePlane) -> np.ndarray:
@@ -133,7 +134,7 @@ class PoseSolution:
     """A solved pose with its residual figures and parameter covariance."""
 
     T: np.ndarray
-    cov: np.ndarray
+    cov: np.ndarray  # of the local increment about T (see _pose)
     sigma_px: float
     error_px: float
     plane_sigmas: np.ndarray | None
@@ -145,23 +146,30 @@ def solve_pose(T0: np.ndarray, obj: np.ndarray, img: np.ndarray, K: np.ndarray,
     from scipy.optimize import least_squares
 
     sigma = max(corner_floor_px, 0.5)
-    x = _params(T0)
+    base = np.asarray(T0, float)
     for _ in range(2):  # solve, re-estimate the corner noise from the residuals, solve again
         s = sigma
 
-        def residuals(v: np.ndarray, s: float = s) -> np.ndarray:
-            P = _pose(v)
+        def residuals(v: np.ndarray, s: float = s, base: np.ndarray = base) -> np.ndarray:
+            P = _pose(v, base)
             r = (project(obj, K, P) - img).ravel() / s
             return r if plane is None else np.concatenate([r, plane_residuals(P, plane)])
 
-        sol = least_squares(residuals, x, method="lm", max_nfev=200)
-        x = sol.x
-        reproj = (project(obj, K, _pose(x)) - img).ravel()
+        sol = least_squares(residuals, np.zeros(6), method="lm", max_nfev=200)
+        base = _pose(sol.x, base)
+        reproj = (project(obj, K, base) - img).ravel()
         dof = max(reproj.size - (3 if plane is not None else 6), 1)
         sigma = max(float(np.sqrt(np.sum(reproj ** 2) / dof)), corner_floor_px)
-    J = sol.jac
+    s = sigma
+
+    def final(v: np.ndarray) -> np.ndarray:
+        P = _pose(v, base)
+        r = (project(obj, K, P) - img).ravel() / s
+        return r if plane is None else np.concatenate([r, plane_residuals(P, plane)])
+
+    J = _jacobian(final, np.zeros(6))
     cov = np.linalg.pinv(J.T @ J)
-    P = _pose(x)
+    P = base
     err_px = float(np.sqrt(np.mean(np.sum((project(obj, K, P) - img).reshape(-1, 2) ** 2, axis=1))))
     ps = None if plane is None else plane_residuals(P, plane)
     return PoseSolution(P, cov, sigma, err_px, ps)
@@ -174,12 +182,19 @@ def table_error_in(sol: PoseSolution, K: np.ndarray, region: tuple[float, float,
     gx, gy = np.meshgrid(np.linspace(x0, x1, 7), np.linspace(y0, y1, 4))
     probe = np.c_[gx.ravel(), gy.ravel(), np.zeros(gx.size)]
     px = project(probe, K, sol.T)
-    x = _params(sol.T)
-    base = rays_to_plane(px, K, sol.T, 0.0)[:, :2].ravel()
-    Jp = np.empty((base.size, 6))
-    for k in range(6):
-        dx = np.zeros(6)
-        dx[k] = eps
-        Jp[:, k] = (rays_to_plane(px, K, _pose(x + dx), 0.0)[:, :2].ravel() - base) / eps
+    Jp = _jacobian(lambda v: rays_to_plane(px, K, _pose(v, sol.T), 0.0)[:, :2].ravel(),
+                   np.zeros(6), eps)
     var = np.einsum("ij,jk,ik->i", Jp, sol.cov, Jp)
     return float(np.sqrt(max(var.sum(), 0.0) / len(probe))) / INCH
+
+
+def _jacobian(fn: Callable[[np.ndarray], np.ndarray], x: np.ndarray,
+              eps: float = 1e-6) -> np.ndarray:
+    """Forward-difference Jacobian of fn at x."""
+    base = fn(x)
+    J = np.empty((base.size, x.size))
+    for k in range(x.size):
+        dx = x.copy()
+        dx[k] += eps
+        J[:, k] = (fn(dx) - base) / eps
+    return J

@@ -61,6 +61,10 @@ def cmd_state(args: argparse.Namespace) -> int:
     design = _design(args.design)
     config = _config(args.config)
     frame = read_frame_dir(args.frame)
+    from appliance.perception.pose import mark_state, solve_frame_pose
+
+    pose = solve_frame_pose(frame, design, config, Path(args.frame), args.workcell,
+                            args.calibration_cache)
     perception = perceive(frame, design, config.perception, profile=args.profile)
     chain = _chain(config)
     try:
@@ -68,6 +72,7 @@ def cmd_state(args: argparse.Namespace) -> int:
                            settings=config.state.reconcile)
     finally:
         chain.close()
+    mark_state(state, pose)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     state.save(out / "state.json")
@@ -82,7 +87,10 @@ def cmd_state(args: argparse.Namespace) -> int:
     else:
         print(f"{design.frame_id}: {len(state.installed)} installed, "
               f"{len(state.uninstalled)} uninstalled (profile {perception.profile}, "
-              f"back-end {state.backend}, {len(state.audit)} reconciliation changes) -> {out}")
+              f"back-end {state.backend}, {len(state.audit)} reconciliation changes, "
+              f"pose from {pose.source}) -> {out}")
+        if not pose.reliable:
+            print(f"warning: state unreliable: {pose.reason}", file=sys.stderr)
     return 0
 
 
@@ -114,6 +122,10 @@ def register(sub: Any) -> None:
     p.add_argument("--profile", choices=["auto", "indoor", "outdoor"], default="auto")
     p.add_argument("--config", default=None, help="site.yaml (default: built-in settings)")
     p.add_argument("--json", action="store_true", help="print state.json to stdout")
+    p.add_argument("--workcell", type=Path, default=None,
+                   help="the site's marker layout (workcell.yaml; default: the configuration's)")
+    p.add_argument("--calibration-cache", default=None, metavar="DIR|none",
+                   help="per-camera calibration cache (default ~/.cache/framewright/calibration)")
     p.set_defaults(func=cmd_state)
 
     ev = sub.add_parser("eval", help="evaluations over datasets")

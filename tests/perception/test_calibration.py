@@ -26,9 +26,20 @@ def test_markers_give_the_true_pose_within_a_quarter_inch(frame):
 
 
 def test_calibration_refuses_too_few_markers(design):
-    few = dict(LAYOUT, markers=LAYOUT["markers"][:2])
-    f = render(design, set(), layout=few, seed=3)
-    with pytest.raises(CalibrationError, match="found 2 of the workcell's 6 markers"):
+    one = dict(LAYOUT, markers=LAYOUT["markers"][:1])
+    f = render(design, set(), layout=one, seed=3)
+    with pytest.raises(CalibrationError, match="found 1 of the workcell's 6 markers"):
+        calibrate(f, LAYOUT)
+
+
+def test_two_markers_with_the_table_depth_calibrate_with_an_honest_bound(design):
+    two = dict(LAYOUT, markers=[LAYOUT["markers"][0], LAYOUT["markers"][3]])
+    f = render(design, set(), T=camera_pose(3.75, tilt_deg=4, yaw_deg=-2), layout=two, seed=3)
+    cal = calibrate(f, LAYOUT)
+    assert cal.marker_ids == [0, 3]
+    assert _table_error_in(cal.T_camera_design, f.camera.T(), f.camera.K()) <= cal.error_in < 0.25
+    f.depth = np.zeros_like(f.depth)
+    with pytest.raises(CalibrationError, match="too little table depth"):
         calibrate(f, LAYOUT)
 
 
