@@ -1,1 +1,7 @@
 """Planning subsystem."""
+
+from appliance.errors import FramewrightError
+
+
+class PlanningError(FramewrightError):
+    """Root of the planning subsystem's errors."""

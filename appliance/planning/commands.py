@@ -34,6 +34,22 @@ def register(sub: Any) -> None:
                      help="also draw the first run of the (first) scenario as a Gantt image")
     sim.set_defaults(func=_simulate)
 
+    opt = plan_sub.add_parser(
+        "optimal", help="the minimum-makespan schedule with no intervention (OR-Tools CP-SAT)"
+    )
+    opt.add_argument("--team", default="homogeneous", help="team preset name or YAML file")
+    opt.add_argument(
+        "--design",
+        type=Path,
+        default=CONFIGS_DIR / "designs" / "reference-frame.dxf",
+        help="DXF or components.json (default: the reference frame)",
+    )
+    opt.add_argument("--config", type=Path, default=None, help="simulation settings YAML (durations)")
+    opt.add_argument("--time-limit", type=float, default=60.0, metavar="S",
+                     help="solver time on one core; the best schedule so far and its bound after it")
+    opt.add_argument("--json", action="store_true", help="print the schedule as one JSON document")
+    opt.set_defaults(func=_optimal)
+
     nxt = plan_sub.add_parser("next", help="the plan for one state.json (no history)")
     nxt.add_argument("--design", type=Path, required=True, help="DXF or components.json")
     nxt.add_argument("--state", type=Path, required=True, help="state.json")
@@ -90,6 +106,32 @@ def _simulate(args: argparse.Namespace) -> int:
         print(f"design: {design.frame_id}  runs: {args.runs}  seed: {args.seed}  "
               f"(mean ± sample std over runs; Bound = lower bound on cycles)")
         print(format_table(rows), end="")
+    return 0
+
+
+def _optimal(args: argparse.Namespace) -> int:
+    from appliance.config import validate_file
+    from appliance.errors import BadInputError
+    from appliance.planning.actions import ActionModel
+    from appliance.planning.optimal import optimal_schedule
+    from appliance.planning.settings import load_team
+    from appliance.sim.scenarios import SimulationSettings
+
+    if not 0.1 <= args.time_limit <= 86_400:
+        raise BadInputError("--time-limit", f"must be between 0.1 and 86400 s, got {args.time_limit}")
+    settings = validate_file(SimulationSettings, args.config) if args.config else SimulationSettings()
+    design = load_any_design(args.design)
+    team = load_team(args.team)
+    schedule = optimal_schedule(design, team, ActionModel(settings.durations), args.time_limit)
+    if args.json:
+        print(json.dumps({"design": design.frame_id, **schedule.to_json()}, indent=1))
+        return 0
+    proof = "optimal" if schedule.optimal else f"best found, lower bound {schedule.lower_bound}"
+    print(f"design: {design.frame_id}  team: {team.name}  {schedule.cycles} cycles ({proof}, "
+          f"{schedule.solve_s:.1f} s)")
+    doc = schedule.to_json()
+    for robot, tasks in doc["robots"].items():
+        print(f"  {robot}: {' -> '.join(tasks)}")
     return 0
 
 
