@@ -100,6 +100,10 @@ class CobotFaultError(CobotStopError):
         super().__init__(robot, message)
 
 
+class CobotLinkFaultError(CobotFaultError):
+    """The robot stopped itself because it lost the box (its heartbeat); safe to reset once back."""
+
+
 @dataclass(frozen=True)
 class Motion:
     """One cobot action for one member: where the tool ends (robot base frame) and what the gripper does.

@@ -28,9 +28,19 @@ class CanopenSettings(BaseModel):
         description="device description: a shipped model name (drivers/cobots/canopen/eds/) or a path",
     )
     heartbeat_ms: int = Field(
-        100, ge=10, le=10_000, description="the box's heartbeat period and each node's (1017h)"
+        200, ge=10, le=10_000,
+        description="the box's heartbeat period and each node's (1017h); a node silent for two "
+        "periods is lost",
+    )
+    box_timeout_ms: int = Field(
+        1000, ge=20, le=60_000,
+        description="each node stops (quick stop, fault 8130h) when the box's heartbeat is "
+        "missing this long (1016h)",
     )
     sdo_timeout_s: float = Field(0.5, gt=0, le=10, description="one SDO request's answer")
+    connect_timeout_s: float = Field(
+        5.0, gt=0, le=120, description="a node must answer and enable within this at connect"
+    )
     sync_period_ms: int = Field(
         0, ge=0, le=10_000, description="SYNC producer period; 0 = no SYNC (PDOs event-driven)"
     )
@@ -123,6 +133,20 @@ class LivenessSettings(BaseModel):
     )
 
 
+class PeopleSettings(BaseModel):
+    """How perceived people become regions the planner keeps robots out of."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    enabled: bool = Field(True, description="block members with a person over them")
+    min_share: float = Field(
+        0.2, gt=0, le=1, description="share of a footprint covered from above that means occupied"
+    )
+    hold_cycles: int = Field(
+        2, ge=0, le=100, description="cycles a region stays blocked after the person is gone"
+    )
+
+
 class ExecutionSettings(BaseModel):
     """Behaviour-tree execution: action durations and driver choice."""
 
@@ -152,6 +176,7 @@ class ExecutionSettings(BaseModel):
     )
     targets: TargetSettings = Field(default_factory=TargetSettings)
     liveness: LivenessSettings = Field(default_factory=LivenessSettings)
+    people: PeopleSettings = Field(default_factory=PeopleSettings)
 
     def driver_of(self, robot: str) -> str:
         """The driver kind for one robot (its own override, else the site's)."""

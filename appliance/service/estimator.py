@@ -87,5 +87,8 @@ class PipelineEstimator:
         state = self.last_state
         if self.fusion is not None:
             state = self.fusion.update(state, perception.evidence)
+        from appliance.execution.people import occupied_components
+
+        occupied = occupied_components(perception.evidence, self.config.execution.people.min_share)
         return Estimate(state=state, backend=self.last_backend, agents_asked=asked,
-                        timings_ms=timings, fallback=fallback)
+                        timings_ms=timings, fallback=fallback, occupied=occupied)

@@ -51,6 +51,7 @@ class ServiceLoop:
         self.lock = threading.RLock()  # guards the state below against the HTTP threads
         self.cycle_no = 0
         self.perceived: set[str] = set()
+        self.occupied: list[str] | None = None  # members a person is over (this cycle's frame)
         self.installed: set[str] = set()
         self.state: dict[str, Any] | None = None
         self.plan: Any = None
@@ -215,7 +216,13 @@ class ServiceLoop:
         self.frontier = sorted(services.frontier(installed))
         self._timed("event", t0)
         t0 = time.perf_counter()
-        plan = services.planner.update(installed, event)
+        feasibility = getattr(services.executor, "feasibility", None)
+        if feasibility is not None:  # people seen over the frame, robots out of service
+            people, unavailable = feasibility(self.occupied)
+            plan = services.planner.update(installed, event, occupancy=people,
+                                           unavailable=unavailable)
+        else:
+            plan = services.planner.update(installed, event)
         self._timed("plan", t0)
         plan_json = to_jsonable(plan)
         changed = plan_key(plan_json) != plan_key(self.plan_json) or self.plan is None
@@ -273,6 +280,7 @@ class ServiceLoop:
         if estimate is not None:
             with self.lock:
                 self.perceived = set(estimate.state.installed)
+        self.occupied = estimate.occupied if estimate is not None else None
         installed, confirmed = self._overlay(observed=estimate is not None)
         self._plan_and_execute(installed, previous, confirmed)
         with self.lock:

@@ -33,6 +33,7 @@ class Estimate:
     timings_ms: dict[str, float] = field(default_factory=dict)
     fallback: str | None = None  # why the first back-end was not used, if it was not
     calibration_ok: bool = True
+    occupied: list[str] | None = None  # members with a person / arm over them (None = unknown)
 
 
 class StateEstimator(Protocol):
@@ -44,7 +45,8 @@ class StateEstimator(Protocol):
 class PlanSource(Protocol):
     """The planner: the next plan from the installed set and the event flag."""
 
-    def update(self, installed: set[str], event: Any) -> Any: ...
+    def update(self, installed: set[str], event: Any, *, occupancy: Any = (),
+               unavailable: Any = ()) -> Any: ...
 
 
 class Execution(Protocol):

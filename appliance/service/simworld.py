@@ -21,10 +21,13 @@ log = logging.getLogger(__name__)
 class ExecutionAdapter:
     """Wraps the Executor: collects completions and failures for event detection."""
 
-    def __init__(self, executor: Any, drivers: Mapping[str, Any], world: SimWorld | None = None):
+    def __init__(self, executor: Any, drivers: Mapping[str, Any], world: SimWorld | None = None,
+                 people: Any = None):
         self.executor = executor
         self.drivers = dict(drivers)
         self.world = world
+        self.people = people  # appliance.execution.people.PeopleTracker (None: nobody seen)
+        self.reconnector: Any = None  # appliance.execution.liveness.Reconnector, if started
         self.completed: dict[str, int] = {}  # component -> executor tick it was reported done
         self.failures: list[Any] = []
         self.ticks = 0
@@ -42,6 +45,13 @@ class ExecutionAdapter:
             if self.world is not None:
                 self.world.robot_installed(done.component_id)
         self.failures.extend(report.failures)
+
+    def feasibility(self, occupied: list[str] | None) -> tuple[list[Any], list[str]]:
+        """People regions (perceived occupancy, robots' own targets left out) and robots out of service."""
+        regions = []
+        if self.people is not None:
+            regions = self.people.update(occupied, self.executor.busy().values())
+        return regions, self.executor.unavailable()
 
     def take_reports(self, installed: set[str], grace: int) -> tuple[set[str], list[Any]]:
         """Robot installs to treat as expected now, and failures since the last call.
@@ -67,12 +77,15 @@ class ExecutionAdapter:
                             "fault": None if health.get("ok", True) else
                             str(health.get("error") or "not answering"),
                             "driver": health.get("driver")}
-        return {"robots": robots, "tick": self.executor.tick_count}
+        people = [[r.x0, r.y0, r.x1, r.y1] for r in getattr(self.people, "regions", [])]
+        return {"robots": robots, "tick": self.executor.tick_count, "people": people}
 
     def stop(self) -> None:
         """Halt every tree (cancels running motions) and disconnect the cobots."""
         from py_trees.common import Status
 
+        if self.reconnector is not None:
+            self.reconnector.stop()
         for queue in self.executor.queues.values():
             queue.stop(Status.INVALID)
         for driver in self.drivers.values():

@@ -46,6 +46,8 @@ def build_services(config: Any, design: Design, base: Path) -> Services:
     from appliance.camera import open_camera
     from appliance.execution.driver import open_driver
     from appliance.execution.executor import Executor
+    from appliance.execution.liveness import Reconnector
+    from appliance.execution.people import PeopleTracker
     from appliance.execution.targets import build_targets
     from appliance.planning.frontier import frontier_from_scratch, prerequisites_of
     from appliance.planning.planner import Planner
@@ -62,7 +64,12 @@ def build_services(config: Any, design: Design, base: Path) -> Services:
         parts[robot.name] = connect_later(robot.name, driver)  # a missing bus is retried
         drivers[robot.name] = driver
     targets = build_targets(design, config.team, config.execution, workcell)
-    executor = ExecutionAdapter(Executor(drivers, design, targets), drivers, world)
+    people = PeopleTracker({c.component_id: c.geometry.bounding_box for c in design.components},
+                           config.execution.people.hold_cycles, config.execution.people.enabled)
+    executor = ExecutionAdapter(
+        Executor(drivers, design, targets, liveness=config.execution.liveness), drivers, world, people)
+    if any(config.execution.driver_of(r.name) != "virtual" for r in config.team.robots):
+        executor.reconnector = Reconnector(drivers, config.execution.liveness.retry_after).start()
 
     def make_camera() -> Any:
         installed = world.built_now if world is not None else None

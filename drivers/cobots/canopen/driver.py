@@ -12,6 +12,7 @@ heartbeat periods is LOST.
 
 from __future__ import annotations
 
+import re
 import threading
 import time
 from collections.abc import Callable
@@ -31,6 +32,7 @@ from appliance.execution.driver import (
     CobotEmergencyStopError,
     CobotError,
     CobotFaultError,
+    CobotLinkFaultError,
     CobotLostError,
     CobotProtectiveStopError,
     CobotTimeoutError,
@@ -112,14 +114,24 @@ class CanopenCobot(CobotDriver):
         seed: int = 0,
     ) -> CanopenCobot:
         """The CANopen driver for a configured robot (its can_node_id is required)."""
-        if robot.can_node_id is None:
-            raise ConfigError(None, f"team.robots.{robot.name}.can_node_id is required for driver 'canopen'")
-        return cls(robot.name, robot.can_node_id, settings.canopen, settings.durations_s,
+        node_id = robot.can_node_id
+        if node_id is None:  # default: the number the robot's name ends with (cobot_2 -> 2)
+            digits = re.search(r"(\d+)$", robot.name)
+            node_id = int(digits.group(1)) if digits else None
+        if node_id is None or not 1 <= node_id <= 126 or node_id == settings.canopen.box_node_id:
+            raise ConfigError(None, f"team.robots.{robot.name}.can_node_id: set a node id 1..126 "
+                              "(other than the box's) for driver 'canopen'")
+        if settings.canopen.twins:
+            from drivers.cobots.canopen.twins import ensure_twin
+
+            ensure_twin(settings.canopen, node_id)
+        return cls(robot.name, node_id, settings.canopen, settings.durations_s,
                    settings.liveness.motion_timeout_factor)
 
     # -- connect / close -------------------------------------------------------------------------
     def connect(self, timeout_s: float = 2.0) -> None:
         """NMT, SDO configuration, PDO mapping, NMT start, CiA 402 enable operation."""
+        timeout_s = max(timeout_s, self.settings.connect_timeout_s)
         self.close()
         eds = shared_network.eds_path(self.settings.eds)
         if not eds.exists():
@@ -153,8 +165,15 @@ class CanopenCobot(CobotDriver):
 
     def _configure(self, node: BaseNode402, timeout_s: float) -> None:
         hb = self.settings.heartbeat_ms
-        node.nmt.state = "PRE-OPERATIONAL"
-        device_type = node.sdo[0x1000].raw
+        deadline = time.monotonic() + timeout_s
+        while True:  # a node still booting answers a little later
+            node.nmt.state = "PRE-OPERATIONAL"
+            try:
+                device_type = node.sdo[0x1000].raw
+                break
+            except SdoCommunicationError:
+                if time.monotonic() > deadline:
+                    raise
         if device_type & 0xFFFF != CIA402:
             raise SdoAbortedError(0x06090030)  # value range: not a CiA 402 device
         self.identity = {
@@ -163,7 +182,7 @@ class CanopenCobot(CobotDriver):
             "revision": node.sdo[0x1018][3].raw, "serial": node.sdo[0x1018][4].raw,
         }
         node.sdo[0x1017].raw = hb
-        node.sdo[0x1016][1].raw = (self.settings.box_node_id << 16) | (2 * hb)
+        node.sdo[0x1016][1].raw = (self.settings.box_node_id << 16) | self.settings.box_timeout_ms
         node.sdo[0x6060].raw = 1  # profile position
         self._map_pdos(node)
         node.setup_402_state_machine(read_pdos=False)
@@ -400,5 +419,6 @@ def _typed(robot: str, entry: canopen.emcy.EmcyError) -> CobotError:
     if entry.code == EMCY_ESTOP:
         return CobotEmergencyStopError(robot, detail)
     if entry.code == EMCY_HEARTBEAT:
-        return CobotFaultError(robot, f"{detail}: the robot lost the box's heartbeat", entry.code, entry.register)
+        return CobotLinkFaultError(robot, f"{detail}: the robot lost the box's heartbeat", entry.code,
+                                   entry.register)
     return CobotFaultError(robot, detail, entry.code, entry.register)

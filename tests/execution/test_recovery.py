@@ -1,0 +1,120 @@
+"""No robot waits forever holding a member: sync timeouts, recovery before new work, reassignment."""
+
+from __future__ import annotations
+
+from appliance.execution.executor import Executor
+from appliance.execution.settings import ActionDurations, ExecutionSettings, LivenessSettings
+from appliance.execution.targets import Targets, robot_bases
+from appliance.execution.virtual import VirtualCobot
+from appliance.planning.planner import Plan, Planner
+from appliance.planning.settings import load_team
+from appliance.state.events import DetectEvent
+from tests.fixtures.reference_frame import provisional_design
+
+ROBOTS = ("cobot_1", "cobot_2")
+
+
+class Clock:
+    def __init__(self) -> None:
+        self.now = 0.0
+
+    def __call__(self) -> float:
+        return self.now
+
+
+def _rig(sync_timeout: float = 3.0, factor: float = 3.0):
+    clock = Clock()
+    design = provisional_design()
+    team = load_team("homogeneous")
+    drivers = {r: VirtualCobot(r, ActionDurations(), clock=clock) for r in ROBOTS}
+    for d in drivers.values():
+        d.timeout_factor = factor
+    targets = Targets(design, robot_bases(team, ExecutionSettings(), design))
+    executor = Executor(drivers, design, targets, clock, LivenessSettings(sync_timeout=sync_timeout))
+    return executor, drivers, clock, design, team
+
+
+def _plan(assign: dict[str, set[str]], t: int = 0) -> Plan:
+    return Plan(t, {c: frozenset(r) for c, r in assign.items()}, {c: i for i, c in enumerate(assign)},
+                frozenset(assign), replanned=True)
+
+
+def _kinds(driver: VirtualCobot) -> list[str]:
+    return [m.kind for w, m in driver.history if w == "start"]
+
+
+def test_a_partner_that_never_lifts_times_out_and_the_other_puts_the_member_back() -> None:
+    executor, drivers, clock, _, _ = _rig(sync_timeout=3.0, factor=100.0)
+    drivers["cobot_2"].stall_next.add("co_pick")  # its pick never finishes
+    executor.update(_plan({"bottom_plate": {"cobot_1", "cobot_2"}}))
+    failures = []
+    for _ in range(12):
+        failures += executor.tick().failures
+        clock.now += 1
+    assert len(failures) == 1 and "sync timeout: cobot_2" in failures[0].reason
+    assert _kinds(drivers["cobot_1"]) == ["move", "co_pick", "put_back", "retreat"]
+    put_back = [m for w, m in drivers["cobot_1"].history if w == "start" and m.kind == "put_back"][0]
+    pick = [m for w, m in drivers["cobot_1"].history if w == "start" and m.kind == "co_pick"][0]
+    assert put_back.target == pick.target and put_back.grip == "open"  # back on the stock
+    assert drivers["cobot_1"].holding is None
+    assert ("cancel", "co_pick") in [(w, m.kind) for w, m in drivers["cobot_2"].history]
+    assert executor.queues["cobot_1"].recovering() is False
+
+
+def test_recovery_runs_before_the_robot_takes_new_work() -> None:
+    executor, drivers, clock, _, _ = _rig()
+    executor.update(_plan({"stud_1": {"cobot_1"}, "stud_2": {"cobot_1"}}))
+    for _ in range(3):  # move, pick done, install running: it holds stud_1
+        executor.tick()
+        clock.now += 1
+    assert drivers["cobot_1"].holding == "stud_1"
+    executor.update(_plan({"stud_2": {"cobot_1"}}, 1))  # stud_1 cancelled (a person installed it)
+    for _ in range(6):
+        executor.tick()
+        clock.now += 1
+    assert _kinds(drivers["cobot_1"])[:7] == ["move", "pick", "install", "put_back", "retreat",
+                                              "move", "pick"]
+    assert executor.snapshot()["robots"][0]["state"] in ("busy", "idle")
+
+
+def test_a_partner_fault_during_co_install_lets_go_where_placed_and_the_task_fails_at_once() -> None:
+    executor, drivers, clock, _, _ = _rig()
+    executor.update(_plan({"bottom_plate": {"cobot_1", "cobot_2"}}))
+    for _ in range(2):  # move, co_pick; the lift barrier opens; co_install starts
+        executor.tick()
+        clock.now += 1
+    drivers["cobot_2"].stall_next.add("co_install")
+    executor.tick()  # co_install running on both
+    clock.now += 1
+    drivers["cobot_2"].inject("fault")
+    failures = []
+    for _ in range(4):
+        failures += executor.tick().failures
+        clock.now += 1
+    assert len(failures) == 1 and "fault" in failures[0].reason
+    assert _kinds(drivers["cobot_1"])[-2:] == ["release", "retreat"]
+    assert executor.unavailable() == ["cobot_2"]
+    assert executor.why_unavailable()["cobot_2"].startswith("fault")
+
+
+def test_a_faulted_robot_loses_its_task_to_the_partner_in_the_next_cycle() -> None:
+    executor, drivers, clock, design, team = _rig()
+    planner = Planner(design, team)
+    installed = {"bottom_plate"}
+    executor.update(planner.update(installed))
+    executor.tick()
+    clock.now += 1
+    task = executor.busy()["cobot_1"]
+    assert task is not None
+    drivers["cobot_1"].inject("fault")
+    report = executor.tick()  # the motion fails with the fault
+    clock.now += 1
+    assert [f.component_id for f in report.failures] == [task]
+    plan = planner.update(installed, DetectEvent(robot_failures=tuple(report.failures)),
+                          unavailable=executor.unavailable())
+    assert plan.assignments[task] == frozenset({"cobot_2"})
+    executor.update(plan)
+    executor.tick()
+    assert task in {executor.busy()["cobot_2"]} | {c for c, t in executor.tasks.items()
+                                                    if "cobot_2" in t.ctx.coalition}
+    assert executor.busy()["cobot_1"] is None
