@@ -14,7 +14,7 @@ else
 LLAMA_CMAKE :=
 endif
 
-.PHONY: fleet-soak setup test run bench lint clean apt
+.PHONY: test-field fleet-soak setup test run bench lint clean apt
 
 setup: $(STAMP)
 
@@ -44,6 +44,10 @@ run: setup
 # The fleet outage test with the one-minute outage of issue 16 (make test uses 3 s).
 fleet-soak: setup
 	FLEET_OUTAGE_S=60 $(PY) -m pytest -q tests/fleet/test_link.py -k outage
+
+# Field updates against `framewright run` as real processes (browser, software slots).
+test-field: setup
+	FRAMEWRIGHT_FIELD_TESTS=1 $(PY) -m pytest -q tests/updates -k field
 
 bench: setup
 	$(PY) -m tests.bench.run_all

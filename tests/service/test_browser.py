@@ -1,132 +1,190 @@
-"""The status page in headless Chromium (Debian's), driven over chromedriver's WebDriver API:
-it renders offline from the box alone, and a confirm tap (with the crew PIN) reaches the state."""
+"""The status page in headless Chromium (Debian's) through selenium and chromedriver, phone
+sized, over HTTPS on a loopback address configured as the LAN: the page loads, the crew logs
+in with the PIN, accepts a signed design from a USB stick, confirms an install, sees the state
+change, and after the service restarts the page recovers by itself.
+
+The service here is the real loop, store, update staging and uvicorn in this process (the
+truth camera keeps it fast); tests/updates/test_field_browser.py runs the same story against
+`framewright run` as a separate process (`make test-field`)."""
 
 from __future__ import annotations
 
-import base64
+import json
 import os
 import shutil
 import socket
-import subprocess
-import time
+import threading
 from pathlib import Path
 
-import httpx
 import pytest
 
-from tests.service.conftest import PIN
+from appliance.service.app import AppServices, create_app
+from appliance.service.auth import Authenticator
+from appliance.service.led import VirtualLed
+from appliance.service.loop import ServiceLoop
+from appliance.service.runner import start_http
+from appliance.service.tls import tls_for
+from appliance.state.store import Store
+from appliance.updates.service import attach
+from tests.fixtures.reference_frame import provisional_design
+from tests.service.conftest import make_config
+from tests.service.stages import build_test_services
+from tests.updates.conftest import make_office
 
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
 CHROMEDRIVER = shutil.which("chromedriver") or "/usr/bin/chromedriver"
 pytestmark = pytest.mark.skipif(not (Path(CHROMIUM).exists() and Path(CHROMEDRIVER).exists()),
                                 reason="Debian chromium and chromium-driver are not installed")
+LAN = "127.0.0.2"  # a loopback address standing in for the site network
+PIN = "583920"
+SITE = "browser site"
 
 
-def _free_port() -> int:
+def _free_port(host: str) -> int:
     with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
+        s.bind((host, 0))
         return int(s.getsockname()[1])
 
 
-class WebDriver:
-    """The few WebDriver commands the test needs, over plain HTTP."""
+class Box:
+    """The service (loop thread, staging, HTTPS) started and restarted on one store and port."""
 
-    def __init__(self, url: str, profile: Path) -> None:
-        self.http = httpx.Client(base_url=url, timeout=60, trust_env=False)
-        args = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-                "--disable-background-networking", "--disable-component-update", "--disable-sync",
-                "--disable-dev-shm-usage", f"--user-data-dir={profile}"]
-        caps = {"capabilities": {"alwaysMatch": {"browserName": "chrome", "goog:chromeOptions": {
-            "binary": CHROMIUM, "args": args}}}}
-        reply = self.http.post("/session", json=caps).json()["value"]
-        self.sid = reply["sessionId"]
-        self.cmd("POST", "timeouts", {"implicit": 15000, "script": 15000})
+    def __init__(self, tmp_path: Path) -> None:
+        office = make_office(tmp_path / "keys")
+        stick = tmp_path / "stick"
+        stick.mkdir()
+        new = dict(provisional_design().model_dump(mode="json"), frame_id="W2",
+                   wall_name="Wall two")
+        (stick / "wall-two.fwb").write_bytes(office.sign(json.dumps(new).encode(), "2",
+                                                         site=SITE, name="wall-two.json"))
+        self.config = make_config(tmp_path, loop_hz=10, http={"tls": "on"},
+                                  usb={"enabled": True, "mount_dir": str(stick), "poll_s": 0.05},
+                                  updates={"keys_dir": str(office.keys_dir)})
+        self.config.site_name = SITE
+        self.tmp, self.port = tmp_path, _free_port(LAN)
 
-    def cmd(self, method: str, path: str, body: dict | None = None):
-        r = self.http.request(method, f"/session/{self.sid}/{path}", json=body)
-        value = r.json()["value"]
-        if r.status_code != 200:
-            raise AssertionError(f"WebDriver {path}: {value}")
-        return value
+    def start(self) -> str:
+        from appliance.design.model import parse_design
 
-    def find(self, css: str) -> str:
-        found = self.cmd("POST", "element", {"using": "css selector", "value": css})
-        return next(iter(found.values()))
+        store = Store(self.config.service.store)
+        found = store.design()
+        if found is None:
+            design = provisional_design()
+            version = store.add_design(design.model_dump(mode="json"), "config")
+        else:
+            version, design = found[0], parse_design(found[1], "store")
+        self.loop = ServiceLoop(self.config.service, store,
+                                build_test_services(self.config, design), version, VirtualLed())
+        self.loop.settings_site = SITE
+        self.loop.resume()
+        self.hooks = attach(self.config, self.tmp,
+                            lambda c, d, b: build_test_services(c, d), self.loop)
+        tls = tls_for(self.config.service.http, LAN, self.tmp)
+        app = create_app(self.config, AppServices(self.loop, Authenticator(None, PIN),
+                                                  updates=self.hooks.updates,
+                                                  tls_fingerprint=tls.fingerprint))
+        self.http = start_http(app, LAN, self.port, tls)
+        self.stop_flag = threading.Event()
+        self.thread = threading.Thread(target=self.loop.run, args=(self.stop_flag,), kwargs={
+            "after_cycle": self.hooks.after_cycle, "between": self.hooks.between}, daemon=True)
+        self.thread.start()
+        return self.http.url
 
-    def click(self, css: str) -> None:
-        self.cmd("POST", f"element/{self.find(css)}/click", {})
+    def stop(self) -> None:
+        self.stop_flag.set()
+        self.thread.join(timeout=10)
+        self.loop.stopping.set()
+        self.http.stop()
+        self.loop.shutdown()
+        self.hooks.updates.ledger.close()
 
-    def type(self, css: str, text: str) -> None:
-        self.cmd("POST", f"element/{self.find(css)}/value", {"text": text})
 
-    def text(self, css: str) -> str:
-        return str(self.cmd("GET", f"element/{self.find(css)}/text"))
-
-    def wait_for(self, script: str) -> object:
-        """Run an async script that resolves when the page reaches the wanted state."""
-        return self.cmd("POST", "execute/async", {"script": script, "args": []})
-
-    def close(self) -> None:
-        self.http.delete(f"/session/{self.sid}")
-        self.http.close()
+@pytest.fixture
+def box(tmp_path):
+    b = Box(tmp_path)
+    os.environ.pop("NOTIFY_SOCKET", None)
+    yield b
+    if not b.stop_flag.is_set():
+        b.stop()
 
 
 @pytest.fixture
 def browser(tmp_path):
-    port = _free_port()
-    proc = subprocess.Popen([CHROMEDRIVER, f"--port={port}"], stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL)
-    try:
-        url = f"http://127.0.0.1:{port}"
-        deadline = time.monotonic() + 30
-        with httpx.Client(trust_env=False) as c:
-            while True:
-                try:
-                    if c.get(f"{url}/status", timeout=1).status_code == 200:
-                        break
-                except httpx.TransportError:
-                    if proc.poll() is not None or time.monotonic() > deadline:
-                        raise AssertionError("chromedriver did not start") from None
-                    try:
-                        proc.wait(timeout=0.05)  # wait for it to listen (or to exit)
-                    except subprocess.TimeoutExpired:
-                        pass
-        driver = WebDriver(url, tmp_path / "profile")
-        yield driver
-        driver.close()
-    finally:
-        proc.terminate()
-        proc.wait(timeout=10)
+    from selenium import webdriver
+    from selenium.webdriver.chrome.service import Service
+
+    options = webdriver.ChromeOptions()
+    options.binary_location = CHROMIUM
+    for arg in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage",
+                "--no-first-run", "--disable-background-networking", "--disable-sync",
+                "--disable-component-update", f"--user-data-dir={tmp_path / 'profile'}",
+                "--window-size=412,915"):  # a phone
+        options.add_argument(arg)
+    options.accept_insecure_certs = True  # the crew's phone trusts the box's certificate once
+    driver = webdriver.Chrome(service=Service(CHROMEDRIVER), options=options)
+    driver.set_window_size(412, 915)
+    yield driver
+    driver.quit()
 
 
-WAIT_INSTALLED = """
-const done = arguments[arguments.length - 1];
-const check = () => {
-  const li = document.querySelector("li[data-component='bottom_plate']");
-  if (li && li.classList.contains("installed")) done(li.className); else setTimeout(check, 50);
-};
-check();"""
+def page(browser):
+    """Waiting helpers: the page re-renders its lists on every update."""
+    from selenium.common.exceptions import NoSuchElementException, StaleElementReferenceException
+    from selenium.webdriver.common.by import By
+    from selenium.webdriver.support import expected_conditions as ec
+    from selenium.webdriver.support.ui import WebDriverWait
+
+    wait = WebDriverWait(browser, 20, poll_frequency=0.05)
+
+    def css(selector: str):
+        return wait.until(ec.presence_of_element_located((By.CSS_SELECTOR, selector)))
+
+    def click(selector: str) -> None:
+        def clicked(d) -> bool:
+            try:
+                d.find_element(By.CSS_SELECTOR, selector).click()
+                return True
+            except (StaleElementReferenceException, NoSuchElementException):
+                return False
+        wait.until(clicked)
+
+    def until_text(selector: str, fragment: str) -> None:
+        wait.until(ec.text_to_be_present_in_element((By.CSS_SELECTOR, selector), fragment))
+
+    def until_not_text(selector: str, fragments: tuple[str, ...]) -> None:
+        wait.until(lambda d: d.find_element(By.CSS_SELECTOR, selector).text not in fragments)
+
+    return css, click, until_text, until_not_text
 
 
-def test_confirm_tap_on_the_status_page_reaches_the_state(svc, browser, tmp_path):
-    svc.cycle()
-    browser.cmd("POST", "window/rect", {"width": 412, "height": 1400})
-    browser.cmd("POST", "url", {"url": svc.http.url})
-    assert "0 of 27 installed" in browser.text("#progress-text")
-    browser.click("li[data-component='bottom_plate'] button")
-    browser.find("#pin-form:not([hidden])")  # the phone is asked for the crew PIN once
-    browser.type("#pin", PIN)
-    browser.click("#pin-form button")
-    browser.wait_for("""const done = arguments[arguments.length - 1];
-      const check = () => document.getElementById('confirm-msg').textContent.startsWith('Stored')
-        ? done(true) : setTimeout(check, 50);
-      check();""")
-    assert [(c.component_id, c.action, c.who) for c in svc.store.confirmations()] == [
-        ("bottom_plate", "installed", "pin session 1 (127.0.0.1)")]
-    svc.cycle()  # the next state update uses the confirmation; the page follows over SSE
-    assert "installed" in browser.wait_for(WAIT_INSTALLED)
-    assert "bottom_plate" in svc.client.get("/state").json()["installed"]
-    shot = base64.b64decode(browser.cmd("GET", "screenshot"))
+def test_phone_logs_in_accepts_a_design_confirms_an_install_and_recovers_after_restart(
+        box, browser):
+    url = box.start()
+    assert url == f"https://{LAN}:{box.port}/"
+    css, click, until_text, until_not_text = page(browser)
+    browser.get(url)
+    until_text("#title", SITE)  # the read-only view loads for a LAN client without a login
+    until_text("#update-list li.pending", "design 2 W2 from usb:wall-two.fwb: pending")
+    css("#pin").send_keys(PIN)
+    click("#pin-form button")
+    until_text("#who", "logged in")
+    click("#update-list li.pending button.accept")
+    until_text("#title", "Wall two")  # switched in at the loop's next safe point
+    until_text("#update-list li.active", "accepted by pin session 1")
+    assert box.loop.services.design.frame_id == "W2"
+    click("li[data-component='bottom_plate'] button.install")
+    until_text("#confirm-msg", "Stored: bottom_plate installed")
+    css("li.installed[data-component='bottom_plate']")  # the next cycle's state, over SSE
+    assert "bottom_plate" in box.loop.installed
+
+    box.stop()
+    until_text("#health", "reconnecting")
+    box.start()
+    until_not_text("#health", ("reconnecting", "offline", "connecting"))
+    until_text("#title", "Wall two")  # the accepted design is still the one in force
+    css("li.installed[data-component='bottom_plate']")
+    until_text("#events", "resumed at cycle")  # what happened while away, from the store
+    shot = browser.get_screenshot_as_png()
     assert shot[:4] == b"\x89PNG"
     out = os.environ.get("FRAMEWRIGHT_SCREENSHOT_DIR")
     if out:
