@@ -38,7 +38,7 @@ from appliance.perception.settings import CalibrationSettings
 
 log = logging.getLogger(__name__)
 
-Source = Literal["markers", "cached", "camera.json"]
+Source = Literal["markers", "cached", "camera.json", "truth"]
 
 
 class PoseRefusedError(BadInputError):

@@ -102,9 +102,12 @@ def cmd_eval_pss(args: argparse.Namespace) -> int:
     config = _config(args.config)
     names = [n.strip() for n in args.backends.split(",") if n.strip()]
     from appliance.sim.dataset import ProgressBar
+    from appliance.workcell import load_workcell
 
+    workcell = load_workcell(args.workcell or config.workcell)
     result = evaluate(design, Path(args.dataset), names, config, max_frames=args.max_frames,
-                      progress=None if args.quiet else ProgressBar("frames"))
+                      progress=None if args.quiet else ProgressBar("frames"), pose=args.pose,
+                      workcell=workcell)
     if args.json:
         print(json.dumps(result.as_dict()))
     else:
@@ -139,4 +142,8 @@ def register(sub: Any) -> None:
     pss.add_argument("--max-frames", type=int, default=None, help="only the first N frames")
     pss.add_argument("--json", action="store_true", help="print the table as JSON")
     pss.add_argument("--quiet", action="store_true", help="no progress bar on stderr")
+    pss.add_argument("--pose", choices=["site", "oracle", "file"], default="site",
+                     help="site: every frame solved on its own as the box does (default); "
+                          "oracle: the simulator's true pose (an upper bound); file: camera.json")
+    pss.add_argument("--workcell", type=Path, default=None, help="the site's marker layout")
     pss.set_defaults(func=cmd_eval_pss)

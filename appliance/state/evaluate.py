@@ -3,7 +3,8 @@
 Accuracy is the share of design components whose installed/uninstalled status is right,
 per frame, averaged over frames; also the share of frames entirely right and the counts of
 false installed and false uninstalled. A back-end that cannot run is reported with the
-reason, never as a number.
+reason, never as a number. Each frame's pose is solved as a site would solve it
+(:mod:`appliance.state.eval_pose`); a refused frame is counted as refused, not scored.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from appliance.camera.frame import read_frame_dir
 from appliance.config import AppConfig
 from appliance.design.model import Design
 from appliance.errors import BadInputError
+from appliance.state.eval_pose import PoseStats, frame_pose
 from appliance.state.rules import build_rules
 from appliance.state.synthesis import synthesize
 
@@ -84,11 +86,15 @@ class EvalResult:
     frames: dict[str, int] = field(default_factory=dict)
     synth_ms: list[float] = field(default_factory=list)
     perceive_ms: list[float] = field(default_factory=list)
+    pose: PoseStats = field(default_factory=PoseStats)
+    refused: dict[str, int] = field(default_factory=dict)
+    flagged: dict[str, int] = field(default_factory=dict)
 
     def as_dict(self) -> dict[str, Any]:
         """The whole table as one JSON document."""
         return {
-            "frames": self.frames,
+            "frames": self.frames, "refused": self.refused, "flagged": self.flagged,
+            "pose": self.pose.as_dict(),
             "backends": {
                 name: ({"not_run": self.not_run[name]} if name in self.not_run else {
                     col: {s: cell.as_dict() for s, cell in by_set.items()}
@@ -137,12 +143,20 @@ def backend_for(name: str, config: AppConfig) -> tuple[AgentBackend | None, str]
 
 def evaluate(design: Design, dataset: Path, backends: list[str], config: AppConfig,
              max_frames: int | None = None,
-             progress: Callable[[int, int], None] | None = None) -> EvalResult:
-    """Run every back-end in every configuration on every frame of the dataset."""
+             progress: Callable[[int, int], None] | None = None, pose: str = "site",
+             workcell: Any = None) -> EvalResult:
+    """Run every back-end in every configuration on every frame of the dataset, each frame
+    perceived with the pose ``pose`` gives (site: solved on its own, as a site would)."""
+    from appliance.perception.calibration import _region, marker_layout
     from appliance.perception.pipeline import perceive
+    from appliance.perception.pose import PoseRefusedError, PoseSolver
+    from appliance.workcell import load_workcell
 
     frames = dataset_frames(dataset)[:max_frames]
-    result = EvalResult()
+    result = EvalResult(pose=PoseStats(mode=pose))
+    workcell = workcell or load_workcell(getattr(config, "workcell", None))
+    solver = PoseSolver(workcell, config.perception.calibration, None, design)
+    region = _region(workcell, marker_layout(workcell)[1])
     chains: dict[str, AgentChain] = {}
     for name in backends:
         backend, why = backend_for(name, config)
@@ -162,6 +176,18 @@ def evaluate(design: Design, dataset: Path, backends: list[str], config: AppConf
             setting = setting if setting in SETTINGS else "indoor"
             result.frames[setting] = result.frames.get(setting, 0) + 1
             truth_set = set(truth.get("installed", []))
+            try:
+                decision = frame_pose(frame, pose, solver, path)
+            except PoseRefusedError as exc:
+                result.pose.refuse(path.name, exc.problem)
+                result.refused[setting] = result.refused.get(setting, 0) + 1
+                if progress is not None:
+                    progress(number, len(frames))
+                continue
+            result.pose.add(path.name, decision, frame, region)
+            if not decision.reliable:
+                result.flagged[setting] = result.flagged.get(setting, 0) + 1
+            frame.camera = frame.camera.model_copy(update={"T_camera_design": decision.T.tolist()})
             t0 = time.perf_counter()
             perception = perceive(frame, design, config.perception)
             result.perceive_ms.append((time.perf_counter() - t0) * 1000)
@@ -205,7 +231,12 @@ def _pct(cell: Cell) -> str:
 def format_table(result: EvalResult) -> str:
     """Table III's form, then exact-frame accuracy and error counts per cell."""
     lines = [f"frames: indoor {result.frames.get('indoor', 0)}, "
-             f"outdoor {result.frames.get('outdoor', 0)}", ""]
+             f"outdoor {result.frames.get('outdoor', 0)}"
+             + "".join(f"; {s} refused {result.refused[s]} (not scored)" for s in SETTINGS
+                       if result.refused.get(s))
+             + "".join(f"; {s} flagged unreliable {result.flagged[s]} (scored)" for s in SETTINGS
+                       if result.flagged.get(s))]
+    lines += result.pose.lines(sum(result.frames.values())) + [""]
     head = ["back-end"] + [f"{s} {c}" for s in SETTINGS for c, _, _ in COLUMNS]
     rows = [head]
     for name in list(result.cells) + [n for n in result.not_run if n not in result.cells]:
