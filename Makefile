@@ -14,7 +14,7 @@ else
 LLAMA_CMAKE :=
 endif
 
-.PHONY: test-field fleet-soak setup test run bench lint clean apt
+.PHONY: test-field fleet-soak setup test run bench lint clean apt image image-test lock
 
 setup: $(STAMP)
 
@@ -58,3 +58,32 @@ lint: setup
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache .mypy_cache .ruff_cache
+
+# The box: a .deb with a hashed, bundled wheelhouse (image-build/README.md). The runtime
+# extras only: no dev/test tools, no onnx (unused), no ortools (`plan optimal` is a desk tool).
+BOX_EXTRAS := realsense llm systemd ur ifc
+# PyPI has no aarch64 wheels of pyrealsense2 and ifcopenshell: on the Jetson pyrealsense2 is
+# built from librealsense (EXTRA_WHEELS, image-build/README.md) and IFC import is left out.
+BOX_EXTRAS_ARM64 := llm systemd ur
+IMAGE_APT := debootstrap dpkg-dev
+image: setup
+	image-build/build-deb.sh
+
+# Installs the .deb into a clean debootstrapped bookworm root with no network for the install.
+image-test: image
+	@missing=""; for p in $(IMAGE_APT); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
+	if [ -n "$$missing" ]; then apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $$missing; fi
+	image-build/image-test.sh
+
+# Re-resolve the locks (hashes of every file of each pinned version) after a dependency change.
+lock: setup
+	$(PY) -m pip install -q uv
+	for target in amd64:3.11:x86_64-manylinux_2_36 arm64:3.10:aarch64-manylinux_2_35; do \
+	  IFS=: read arch py plat <<< "$$target"; \
+	  if [ $$arch = arm64 ]; then extras="$(addprefix --extra ,$(BOX_EXTRAS_ARM64))"; \
+	  else extras="$(addprefix --extra ,$(BOX_EXTRAS))"; fi; \
+	  $(VENV)/bin/uv pip compile pyproject.toml $$extras \
+	    --generate-hashes --no-header -q --python-version $$py --python-platform $$plat \
+	    -o image-build/lock/$$arch-py$${py/./}.txt; \
+	done
+

@@ -24,6 +24,8 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                    help="ask for every answer not given as a flag (on a terminal)")
     p.add_argument("--hostname", default=socket.gethostname(),
                    help="name the crew's phones reach the box by (shown in the status-page URL)")
+    p.add_argument("--steps", default="",
+                   help="only these steps, comma-separated (e.g. secrets); default all")
     for step in _steps():
         step.add_arguments(p)  # type: ignore[attr-defined]
     p.set_defaults(func=_provision)
@@ -32,9 +34,19 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
 def _provision(args: argparse.Namespace) -> int:
     from appliance.provision.core import Provision
 
+    from appliance.errors import BadInputError
+
     ctx = Provision(args, root=args.root.resolve())
+    steps = _steps()
+    wanted = {w.strip() for w in args.steps.split(",") if w.strip()}
+    known = {s.__name__.rsplit(".", 1)[-1] for s in steps}  # type: ignore[attr-defined]
+    if wanted - known:
+        raise BadInputError("--steps", f"unknown step {sorted(wanted - known)[0]!r}; "
+                            f"steps: {', '.join(sorted(known))}")
     lines: list[str] = []
-    for step in _steps():
+    for step in steps:
+        if wanted and step.__name__.rsplit(".", 1)[-1] not in wanted:  # type: ignore[attr-defined]
+            continue
         lines.extend(step.run(ctx))  # type: ignore[attr-defined]
     for line in lines:
         print(line)

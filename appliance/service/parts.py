@@ -58,6 +58,10 @@ class Retrying(Generic[T]):
         return (f"{self.name} missing: {self.error} (attempt {self.attempts}, next in "
                 f"{wait:.0f} s)")
 
+    def wait(self, timeout_s: float) -> bool:
+        """Wait up to `timeout_s` for the part; True when it is open."""
+        return self._ready.wait(timeout_s)
+
     def get(self) -> T:
         """The open part, or PartMissingError saying why not."""
         if self.value is None:
@@ -138,11 +142,19 @@ def sync_health(health: Any, parts: dict[str, Any]) -> None:
 
 
 def connect_later(name: str, driver: Any) -> Retrying[Any]:
-    """Connect a cobot driver in the background, retrying with back-off until it answers."""
+    """Connect a cobot driver in the background, retrying with back-off until it answers
+    (returns at once: wait for several with :func:`wait_all`)."""
     from appliance.service.support import PART_ERRORS
 
     def attempt() -> Any:
         driver.connect()
         return driver
 
-    return Retrying(name, attempt, errors=PART_ERRORS)
+    return Retrying(name, attempt, errors=PART_ERRORS, first_wait_s=0.0)
+
+
+def wait_all(parts: dict[str, Any], timeout_s: float = 1.5) -> None:
+    """Give parts opening side by side up to `timeout_s` in all for their first attempt."""
+    deadline = time.monotonic() + timeout_s
+    for part in parts.values():
+        part.wait(max(0.0, deadline - time.monotonic()))

@@ -212,6 +212,31 @@ def reflect_parts(loop: ServiceLoop) -> None:
         loop.health.degraded("led", problem)
 
 
+def loop_callbacks(loop: ServiceLoop, notifier: Notifier, worker: Worker, hooks: Any,
+                   progress: Callable[[], None] | None = None
+                   ) -> tuple[Callable[[], None], Callable[[], None]]:
+    """The loop's after-cycle and between-cycles callbacks: liveness marks for the watchdog,
+    parts onto /health, the update hooks, the stick read in the worker."""
+    per_cycle = hooks.then(progress)
+
+    def after_cycle() -> None:
+        notifier.idle()
+        reflect_parts(loop)
+        per_cycle()
+
+    def between() -> None:
+        notifier.busy()  # a loop stuck here is not pinged either
+        worker.drain()
+        if hooks.poll is not None and hooks.safe_point is not None:
+            worker.submit("usb", hooks.poll)  # reading and verifying a stick: in the worker
+            hooks.safe_point()
+        else:
+            hooks.between()
+        notifier.idle()
+
+    return after_cycle, between
+
+
 def run_service(config: Any, base: Path, build: BuildServices, *, max_cycles: int | None = None,
                 until_done: bool = False, host: str | None = None, port: int | None = None,
                 quiet: bool = False) -> int:
@@ -264,23 +289,7 @@ def run_service(config: Any, base: Path, build: BuildServices, *, max_cycles: in
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGTERM, signal.SIGINT)}
     progress = Progress(loop) if not quiet else None
     worker = Worker()
-    per_cycle = hooks.then(progress)
-
-    def after_cycle() -> None:
-        notifier.idle()
-        reflect_parts(loop)
-        per_cycle()
-
-    def between() -> None:
-        notifier.busy()  # a loop stuck here is not pinged either
-        worker.drain()
-        if hooks.poll is not None and hooks.safe_point is not None:
-            worker.submit("usb", hooks.poll)  # reading and verifying a stick: in the worker
-            hooks.safe_point()
-        else:
-            hooks.between()
-        notifier.idle()
-
+    after_cycle, between = loop_callbacks(loop, notifier, worker, hooks, progress)
     notifier.start_liveness()
     try:
         loop.run(stop, max_cycles=max_cycles, until_done=until_done, after_cycle=after_cycle,

@@ -13,7 +13,7 @@ from typing import Any
 
 from appliance.design.model import Design
 from appliance.service.estimator import PipelineEstimator
-from appliance.service.parts import BackgroundCamera, connect_later
+from appliance.service.parts import BackgroundCamera, connect_later, wait_all
 from appliance.service.ports import Services
 from appliance.service.preload import Preloading
 from appliance.service.simworld import ExecutionAdapter, SimWorld
@@ -63,6 +63,7 @@ def build_services(config: Any, design: Design, base: Path) -> Services:
         driver = open_driver(robot, config.execution, clock=clock)
         parts[robot.name] = connect_later(robot.name, driver)  # a missing bus is retried
         drivers[robot.name] = driver
+    wait_all(parts)  # connected robots are ready for the first cycle
     targets = build_targets(design, config.team, config.execution, workcell)
     people = PeopleTracker({c.component_id: c.geometry.bounding_box for c in design.components},
                            config.execution.people.hold_cycles, config.execution.people.enabled)

@@ -152,6 +152,16 @@ class Store:
         if result != "ok":
             raise StoreError(f"{self.path}: damaged: {result}")
 
+    def size_bytes(self) -> int:
+        """The database and its WAL on disk, bytes (0 for an in-memory store)."""
+        total = 0
+        for suffix in ("", "-wal", "-shm"):
+            try:
+                total += Path(str(self.path) + suffix).stat().st_size
+            except OSError:
+                continue
+        return total
+
     def journal_mode(self) -> str:
         """The SQLite journal mode in force (``wal``)."""
         return str(self._rows("PRAGMA journal_mode")[0][0])
