@@ -10,6 +10,7 @@
 # 4. systemd-analyze security --offline=true exposure of the main unit (fails above 2.5).
 set -euo pipefail
 cd "$(dirname "$0")/.."
+export PATH=$PATH:/usr/sbin:/sbin
 ARCH=$(dpkg --print-architecture)
 DEB=$(ls -t dist/framewright_*_"$ARCH".deb | head -1)
 VERSION=$(dpkg-deb -f "$DEB" Version)
