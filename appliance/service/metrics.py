@@ -65,6 +65,10 @@ class LoopCollector:
                                  labels=["version"])
         info.add_metric([__version__], 1)
         yield info
+        if getattr(loop, "fleet", None) is not None:
+            from appliance.fleet.metrics import fleet_metrics
+
+            yield from fleet_metrics(loop.fleet)
 
 
 def _labelled(kind: Any, name: str, help_text: str, label: str,

@@ -137,6 +137,11 @@ def test_two_cells_show_live_progress_on_the_fleet_page(two_cells: list[Process]
     assert health["connected"] and health["topic"] == "framewright/siteA/cell1"
     page = fleet_page.http.get("/")
     assert page.status_code == 200 and "fleet.js" in page.text
+    metrics = cells[0].http.get("/metrics").text
+    assert "framewright_fleet_connected 1.0" in metrics
+    assert 'framewright_fleet_queue{kind="event"}' in metrics
+    sent = [ln for ln in metrics.splitlines() if ln.startswith("framewright_fleet_acked_total")]
+    assert sent and float(sent[0].split()[-1]) > 0
 
 
 def _offer(office_keys: Path, fleet_page: Process, bundle: bytes, cell: str) -> None:
