@@ -25,6 +25,7 @@ from appliance.service.overlay import ConfirmationOverlay
 from appliance.service.ports import Estimate, Services
 from appliance.service.settings import ServiceSettings
 from appliance.service.support import PART_ERRORS, StageTimer, describe_event, plan_key
+from appliance.state.lumber import attend as attend_lumber
 from appliance.state.store import Confirmation, Severity, Store, StoreError
 
 log = logging.getLogger(__name__)
@@ -153,6 +154,7 @@ class ServiceLoop:
                            {"part": "perception"})
             return None
         self._timed("state", t0)
+        attend_lumber(self.health, self.event, getattr(estimate, "lumber", None))
         for stage, ms in estimate.timings_ms.items():
             self.timer.add(stage, ms / 1000.0)
         if self.health.ok("perception"):

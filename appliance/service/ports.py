@@ -34,6 +34,7 @@ class Estimate:
     fallback: str | None = None  # why the first back-end was not used, if it was not
     calibration_ok: bool = True
     occupied: list[str] | None = None  # members with a person / arm over them (None = unknown)
+    lumber: Any = None  # appliance.state.lumber.LumberCheck of this frame (None: not checked)
 
 
 class StateEstimator(Protocol):

@@ -11,7 +11,7 @@ from typing import Any
 
 def _design(path: str) -> Any:
     """A components.json (or a DXF, imported on the fly)."""
-    if path.lower().endswith(".dxf"):
+    if path.lower().endswith((".dxf", ".btlx", ".ifc")):
         from appliance.design.importer import import_design
 
         return import_design(path)
@@ -73,6 +73,12 @@ def cmd_state(args: argparse.Namespace) -> int:
     finally:
         chain.close()
     mark_state(state, pose)
+    from appliance.state.lumber import check_lumber
+
+    lumber = check_lumber(design, perception.evidence)
+    if lumber is not None and lumber.mismatch:
+        state.attention = [lumber.as_dict()]  # an extra key of state.json (contracts.md)
+        print(f"attention: {lumber.message}", file=sys.stderr)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     state.save(out / "state.json")
