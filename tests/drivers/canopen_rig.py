@@ -30,19 +30,26 @@ class CanopenRig:
     """Twins on their own Network (the robots' side), drivers on the box's."""
 
     def __init__(self, names: tuple[str, ...] = ("r",), heartbeat_ms: int = 50,
-                 speed_mps: float = 1.0, connect: bool = True) -> None:
+                 speed_mps: float = 1.0, connect: bool = True, box_timeout_ms: int = 150,
+                 durations: float = 2.0) -> None:
         self.channel = f"fw-test-{next(_channels)}"
         self.heartbeat_s = heartbeat_ms / 1000
         self.settings = CanopenSettings(interface="virtual", channel=self.channel,
                                         heartbeat_ms=heartbeat_ms, sdo_timeout_s=0.3)
-        self.robots = canopen.Network()
-        self.robots.NOTIFIER_CYCLE = 0.05
-        self.robots.connect(interface="virtual", channel=self.channel)
-        self.twins = {n: ArmTwin(i + 1, eds_path("framewright-arm"), self.robots, speed_mps)
-                      for i, n in enumerate(names)}
+        self.settings = self.settings.model_copy(update={"box_timeout_ms": box_timeout_ms})
+        self.nets: dict[str, canopen.Network] = {}  # each robot on its own cable
+        for name in names:
+            net = canopen.Network()
+            net.NOTIFIER_CYCLE = 0.05
+            net.connect(interface="virtual", channel=self.channel)
+            self.nets[name] = net
+        self.twins = {n: ArmTwin(i + 1, eds_path("framewright-arm"), self.nets[n], speed_mps,
+                                 reach_m=0.0) for i, n in enumerate(names)}
         self.drivers = {n: CanopenCobot(n, i + 1, self.settings,
-                                        ActionDurations(move=2, pick=2, install=2, co_pick=2,
-                                                        co_install=2, put_back=2, retreat=2))
+                                        ActionDurations(move=durations, pick=durations,
+                                                        install=durations, co_pick=durations,
+                                                        co_install=durations, release=durations,
+                                                        put_back=durations, retreat=durations))
                         for i, n in enumerate(names)}
         if connect:
             for d in self.drivers.values():
@@ -62,9 +69,15 @@ class CanopenRig:
     def peer_target(self) -> list[float] | None:
         return self.twin.target
 
+    def unplug(self, name: str) -> None:
+        """Pull one robot's cable: its twin no longer hears or reaches the bus."""
+        self.twins[name].silent = True
+        self.nets[name].disconnect()
+
     def close(self) -> None:
         for d in self.drivers.values():
             d.close()
-        for t in self.twins.values():
+        for name, t in self.twins.items():
             t.close()
-        self.robots.disconnect()
+            if self.nets[name].bus is not None:
+                self.nets[name].disconnect()

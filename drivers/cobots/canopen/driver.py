@@ -124,7 +124,10 @@ class CanopenCobot(CobotDriver):
         if settings.canopen.twins:
             from drivers.cobots.canopen.twins import ensure_twin
 
-            ensure_twin(settings.canopen, node_id)
+            reach = settings.cell(robot.name).reach_m
+            if reach is None and robot.reach_in is not None:
+                reach = robot.reach_in * 0.0254
+            ensure_twin(settings.canopen, node_id, reach_m=reach or 0.0)
         return cls(robot.name, node_id, settings.canopen, settings.durations_s,
                    settings.liveness.motion_timeout_factor)
 

@@ -43,8 +43,11 @@ class ArmTwin:
         grip_s: float = 0.2,
         box_node_id: int = 127,
         events: str | Path | None = None,
+        reach_m: float | None = None,
     ) -> None:
         self.node = canopen.LocalNode(node_id, str(eds))
+        if reach_m is not None:  # 0 = no limit (an arm on a track along the table)
+            self.node.set_data(0x2120, 0, struct.pack("<I", round(reach_m * 1000)))
         self.network = network
         self.speed = speed_mps
         self.grip_s = grip_s
@@ -231,7 +234,7 @@ class ArmTwin:
         reach = self.node.sdo[0x2120].raw / 1000
         self.accepted = ident
         self.flags = (self.flags | SETPOINT_ACK) & ~TARGET_REACHED
-        if math.dist(target[:3], (0.0, 0.0, 0.0)) > reach:
+        if reach and math.dist(target[:3], (0.0, 0.0, 0.0)) > reach:
             self._fault(EMCY_REACH, f"set-point {ident} out of reach")
             return
         travel = math.dist(self.pose[:3], [target[0], target[1], target[2] + approach]) + approach + retreat
@@ -350,6 +353,7 @@ def serve(argv: list[str] | None = None, ready: Callable[[ArmTwin], None] | None
     parser.add_argument("--speed", type=float, default=0.5, help="tool speed, m/s")
     parser.add_argument("--box-node-id", type=int, default=127)
     parser.add_argument("--events", default=None, help="append events as JSON lines here")
+    parser.add_argument("--reach-m", type=float, default=None, help="reach from the base (0 = any)")
     args = parser.parse_args(argv)
     settings = CanopenSettings(interface="socketcand", host=args.host, port=args.port,
                                channel=args.channel)
@@ -357,7 +361,7 @@ def serve(argv: list[str] | None = None, ready: Callable[[ArmTwin], None] | None
     network.NOTIFIER_CYCLE = 0.05
     network.connect()
     twin = ArmTwin(args.node_id, eds_path(args.eds), network, args.speed,
-                   box_node_id=args.box_node_id, events=args.events)
+                   box_node_id=args.box_node_id, events=args.events, reach_m=args.reach_m)
     done = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: done.set())
     signal.signal(signal.SIGINT, lambda *_: done.set())

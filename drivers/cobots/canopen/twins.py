@@ -70,7 +70,8 @@ def ensure_bridge(settings: CanopenSettings, timeout_s: float = 5.0) -> None:
         time.sleep(0.05)
 
 
-def ensure_twin(settings: CanopenSettings, node_id: int, speed_mps: float = 0.5) -> Path:
+def ensure_twin(settings: CanopenSettings, node_id: int, speed_mps: float = 0.5,
+                reach_m: float = 0.0) -> Path:
     """Start the twin for one node id unless it runs already; returns its event log."""
     ensure_bridge(settings)
     run = runtime_dir(settings)
@@ -80,7 +81,8 @@ def ensure_twin(settings: CanopenSettings, node_id: int, speed_mps: float = 0.5)
         _spawn(["drivers.cobots.canopen.twin", "--node-id", str(node_id), "--host", settings.host,
                 "--port", str(settings.port), "--channel", settings.channel, "--eds", settings.eds,
                 "--speed", str(speed_mps), "--box-node-id", str(settings.box_node_id),
-                "--events", str(events)], pid_file, run / f"node-{node_id}.log")
+                "--events", str(events), "--reach-m", str(reach_m)], pid_file,
+               run / f"node-{node_id}.log")
     return events
 
 
