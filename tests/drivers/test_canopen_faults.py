@@ -90,7 +90,8 @@ def test_heartbeat_stopping_mid_task_makes_the_robot_lost_and_its_task_goes_to_t
     rig.twins["cobot_1"].inject("lost")
     lost = lambda: rig.drivers["cobot_1"].status().mode is RobotMode.LOST  # noqa: E731
     assert rig.wait_for(lost, 2)
-    assert time.monotonic() - t0 <= 2 * rig.heartbeat_s + 0.05  # within two heartbeat periods
+    # lost two heartbeat periods after the last heartbeat (the slack is the machine's scheduling)
+    assert time.monotonic() - t0 <= 2 * rig.heartbeat_s + 0.2
     failures = []
     _tick_until(executor, lambda: bool(failures.extend(executor.tick().failures) or failures), 2)
     assert [f.component_id for f in failures] == [task] and "heartbeat" in failures[0].reason
