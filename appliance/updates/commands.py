@@ -6,8 +6,12 @@ import argparse
 import json
 import re
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from appliance.errors import BadInputError
+
+if TYPE_CHECKING:
+    from appliance.updates.slots import Slots
 
 DESIGN_SUFFIXES = (".dxf", ".btlx", ".ifc", ".json")
 
@@ -37,6 +41,67 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     v.add_argument("--site", help="refuse a bundle made for another site")
     v.add_argument("--fleet", help="the fleet this box belongs to")
     v.set_defaults(func=_verify)
+    register_update(sub)
+
+
+def register_update(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    """Add `framewright update`: software slots on the box (systemd calls boot and rollback)."""
+    p = sub.add_parser("update", help="software releases in slots: status, boot, rollback")
+    usub = p.add_subparsers(dest="update_command", metavar="ACTION", required=True)
+    for name, helptext, func in (
+            ("status", "the releases, the one in force and the one on trial", _status),
+            ("boot", "ExecStartPre=: count a start of a release on trial, roll back when it "
+             "has used its starts or passed its deadline", _boot),
+            ("rollback", "OnFailure=: go back to the last good release", _rollback),
+            ("healthy", "count one healthy cycle of the release on trial", _healthy)):
+        a = usub.add_parser(name, help=helptext)
+        a.add_argument("--prefix", type=Path, default=Path("/opt/framewright"))
+        a.add_argument("--max-boots", type=int, default=3)
+        a.add_argument("--deadline-s", type=float, default=300.0)
+        a.add_argument("--good-after", type=int, default=20)
+        a.add_argument("--reason", default="asked for on the command line")
+        a.set_defaults(func=func)
+
+
+def _slots(args: argparse.Namespace) -> Slots:
+    from appliance.updates.slots import Slots
+
+    return Slots(args.prefix, args.max_boots, args.deadline_s, args.good_after)
+
+
+def _print_state(slots: Slots) -> None:
+    from dataclasses import asdict
+
+    state = asdict(slots.state())
+    state.update(current=slots.current(), releases=slots.versions())
+    print(json.dumps(state))
+
+
+def _status(args: argparse.Namespace) -> int:
+    _print_state(_slots(args))
+    return 0
+
+
+def _boot(args: argparse.Namespace) -> int:
+    slots = _slots(args)
+    reason = slots.boot()
+    if reason:
+        print(f"rolled back to {slots.current()}: {reason}")
+    return 0
+
+
+def _rollback(args: argparse.Namespace) -> int:
+    slots = _slots(args)
+    target = slots.rollback(args.reason)
+    print(f"rolled back to {target}" if target else "nothing to roll back to")
+    return 0
+
+
+def _healthy(args: argparse.Namespace) -> int:
+    slots = _slots(args)
+    if slots.healthy_cycle():
+        print(f"release {slots.current()} marked good")
+    return 0
 
 
 def _keygen(args: argparse.Namespace) -> int:

@@ -119,16 +119,16 @@ class Ledger:
                           (entry_id,)).fetchall()
         return json.loads(rows[0][0]) if rows and rows[0][0] else None
 
-    def active(self) -> Entry | None:
-        """The entry in force."""
+    def active(self, kind: str = "design") -> Entry | None:
+        """The entry of a kind in force."""
         rows = self._exec(f"SELECT {_COLUMNS} FROM update_entries WHERE status = 'active' "
-                          "ORDER BY activated_at DESC LIMIT 1").fetchall()
+                          "AND kind = ? ORDER BY activated_at DESC LIMIT 1", (kind,)).fetchall()
         return Entry(*rows[0]) if rows else None
 
-    def by_status(self, status: str) -> list[Entry]:
-        """Entries with one status, oldest first."""
-        rows = self._exec(f"SELECT {_COLUMNS} FROM update_entries WHERE status = ? ORDER BY id",
-                          (status,)).fetchall()
+    def by_status(self, status: str, kind: str | None = "design") -> list[Entry]:
+        """Entries with one status (of one kind, None: any), oldest first."""
+        rows = self._exec(f"SELECT {_COLUMNS} FROM update_entries WHERE status = ? AND "
+                          "(? IS NULL OR kind = ?) ORDER BY id", (status, kind, kind)).fetchall()
         return [Entry(*r) for r in rows]
 
     def highest(self, kind: str) -> str | None:
@@ -146,14 +146,15 @@ class Ledger:
                           "status != 'refused' ORDER BY id LIMIT 1", (bundle_sha256,)).fetchall()
         return Entry(*rows[0]) if rows else None
 
-    def activate(self, entry_id: int, design_version: int, who: str) -> None:
-        """Make an entry the one in force; the previous one stays, inactive."""
+    def activate(self, entry_id: int, design_version: int | None, who: str) -> None:
+        """Make an entry the one of its kind in force; the previous one stays, inactive."""
         now = time.time()
         with self._lock:
             try:
                 self._db.execute("BEGIN IMMEDIATE")
                 self._db.execute("UPDATE update_entries SET status = 'inactive' "
-                                 "WHERE status = 'active'")
+                                 "WHERE status = 'active' AND kind = (SELECT kind FROM "
+                                 "update_entries WHERE id = ?)", (entry_id,))
                 self._db.execute(
                     "UPDATE update_entries SET status = 'active', design_version = ?, "
                     "accepted_by = ?, accepted_at = ?, activated_at = ?, healthy_cycles = 0 "

@@ -10,6 +10,7 @@ from typing import Any
 
 from appliance.design.model import Design
 from appliance.updates.ledger import Ledger
+from appliance.updates.slots import Slots
 from appliance.updates.staging import Updates
 
 
@@ -67,6 +68,8 @@ def attach(config: Any, base: Path, build: Callable[[Any, Design, Path], Any],
         return version
 
     updates.switch = switch
+    slots = running_slots(settings)
+    updates.slots = slots
     updates.adopt(loop.design_version, loop.services.design, str(config.design))
     pending = updates.ledger.by_status("pending")
     if pending:
@@ -91,6 +94,31 @@ def attach(config: Any, base: Path, build: Callable[[Any, Design, Path], Any],
         safe_point()
 
     def after_cycle() -> None:
-        updates.after_cycle(healthy=loop.health.overall() == "ok")
+        healthy = loop.health.overall() == "ok"
+        updates.after_cycle(healthy=healthy)
+        if slots is not None:
+            software_health(slots, healthy, loop.event, updates.restart)
 
     return UpdateHooks(updates, between, after_cycle, poll, safe_point)
+
+
+def running_slots(settings: Any) -> Slots | None:
+    """The software slots, when this box runs its release from <prefix>/current."""
+    slots = Slots(settings.releases_prefix, settings.max_boots, settings.healthy_deadline_s,
+                  settings.good_after_cycles)
+    return slots if slots.current_link.is_symlink() else None
+
+
+def software_health(slots: Slots, healthy: bool, event: Callable[..., None],
+                    restart: Callable[[str], None]) -> None:
+    """A release on trial: good after N healthy cycles, rolled back when overdue."""
+    if slots.overdue():
+        state = slots.state()
+        target = slots.rollback(f"not healthy within {slots.deadline_s:g} s")
+        event("update", "attention", f"software {state.trying} rolled back to {target}: not "
+              f"healthy within {slots.deadline_s:g} s")
+        if target is not None:
+            restart(target)
+    elif healthy and slots.healthy_cycle():
+        event("update", "info", f"software {slots.current()} marked good after "
+              f"{slots.good_after_cycles} healthy cycles")

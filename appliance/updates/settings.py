@@ -40,3 +40,5 @@ class UpdateSettings(BaseModel):
                                   description="software slots: <prefix>/releases/<version>")
     healthy_deadline_s: float = Field(300.0, gt=0, le=86400,
                                       description="a new release must be good within this time")
+    max_boots: int = Field(3, ge=1, le=100, description="starts a new release gets to become "
+                           "healthy before it is rolled back")

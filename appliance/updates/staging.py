@@ -23,6 +23,7 @@ from appliance.updates.errors import BundleRefused, UpdateError
 from appliance.updates.keys import TrustStore
 from appliance.updates.ledger import Entry, Ledger
 from appliance.updates.settings import UpdateSettings
+from appliance.updates.slots import Slots
 from appliance.updates.worker import import_limited
 
 log = logging.getLogger(__name__)
@@ -32,6 +33,15 @@ EventFn = Callable[..., None]
 SwitchFn = Callable[[Design, str], int]
 ATTENTION_REFUSED = "update-refused"
 ATTENTION_PENDING = "update-pending"
+
+
+#: exit status that asks systemd (Restart=on-failure) to start the service again
+RESTART_EXIT = 75
+
+
+def _exit_for_restart(version: str) -> None:
+    """Leave the loop so that systemd starts the new release (the loop's finally cleans up)."""
+    raise SystemExit(RESTART_EXIT)
 
 
 @dataclass
@@ -57,6 +67,8 @@ class Updates:
         self._queue: queue.Queue[tuple[int, str]] = queue.Queue()
         self._lock = threading.Lock()  # one bundle staged at a time
         self.switch: SwitchFn | None = None
+        self.slots: Slots | None = None  # software releases, when the box runs from slots
+        self.restart: Callable[[str], None] = _exit_for_restart
 
     # -- trust and versions ----------------------------------------------------------------
     def trust(self) -> TrustStore:
@@ -76,6 +88,10 @@ class Updates:
             top = self.ledger.highest(kind)
             if top is not None:
                 out[kind] = top
+        running = self.slots.current() if self.slots is not None else None
+        if running is not None and ("package" not in out or
+                                    version_key(running) > version_key(out["package"])):
+            out["package"] = running
         return out
 
     def verify(self, source: Path | bytes, name: str | None = None) -> Verified:
@@ -110,9 +126,11 @@ class Updates:
             if floor is not None and version_key(m.version) <= version_key(floor):
                 raise BundleRefused(name, "older", f"{m.kind} version {m.version} is not newer "
                                                    f"than the installed {floor}")
+            if m.kind == "package":
+                return self._stage_package(verified, origin, name)
             if m.kind != "design":
-                raise BundleRefused(name, "malformed", f"a {m.kind} bundle is not a design; "
-                                    "hand it to the software slots")
+                raise BundleRefused(name, "malformed", f"{m.kind} bundles are not applied by "
+                                    "this version of the box")
             design = self._import(verified, name)
             entry = self.ledger.add("design", m.version, origin, verified.sha256, "pending",
                                     frame_id=design.frame_id, design=design.model_dump(mode="json"),
@@ -123,6 +141,20 @@ class Updates:
         self.event("update", "info", f"{name}: design version {m.version} ({design.frame_id}, "
                    f"{len(design.components)} components) staged, waiting for acceptance",
                    {"entry": entry.id, "version": m.version, "origin": origin})
+        return Staged(entry)
+
+    def _stage_package(self, verified: Verified, origin: str, name: str) -> Staged:
+        """Unpack a software release into its slot and hold it as pending."""
+        if self.slots is None:
+            raise BundleRefused(name, "malformed", "this box does not run from software slots")
+        m = verified.manifest
+        version = self.slots.install(verified, name)
+        entry = self.ledger.add("package", version, origin, verified.sha256, "pending",
+                                frame_id=None, note=m.note or None)
+        self.attention(ATTENTION_PENDING, f"software {version} from {origin} waits for the "
+                       "crew to accept it (the service restarts into it)")
+        self.event("update", "info", f"{name}: software {version} installed in its slot, "
+                   "waiting for acceptance", {"entry": entry.id, "version": version})
         return Staged(entry)
 
     def _import(self, verified: Verified, name: str) -> Design:
@@ -151,8 +183,8 @@ class Updates:
     def accept(self, entry_id: int, who: str) -> Entry:
         """Queue an entry for activation at the next safe point (crew accept or re-activate)."""
         entry = self.ledger.get(entry_id)
-        if entry is None or entry.kind != "design":
-            raise BadInputError("update", f"no design entry {entry_id}")
+        if entry is None or entry.kind not in ("design", "package"):
+            raise BadInputError("update", f"no design or software entry {entry_id}")
         if entry.status not in ("pending", "inactive", "active"):
             raise BadInputError("update", f"entry {entry_id} is {entry.status}; it cannot be "
                                           "activated")
@@ -173,7 +205,7 @@ class Updates:
     def rollback(self, who: str) -> Entry:
         """Queue the design in force before the current one."""
         active = self.ledger.active()
-        earlier = [e for e in self.ledger.entries() if e.status == "inactive"
+        earlier = [e for e in self.ledger.entries() if e.status == "inactive" and e.kind == "design"
                    and e.activated_at is not None
                    and (active is None or (e.activated_at or 0) < (active.activated_at or 0))]
         if not earlier:
@@ -194,6 +226,8 @@ class Updates:
 
     def _activate(self, entry_id: int, who: str) -> Entry | None:
         entry = self.ledger.get(entry_id)
+        if entry is not None and entry.kind == "package":
+            return self._activate_package(entry, who)
         data = self.ledger.design(entry_id)
         if entry is None or data is None or self.switch is None:
             return None
@@ -214,8 +248,20 @@ class Updates:
                    {"entry": entry_id, "design_version": version, "who": who})
         return self.ledger.get(entry_id)
 
+    def _activate_package(self, entry: Entry, who: str) -> Entry | None:
+        if self.slots is None:
+            return None
+        self.slots.switch(entry.version)
+        self.ledger.activate(entry.id, None, who)
+        self._pending_attention()
+        self.event("update", "info", f"software {entry.version} accepted by {who}: restarting "
+                   f"into it (rolled back unless healthy within {self.slots.deadline_s:g} s)",
+                   {"entry": entry.id, "who": who})
+        self.restart(entry.version)
+        return self.ledger.get(entry.id)
+
     def _pending_attention(self) -> None:
-        pending = self.ledger.by_status("pending")
+        pending = self.ledger.by_status("pending", None)
         if pending:
             p = pending[-1]
             self.attention(ATTENTION_PENDING, f"design version {p.version} ({p.frame_id}) "

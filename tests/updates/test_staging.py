@@ -82,7 +82,7 @@ def test_refusals_change_nothing_and_are_listed(tmp_path, office):
         with pytest.raises(BundleRefused):
             box.updates.receive(bad, "usb:bad")
     assert len(box.in_force) == 1 and box.updates.ledger.active().version == "5"
-    refused = box.updates.ledger.by_status("refused")
+    refused = box.updates.ledger.by_status("refused", None)
     assert len(refused) == 4 and "update-refused" in box.attention
     assert [e for e in box.events if e[1] == "attention"]
 

@@ -1,0 +1,202 @@
+"""Software slots: each release in its own folder, a `current` link switched atomically, and an
+automatic way back, as RAUC and Mender do for whole images.
+
+Layout under the prefix (default /opt/framewright): ``releases/<version>/`` (the .deb's
+``opt/framewright/`` tree), ``current`` -> ``releases/<version>``, and ``slots.json``: the
+release being tried, its boot counter and deadline, the last good one. A release on trial
+must reach READY and N healthy cycles before its deadline; `boot()` (ExecStartPre=) counts
+each start and rolls back when the counter runs out or the deadline has passed, and the
+unit's OnFailure= runs `framewright update rollback` when systemd gives up.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import tempfile
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+from appliance.updates.bundle import Verified, version_key
+from appliance.updates.errors import BundleRefused, SlotError
+
+PACKAGE = "framewright"
+DEB_ROOT = Path("opt/framewright")
+
+
+@dataclass
+class SlotState:
+    """What slots.json holds."""
+
+    good: str | None = None
+    trying: str | None = None
+    previous: str | None = None
+    boots: int = 0
+    deadline: float | None = None
+    healthy_cycles: int = 0
+    last_rollback: str | None = None
+
+
+class Slots:
+    """The releases under one prefix."""
+
+    def __init__(self, prefix: Path, max_boots: int = 3, deadline_s: float = 300.0,
+                 good_after_cycles: int = 20) -> None:
+        self.prefix, self.max_boots = Path(prefix), max_boots
+        self.deadline_s, self.good_after_cycles = deadline_s, good_after_cycles
+        self.releases = self.prefix / "releases"
+        self.current_link = self.prefix / "current"
+        self.state_file = self.prefix / "slots.json"
+
+    # -- state ----------------------------------------------------------------------------
+    def state(self) -> SlotState:
+        """slots.json (empty when none yet)."""
+        try:
+            return SlotState(**json.loads(self.state_file.read_text(encoding="utf-8")))
+        except FileNotFoundError:
+            return SlotState(good=self.current())
+        except (OSError, ValueError, TypeError) as exc:
+            raise SlotError(f"{self.state_file}: unreadable slot state: {exc}") from None
+
+    def _save(self, state: SlotState) -> None:
+        self.prefix.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=self.prefix, prefix=".slots-")
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            json.dump(asdict(state), f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, self.state_file)
+
+    def current(self) -> str | None:
+        """The release `current` points at."""
+        try:
+            return Path(os.readlink(self.current_link)).name
+        except OSError:
+            return None
+
+    def versions(self) -> list[str]:
+        """Installed releases, oldest first."""
+        if not self.releases.is_dir():
+            return []
+        return sorted((p.name for p in self.releases.iterdir() if p.is_dir()
+                       and not p.name.startswith(".")), key=version_key)
+
+    # -- install and switch ----------------------------------------------------------------
+    def install(self, verified: Verified, name: str = "bundle") -> str:
+        """Unpack the bundle's .deb into releases/<version> (the running one is untouched)."""
+        f = verified.manifest.file("package")
+        if f is None:
+            raise BundleRefused(name, "malformed", "no .deb in this bundle")
+        version = verified.manifest.version
+        if version in self.versions():
+            raise BundleRefused(name, "older", f"release {version} is already installed")
+        self.releases.mkdir(parents=True, exist_ok=True)
+        work = Path(tempfile.mkdtemp(dir=self.releases, prefix=f".{version}-"))
+        try:
+            deb = work / f.name
+            deb.write_bytes(verified.payload[f.name])
+            fields = self._deb_fields(deb, name)
+            if fields.get("Package") != PACKAGE:
+                raise BundleRefused(name, "malformed", f"package {fields.get('Package')!r} is "
+                                                       f"not {PACKAGE}")
+            if version_key(fields.get("Version", "0")) != version_key(version):
+                raise BundleRefused(name, "tampered", f"the .deb is version "
+                                    f"{fields.get('Version')}, the manifest says {version}")
+            tree = work / "tree"
+            self._run(["dpkg-deb", "-x", str(deb), str(tree)], name)
+            root = tree / DEB_ROOT if (tree / DEB_ROOT).is_dir() else tree
+            os.replace(root, self.releases / version)
+        finally:
+            shutil.rmtree(work, ignore_errors=True)
+        return version
+
+    @staticmethod
+    def _run(args: list[str], name: str) -> str:
+        try:
+            out = subprocess.run(args, capture_output=True, text=True, timeout=300, check=True)
+        except FileNotFoundError:
+            raise SlotError("dpkg-deb is not installed") from None
+        except subprocess.CalledProcessError as exc:
+            raise BundleRefused(name, "malformed", f"not a .deb: {exc.stderr.strip()[:200]}"
+                                ) from None
+        return out.stdout
+
+    def _deb_fields(self, deb: Path, name: str) -> dict[str, str]:
+        text = self._run(["dpkg-deb", "-f", str(deb), "Package", "Version"], name)
+        return dict(line.split(": ", 1) for line in text.splitlines() if ": " in line)
+
+    def _point(self, version: str) -> None:
+        """Switch `current` atomically (a new link renamed over the old one)."""
+        if not (self.releases / version).is_dir():
+            raise SlotError(f"release {version} is not installed under {self.releases}")
+        tmp = self.prefix / f".current-{os.getpid()}"
+        if tmp.is_symlink():
+            tmp.unlink()
+        os.symlink(Path("releases") / version, tmp)
+        os.replace(tmp, self.current_link)
+
+    def adopt(self, version: str) -> None:
+        """Make an installed release the good one in force (first install, tests)."""
+        self._point(version)
+        self._save(SlotState(good=version))
+
+    def switch(self, version: str) -> SlotState:
+        """Put a release on trial: `current` points at it, the good one is kept to return to."""
+        state = self.state()
+        previous = state.good or self.current()
+        self._point(version)
+        state = SlotState(good=previous, trying=version, previous=previous, boots=0,
+                          deadline=time.time() + self.deadline_s)
+        self._save(state)
+        return state
+
+    def rollback(self, reason: str) -> str | None:
+        """Back to the last good release; returns it (None when there is nothing to go to)."""
+        state = self.state()
+        target = state.good or state.previous
+        if target is None or target == self.current() and state.trying is None:
+            return None
+        self._point(target)
+        self._save(SlotState(good=target, last_rollback=f"{state.trying}: {reason}"))
+        return target
+
+    # -- boot and health -------------------------------------------------------------------
+    def boot(self) -> str | None:
+        """At each start (ExecStartPre=): count the boot of a release on trial; roll back when
+        it has used its boots or passed its deadline. Returns the rollback reason, if any."""
+        state = self.state()
+        if state.trying is None:
+            return None
+        if state.boots >= self.max_boots:
+            reason = f"did not become healthy in {self.max_boots} starts"
+        elif state.deadline is not None and time.time() > state.deadline:
+            reason = f"not healthy within {self.deadline_s:g} s"
+        else:
+            state.boots += 1
+            self._save(state)
+            return None
+        self.rollback(reason)
+        return reason
+
+    def healthy_cycle(self) -> bool:
+        """Count a healthy cycle of the release on trial; True when this made it good."""
+        state = self.state()
+        if state.trying is None:
+            return False
+        if state.deadline is not None and time.time() > state.deadline:
+            return False
+        state.healthy_cycles += 1
+        if state.healthy_cycles >= self.good_after_cycles:
+            self._save(SlotState(good=state.trying))
+            return True
+        self._save(state)
+        return False
+
+    def overdue(self) -> bool:
+        """Whether the release on trial has passed its deadline without becoming good."""
+        state = self.state()
+        return state.trying is not None and state.deadline is not None and \
+            time.time() > state.deadline
