@@ -65,9 +65,10 @@ class URSettings(BaseModel):
     stop_decel: float = Field(2.0, gt=0, le=150, description="deceleration of a cancel or halt (stopL), m/s^2")
     keepalive_hz: float = Field(20.0, ge=2, le=250, description="how often the box kicks the controller's RTDE watchdog")
     watchdog_hz: float = Field(
-        4.0, ge=0.5, le=100, description="the controller stops the program when not kicked this often"
+        2.0, ge=0.5, le=100,
+        description="the controller stops the program (and the arm) when not kicked this often",
     )
-    lost_after_s: float = Field(0.3, gt=0, le=10, description="no new RTDE state this long = robot lost")
+    lost_after_s: float = Field(1.0, gt=0, le=10, description="no new RTDE state this long = robot lost")
     gripper_io: Literal["tool", "standard"] = Field("tool", description="digital output bank of the gripper")
     gripper_output: int = Field(0, ge=0, le=7, description="digital output that closes the gripper (high = closed)")
     gripper_input: int | None = Field(
@@ -80,6 +81,10 @@ class URSettings(BaseModel):
     )
     connect_timeout_s: float = Field(15.0, gt=0, le=120, description="reach, power on and start the script")
     power_on: bool = Field(True, description="power on and release the brakes at connect when safety allows")
+    twins: bool = Field(
+        False, description="start a UR controller emulator per robot in its own process (no hardware); "
+        "a robot without a host gets a loopback address of its own; the twin ignores the arm's reach",
+    )
 
 
 class RobotCell(BaseModel):

@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 
 from drivers.cobots.ur import protocol as p
-from drivers.cobots.ur.kinematics import HOME_Q, Arm, Move
+from drivers.cobots.ur.kinematics import HOME_Q, Arm, IKError, Move
 
 log = logging.getLogger("framewright.ur_emulator")
 
@@ -57,6 +57,7 @@ class Controller:
     version: tuple[int, int, int, int] = (5, 15, 2, 118000)
     timing: Timing = field(default_factory=Timing)
     remote_control: bool = True
+    reach_any: bool = False  # demo twin: a pose out of the arm's reach is reached anyway
     home_q: tuple[float, ...] = HOME_Q
     clock: Callable[[], float] = time.monotonic
 
@@ -83,6 +84,7 @@ class Controller:
         self.watchdogs: list[Watchdog] = []
         self.payload = 0.0
         self.last_target: list[float] | None = None
+        self.free_tcp: list[float] | None = None  # where a free move left the TCP
         self.events: list[Event] = []
         self.started = self.clock()
         self._cache: tuple[float, np.ndarray] | None = None
@@ -108,8 +110,7 @@ class Controller:
                 self.pending_mode = None
                 self.note("robot_mode", p.ROBOT_MODES[self.robot_mode])
             if self.move is not None and self.move.profile.done(now):
-                self.q = self.move.q_at(now)
-                self.move = None
+                self._settle(now)
             for wd in list(self.watchdogs):
                 last = max(self.input_updates.get(wd.variable, 0.0), wd.armed_at)
                 if now - last > 1.0 / wd.min_frequency and wd.action != "ignore":
@@ -118,6 +119,15 @@ class Controller:
                     break
             if self.program is not None:
                 self.program.step(now)
+
+    def _settle(self, now: float) -> None:
+        """The current move is over (or cut short): keep where it left the arm."""
+        if self.move is not None:
+            self.q = self.move.q_at(now)
+            if self.move.free:
+                self.free_tcp = self.move.tcp_at(now)
+            self.move = None
+            self._cache = None
 
     def joints(self) -> np.ndarray:
         """Joint positions now (cached for 2 ms: the controller's own cycle)."""
@@ -135,12 +145,33 @@ class Controller:
             return self.move is not None and not self.move.profile.done(self.clock())
 
     # -- motion -------------------------------------------------------------------
+    def tcp(self) -> list[float]:
+        """The TCP pose now."""
+        with self.lock:
+            if self.move is not None and self.move.free:
+                return self.move.tcp_at(self.clock())
+            return self.free_tcp or self.arm.fk(self.joints())
+
     def start_move(self, kind: str, target: list[float], v: float, a: float) -> Move:
-        """Begin a moveJ ('movej', joint target) or moveL ('movel', pose target)."""
+        """Begin a moveJ ('movej', joint target) or moveL ('movel', pose target).
+
+        With reach_any, a moveL the arm cannot make (IKError) moves the TCP anyway.
+        """
         with self.lock:
             now = self.clock()
+            start = self.tcp()
             self.q = self.joints().copy()
-            self.move = Move(self.arm, kind, self.q, target, v, a, now, self.speed_fraction)
+            try:
+                if self.free_tcp is not None and kind == "movel":
+                    raise IKError("continuing a free move")
+                self.move = Move(self.arm, kind, self.q, target, v, a, now, self.speed_fraction)
+                self.free_tcp = None
+            except IKError:
+                if not self.reach_any or kind != "movel":
+                    raise
+                self.move = Move(self.arm, kind, self.q, target, v, a, now, self.speed_fraction,
+                                 p0=start, free=True)
+                self.free_tcp = list(target)
             self.last_target = list(target) if kind == "movel" else self.arm.fk(target)
             self._cache = None
             self.note(kind, f"to {[round(x, 4) for x in target]} in {self.move.profile.duration:.3f} s")
@@ -178,9 +209,7 @@ class Controller:
     def halt_now(self, reason: str) -> None:
         """A category 0/1 stop (fault, e-stop): the arm stands still at once, power goes."""
         with self.lock:
-            self.q = self.joints().copy()
-            self.move = None
-            self._cache = None
+            self._settle(self.clock())
             self.stop_program(reason)
             self.pending_mode = None
             self.robot_mode = p.POWER_OFF
@@ -252,6 +281,7 @@ class Controller:
             self.move = None
             self._cache = None
             self.q = np.array(self.home_q, float)
+            self.free_tcp = None
             self.safety_mode = p.NORMAL
             self.pstop_at = None
             self.pending_mode = None
@@ -341,7 +371,7 @@ class Controller:
             return out
 
     def _fields(self, q: np.ndarray, now: float) -> dict[str, Any]:
-        tcp = self.arm.fk(q)
+        tcp = self.tcp()
         speed = self.move.speed(now) if self.move is not None else 0.0
         status = (1 if self.robot_mode in (p.POWER_ON, p.IDLE, p.RUNNING) else 0) | (
             2 if self.runtime_state == p.PLAYING else 0
@@ -381,7 +411,7 @@ class Controller:
                 "program": self.program_name if self.program is not None else None,
                 "moving": self.moving(),
                 "q": [round(float(v), 6) for v in q],
-                "tcp": [round(v, 6) for v in self.arm.fk(q)],
+                "tcp": [round(v, 6) for v in self.tcp()],
                 "digital_out": self.digital_out,
                 "last_target": self.last_target,
                 "tool_out": [(self.digital_out >> 16) & 1, (self.digital_out >> 17) & 1],

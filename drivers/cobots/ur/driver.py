@@ -36,6 +36,7 @@ from appliance.execution.settings import ExecutionSettings, URSettings
 from appliance.planning.settings import RobotSettings
 from drivers.cobots.ur import protocol as p
 from drivers.cobots.ur.link import Snapshot, URLink, safety_error
+from drivers.cobots.ur.twins import Twin, twin_host
 
 _MODES = {
     "CobotProtectiveStopError": RobotMode.PROTECTIVE_STOP,
@@ -84,8 +85,8 @@ class URCobot(CobotDriver):
     """One UR e-Series robot at `host`, driven through ur-rtde."""
 
     def __init__(self, name: str, host: str, settings: URSettings | None = None,
-                 clock: Callable[[], float] = time.monotonic) -> None:
-        self.name, self.host = name, host
+                 clock: Callable[[], float] = time.monotonic, twin: Twin | None = None) -> None:
+        self.name, self.host, self.twin = name, host, twin
         self.s = settings or URSettings()
         self.clock = clock
         self.shared = _Shared()
@@ -101,6 +102,9 @@ class URCobot(CobotDriver):
                       clock: Callable[[], float] | None = None, seed: int = 0) -> URCobot:
         """The driver of one configured robot (`execution.robots.<name>.host` is required)."""
         host = settings.cell(robot.name).host
+        if settings.ur.twins:
+            host = host or twin_host(robot.name)
+            return cls(robot.name, host, settings.ur, twin=Twin(robot.name, host))
         if not host:
             raise ConfigError(None, f"execution.robots.{robot.name}.host is required for driver 'ur'")
         return cls(robot.name, host, settings.ur)
@@ -110,6 +114,8 @@ class URCobot(CobotDriver):
         """Reach the controller, power it up, start the control script and the worker."""
         if self.worker is not None and self.worker.is_alive():
             return
+        if self.twin is not None:
+            self.twin.start()
         link = URLink(self.name, self.host, self.s)
         link.open(timeout_s if timeout_s is not None else self.s.connect_timeout_s)
         self.link, self.identity = link, dict(link.identity)
@@ -127,6 +133,8 @@ class URCobot(CobotDriver):
         """Halt, stop the control script, disconnect (safe twice)."""
         worker = self.worker
         if worker is None:
+            if self.twin is not None:
+                self.twin.stop()
             return
         done: Future[None] = Future()
         self.requests.put(("close", done))
@@ -141,6 +149,8 @@ class URCobot(CobotDriver):
                 if job.state is MotionState.RUNNING:
                     job.state, job.reason = MotionState.CANCELLED, "driver closed"
             self.shared.connected = False
+        if self.twin is not None:
+            self.twin.stop()
 
     def start(self, motion: Motion) -> int:
         """Queue a motion (approach, target, gripper, retreat); raises if the robot is not ready."""

@@ -14,12 +14,14 @@ one JSON line: `state`, `protective_stop`, `estop`, `estop system`, `estop relea
 from __future__ import annotations
 
 import argparse
+import os
 import json
 import logging
 import signal
 import socket
 import sys
 import threading
+import time
 from dataclasses import dataclass
 from typing import Any
 
@@ -46,6 +48,8 @@ class EmulatorSettings:
     power_on_s: float = 0.3
     brake_release_s: float = 0.3
     home_q: tuple[float, ...] = HOME_Q
+    reach_any: bool = False
+    powered: bool = False
 
 
 class Emulator:
@@ -57,7 +61,10 @@ class Emulator:
             raise ValueError(f"the emulator listens on loopback only, not {s.host}")
         timing = Timing(unlock_delay_s=s.unlock_delay_s, power_on_s=s.power_on_s,
                         brake_release_s=s.brake_release_s)
-        self.ctl = Controller(model=s.model, serial=s.serial, timing=timing, home_q=tuple(s.home_q))
+        self.ctl = Controller(model=s.model, serial=s.serial, timing=timing, home_q=tuple(s.home_q),
+                              reach_any=s.reach_any)
+        if s.powered:
+            self.ctl.robot_mode = p.RUNNING
         self.claims: dict[str, Any] = {}
         self.claims_lock = threading.Lock()
         self.listeners = {
@@ -170,6 +177,14 @@ class ControlClient:
         self.sock.close()
 
 
+def _watch_parent(parent: int, grace_s: float, done: threading.Event) -> None:
+    """Set `done` grace_s seconds after the parent process has gone (a twin never outlives its box)."""
+    while os.getppid() == parent:
+        time.sleep(0.5)
+    time.sleep(grace_s)
+    done.set()
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run one emulator until SIGTERM/SIGINT; prints 'ready <host> <ports json>' when bound."""
     ap = argparse.ArgumentParser(prog="python -m drivers.cobots.ur.emulator", description=__doc__.split("\n")[0])
@@ -180,6 +195,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--serial", default="20235500001")
     ap.add_argument("--unlock-delay", type=float, default=5.0, help="protective stop unlock delay, s")
     ap.add_argument("--home-q", type=float, nargs=6, default=list(HOME_Q), help="joint positions at start, rad")
+    ap.add_argument("--reach-any", action="store_true",
+                    help="demo twin: reach poses beyond the arm (TCP moves, joints stay)")
+    ap.add_argument("--exit-with-parent", type=float, default=None, metavar="S",
+                    help="exit S seconds after the process that started this one is gone")
     ap.add_argument("--powered", action="store_true", help="start powered on with brakes released")
     ap.add_argument("--log", action="store_true", help="log controller events to stderr")
     args = ap.parse_args(argv)
@@ -188,17 +207,17 @@ def main(argv: list[str] | None = None) -> int:
     settings = EmulatorSettings(
         host=args.host, port_base=args.port_base, control_port=args.control_port,
         model=args.model, serial=args.serial, unlock_delay_s=args.unlock_delay,
-        home_q=tuple(args.home_q),
+        home_q=tuple(args.home_q), reach_any=args.reach_any, powered=args.powered,
     )
     try:
         emu = Emulator(settings).start()
     except (OSError, ValueError) as exc:
         print(f"ur emulator: cannot listen on {args.host}: {exc}", file=sys.stderr)
         return 2
-    if args.powered:
-        with emu.ctl.lock:
-            emu.ctl.robot_mode = p.RUNNING
     done = threading.Event()
+    if args.exit_with_parent is not None:
+        threading.Thread(target=_watch_parent, args=(os.getppid(), args.exit_with_parent, done),
+                         daemon=True).start()
     signal.signal(signal.SIGTERM, lambda *_: done.set())
     signal.signal(signal.SIGINT, lambda *_: done.set())
     print(f"ready {args.host} {json.dumps(emu.ports())}", flush=True)

@@ -167,31 +167,42 @@ class Move:
         a: float,
         t0: float,
         speed_fraction: float = 1.0,
+        p0: list[float] | None = None,
+        free: bool = False,
     ) -> None:
-        self.arm, self.kind = arm, kind
+        self.arm, self.kind, self.free = arm, kind, free
         self.q0 = np.asarray(q0, float)
         frac = min(max(speed_fraction, 0.01), 1.0)
         if kind == "movej":
             self.q1 = np.asarray(target, float)
             length = float(np.max(np.abs(self.q1 - self.q0)))
         else:
-            self.p0 = np.array(arm.fk(self.q0))
+            self.p0 = np.array(p0 if p0 is not None else arm.fk(self.q0))
             self.p1 = np.array(target, float)
             rots = Rotation.from_rotvec([self.p0[3:], self.p1[3:]])
             self.slerp = Slerp([0.0, 1.0], rots)
             angle = float((rots[1] * rots[0].inv()).magnitude())
             # Rotation-only moves use the commanded speed as rad/s, as the controller does.
             length = max(float(np.linalg.norm(self.p1[:3] - self.p0[:3])), angle * 0.1)
-            self.q1 = arm.ik(list(self.p1), self.q0)
+            self.q1 = self.q0 if free else arm.ik(list(self.p1), self.q0)
         self.profile = Profile(length, v * frac, a * frac**2, t0)
         self._q_last = self.q0.copy()
 
+    def tcp_at(self, t: float) -> list[float]:
+        """The TCP pose along a moveL's straight line at time t."""
+        s, _ = self.profile.at(t)
+        u = s / self.profile.length if self.profile.length > 0 else 1.0
+        pos = self.p0[:3] + u * (self.p1[:3] - self.p0[:3])
+        return [*map(float, pos), *map(float, self.slerp([u]).as_rotvec()[0])]
+
     def q_at(self, t: float) -> np.ndarray:
-        """Joint positions at time t."""
+        """Joint positions at time t (a free move keeps them: the twin ignores reach)."""
         s, _ = self.profile.at(t)
         u = s / self.profile.length if self.profile.length > 0 else 1.0
         if self.kind == "movej":
             return self.q0 + u * (self.q1 - self.q0)
+        if self.free:
+            return self.q0
         pos = self.p0[:3] + u * (self.p1[:3] - self.p0[:3])
         rv = self.slerp([u]).as_rotvec()[0]
         try:

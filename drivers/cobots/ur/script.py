@@ -168,11 +168,14 @@ class RtdeControlProgram:
             if cmd in (1, 2, 3, 4):
                 target = self._vector(0)
                 v, a = self._in_double(6), self._in_double(7)
-                if cmd == 2:
+                kind = "movej" if cmd in (1, 2) else "movel"
+                if cmd == 2 and ctl.reach_any and (ctl.free_tcp is not None or not _reachable(ctl, target, q_now)):
+                    kind = "movel"  # the demo twin ignores reach: straight to the pose
+                elif cmd == 2:
                     target = list(arm.ik(target, q_now))
                 if cmd == 4:
                     target = arm.fk(target)
-                self._move("movej" if cmd in (1, 2) else "movel", target, v, a, asynchronous)
+                self._move(kind, target, v, a, asynchronous)
             elif cmd in (33, 34):
                 self._stop(cmd, asynchronous)
             elif cmd in (15, 16, 42, 7):

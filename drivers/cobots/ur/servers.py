@@ -53,6 +53,8 @@ class Listener:
             pass
         except (struct.error, ValueError, IndexError, UnicodeDecodeError) as exc:
             log.warning("port %d: bad client data, connection closed: %r", self.port, exc)
+        except Exception:  # an emulator bug must show, not silently drop the client
+            log.exception("port %d: handler failed, connection closed", self.port)
         finally:
             with self.lock:
                 self.clients.discard(conn)

@@ -68,7 +68,7 @@ def test_box_sigkilled_mid_motion_and_the_controller_stops_the_arm(emulator: Emu
         assert wait_for(lambda: emulator("state")["moving"], 3.0)
         os.kill(box.pid, signal.SIGKILL)
         box.wait(timeout=5)
-        # the watchdog (5 Hz) stops the program, then the arm decelerates
+        # the watchdog (4 Hz) stops the program, then the arm decelerates
         assert wait_for(lambda: not emulator("state")["moving"], 1.0)
         state = emulator("state")
         assert state["runtime_state"] == "STOPPED"
