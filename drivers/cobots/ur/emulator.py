@@ -14,9 +14,9 @@ one JSON line: `state`, `protective_stop`, `estop`, `estop system`, `estop relea
 from __future__ import annotations
 
 import argparse
-import os
 import json
 import logging
+import os
 import signal
 import socket
 import sys
