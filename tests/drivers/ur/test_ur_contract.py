@@ -2,21 +2,12 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterator
-
 import pytest
 
-from tests.drivers.ur.rig import NEAR_TARGET_Q, EmulatorProcess, URRig, spawn_emulator
+from tests.drivers.ur.rig import EmulatorProcess, URRig
 from tests.execution.contract import CobotContract
 
 pytest.importorskip("rtde_control")
-
-
-@pytest.fixture(scope="module")
-def emulator() -> Iterator[EmulatorProcess]:
-    emu = spawn_emulator("--unlock-delay", "0.2", "--home-q", *map(str, NEAR_TARGET_Q))
-    yield emu
-    emu.close()
 
 
 class TestURCobot(CobotContract):

@@ -18,7 +18,7 @@ from appliance.execution.driver import (
     RobotMode,
 )
 from appliance.execution.poses import Pose
-from tests.drivers.ur.rig import FAST, REPO, EmulatorProcess, URRig, spawn_emulator, wait_for
+from tests.drivers.ur.rig import FAST, REPO, EmulatorProcess, URRig, wait_for
 
 pytest.importorskip("rtde_control")
 
@@ -37,13 +37,6 @@ d.start(Motion("move", "stud_1", FAR))
 print("moving", flush=True)
 time.sleep(60)
 """
-
-
-@pytest.fixture(scope="module")
-def emulator() -> Iterator[EmulatorProcess]:
-    emu = spawn_emulator("--unlock-delay", "1.0")
-    yield emu
-    emu.close()
 
 
 @pytest.fixture
