@@ -19,6 +19,7 @@ COMMAND_MODULES = (
     "appliance.perception.commands",
     "appliance.state.commands",
     "appliance.planning.commands",
+    "appliance.execution.commands",
     "appliance.service.commands",
     "appliance.provision.commands",
     "appliance.fleet.commands",

@@ -12,6 +12,7 @@ heartbeat periods is LOST.
 
 from __future__ import annotations
 
+import logging
 import re
 import threading
 import time
@@ -59,6 +60,9 @@ from drivers.cobots.canopen.twin import (
     STATE_NAMES,
     TARGET_REACHED,
 )
+
+# the mode (6060h) is written once by SDO at connect; it needs no PDO, so no warning about it
+logging.getLogger("canopen.profiles.p402").setLevel(logging.ERROR)
 
 CIA402 = 0x0192
 CW_ENABLE, CW_NEW_SETPOINT, CW_HALT, CW_QUICK_STOP = 0x000F, 0x0010, 0x0100, 0x0002
