@@ -32,9 +32,8 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
 
 
 def _provision(args: argparse.Namespace) -> int:
-    from appliance.provision.core import Provision
-
     from appliance.errors import BadInputError
+    from appliance.provision.core import Provision
 
     ctx = Provision(args, root=args.root.resolve())
     steps = _steps()

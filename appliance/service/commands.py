@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import logging
 from pathlib import Path
 
 
@@ -41,8 +40,9 @@ def _run(args: argparse.Namespace) -> int:
         else:
             print(f"{args.config or 'configs/site.yaml'}: valid")
         return 0
-    logging.basicConfig(level=logging.WARNING if args.quiet else logging.INFO,
-                        format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+    from appliance.service.logs import setup_logging
+
+    setup_logging(args.quiet)  # journald under systemd, plain text on a terminal
     from appliance.service.runner import run_service, set_store_aside, store_path
     from appliance.service.wiring import build_services
 

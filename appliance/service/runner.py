@@ -80,18 +80,19 @@ def open_led(settings: Any, health: Health | None = None) -> StatusLed:
         return VirtualLed()
 
 
-def open_store(path: Path, health: Health) -> tuple[Store, str | None]:
+def open_store(path: Path, health: Health, mark_every_s: float = 0.0
+               ) -> tuple[Store, str | None]:
     """The store; one that cannot be opened or fails its check is set aside (kept, never
     deleted) and a fresh one started. Returns the store and what happened, if anything."""
     try:
-        store = Store(path)
+        store = Store(path, mark_every_s)
         store.check()
         return store, None
     except StoreError as exc:
         problem = str(exc)
     try:
         kept = set_store_aside(path)
-        store = Store(path)
+        store = Store(path, mark_every_s)
     except (StoreError, OSError) as exc:  # not even a fresh one: run on, but in fault
         log.error("no store can be opened at %s: %s", path, exc)
         health.down("store", f"cannot open a store at {path}: {exc}")
@@ -218,6 +219,13 @@ def loop_callbacks(loop: ServiceLoop, notifier: Notifier, worker: Worker, hooks:
     """The loop's after-cycle and between-cycles callbacks: liveness marks for the watchdog,
     parts onto /health, the update hooks, the stick read in the worker."""
     per_cycle = hooks.then(progress)
+    retention = loop.settings.retention
+    next_prune = [time.monotonic() + 60.0]  # not in the busy first minute
+
+    def prune() -> None:
+        deleted = loop.store.prune(time.time() - retention.keep_days * 86400)
+        if any(deleted.values()):
+            log.info("store pruned: %s", deleted)
 
     def after_cycle() -> None:
         notifier.idle()
@@ -227,6 +235,9 @@ def loop_callbacks(loop: ServiceLoop, notifier: Notifier, worker: Worker, hooks:
     def between() -> None:
         notifier.busy()  # a loop stuck here is not pinged either
         worker.drain()
+        if time.monotonic() >= next_prune[0]:
+            next_prune[0] = time.monotonic() + retention.prune_every_s
+            worker.submit("prune", prune)
         if hooks.poll is not None and hooks.safe_point is not None:
             worker.submit("usb", hooks.poll)  # reading and verifying a stick: in the worker
             hooks.safe_point()
@@ -251,7 +262,8 @@ def run_service(config: Any, base: Path, build: BuildServices, *, max_cycles: in
     led = open_led(settings.led, health)
     led.show("booting")
     watchdog_deadlines(config, notifier.watchdog_s or settings.watchdog_s)
-    store, store_problem = open_store(store_path(settings.store, base), health)
+    store, store_problem = open_store(store_path(settings.store, base), health,
+                                      settings.retention.mark_every_s)
     try:
         version, design = design_in_force(store, config)
         services = build(config, design, base)
@@ -299,6 +311,10 @@ def run_service(config: Any, base: Path, build: BuildServices, *, max_cycles: in
         loop.stopping.set()
         http.stop()
         worker.join()
+        try:
+            store.mark_cycle(loop.cycle_no, force=True)  # the exact resume point
+        except StoreError as exc:
+            log.error("last cycle not stored: %s", exc)
         if loop.fleet is not None:
             loop.fleet.stop()
         loop.shutdown()

@@ -86,6 +86,18 @@ class UsbSettings(_S):
     poll_s: float = Field(2.0, gt=0, le=600, description="how often the folder is looked at")
 
 
+class RetentionSettings(_S):
+    """How long the store keeps history, and how often it writes (flash wear)."""
+
+    keep_days: float = Field(
+        14.0, gt=0, le=3650, description="states, plans and events older than this are pruned; "
+        "confirmations, calibrations, design versions and audit events are kept for good")
+    prune_every_s: float = Field(3600.0, ge=10, le=7 * 86400, description="pruning period")
+    mark_every_s: float = Field(
+        5.0, ge=0, le=300, description="the cycle marker (resume point) is written at most "
+        "this often; states and plans are written when they change")
+
+
 class SimCrewSettings(_S):
     """The simulated crew of the embedded default: installs members and sometimes says so."""
 
@@ -106,6 +118,7 @@ class ServiceSettings(_S):
     auth: AuthSettings = Field(default_factory=AuthSettings)
     led: LedSettings = Field(default_factory=VirtualLedSettings)
     usb: UsbSettings = Field(default_factory=UsbSettings)
+    retention: RetentionSettings = Field(default_factory=RetentionSettings)
     updates: UpdateSettings = Field(default_factory=UpdateSettings)
     sim_crew: SimCrewSettings = Field(default_factory=SimCrewSettings)
     contradict_cycles: int = Field(

@@ -19,6 +19,7 @@ from typing import Any, Literal
 from appliance.errors import BadInputError, FramewrightError
 
 SCHEMA_VERSION = 1
+PRUNE_BATCH = 2000
 #: design keys that say where a design came from, not what it is (ignored when comparing)
 PROVENANCE_KEYS = frozenset({"source_file", "source", "imported_at"})
 
@@ -48,6 +49,10 @@ CREATE INDEX IF NOT EXISTS confirmations_component ON confirmations (component_i
 """
 
 Severity = Literal["info", "attention", "degraded", "fault"]
+#: events kept for good by pruning: what changed the design, the calibration, the software or
+#: who did what (the audit trail); the rest (faults, recoveries, replans) ages out
+AUDIT_KINDS = ("design", "calibration", "confirmation", "update", "update_refused", "audit",
+               "store", "usb")
 
 
 class StoreError(FramewrightError):
@@ -97,8 +102,12 @@ class Resume:
 class Store:
     """Thread-safe access to the SQLite store; every write is committed before it returns."""
 
-    def __init__(self, path: str | Path) -> None:
+    def __init__(self, path: str | Path, mark_every_s: float = 0.0,
+                 clock: Any = time.monotonic) -> None:
         self.path = Path(path)
+        self.mark_every_s, self._clock = mark_every_s, clock
+        self._last_mark: float | None = None
+        self.writes = 0  # committed write transactions (flash wear, `make bench`)
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self._db = sqlite3.connect(str(self.path), check_same_thread=False,
@@ -119,6 +128,7 @@ class Store:
     # -- plumbing -------------------------------------------------------------------------
     def _write(self, sql: str, args: tuple[Any, ...]) -> int:
         with self._lock:
+            self.writes += 1
             try:
                 cur = self._db.execute(sql, args)
             except sqlite3.IntegrityError:
@@ -139,9 +149,40 @@ class Store:
         self._write("INSERT INTO meta (key, value) VALUES (?, ?) ON CONFLICT(key) "
                     "DO UPDATE SET value = excluded.value", (key, value))
 
-    def mark_cycle(self, cycle: int) -> None:
-        """Record the last finished loop cycle (resume carries on from it)."""
+    def mark_cycle(self, cycle: int, force: bool = False) -> bool:
+        """Record the last finished loop cycle (resume carries on from it), at most every
+        `mark_every_s` (each write is an fsync on the box's flash). True when written."""
+        now = self._clock()
+        if not force and self._last_mark is not None and now - self._last_mark < self.mark_every_s:
+            return False
         self._set_meta("last_cycle", str(cycle))
+        self._last_mark = now
+        return True
+
+    def prune(self, before: float) -> dict[str, int]:
+        """Delete states, plans and events created before `before` (epoch seconds); the
+        latest state and plan of each design version (resume), every confirmation,
+        calibration, design version and audit event are kept. Returns rows deleted."""
+        kinds = ",".join("?" * len(AUDIT_KINDS))
+        latest = "AND id NOT IN (SELECT MAX(id) FROM {t} GROUP BY design_version)"
+        where = {"states": (latest.format(t="states"), ()), "plans": (latest.format(t="plans"), ()),
+                 "events": (f"AND kind NOT IN ({kinds})", AUDIT_KINDS)}
+        deleted: dict[str, int] = {}
+        for table, (extra, args) in where.items():
+            deleted[table] = 0
+            while True:  # in batches: the loop's writes wait for one batch at most
+                sql = (f"DELETE FROM {table} WHERE id IN (SELECT id FROM {table} WHERE "
+                       f"created < ? {extra} LIMIT {PRUNE_BATCH})")
+                with self._lock:
+                    self.writes += 1
+                    try:
+                        count = self._db.execute(sql, (before, *args)).rowcount
+                    except sqlite3.Error as exc:
+                        raise StoreError(f"{self.path}: pruning failed: {exc}") from None
+                deleted[table] += count
+                if count < PRUNE_BATCH:
+                    break
+        return deleted
 
     def check(self) -> None:
         """A quick integrity check (StoreError when the database is damaged)."""
@@ -258,6 +299,7 @@ class Store:
         now = time.time()
         with self._lock:
             try:
+                self.writes += 1
                 self._db.execute("BEGIN IMMEDIATE")
                 self._db.execute("UPDATE confirmations SET status = 'superseded' "
                                  "WHERE component_id = ? AND status = 'active'", (component_id,))
