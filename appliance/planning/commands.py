@@ -29,6 +29,10 @@ def register(sub: Any) -> None:
         help="DXF or components.json (default: the reference frame)",
     )
     sim.add_argument("--config", type=Path, default=None, help="simulation settings YAML")
+    sim.add_argument("--human-mix", type=float, default=None, metavar="SHARE",
+                     help="Random policy: share of interventions that install (0-1; default 0.8)")
+    sim.add_argument("--no-optimal", action="store_true",
+                     help="skip the exact optimum (OR-Tools) column")
     sim.add_argument("--json", action="store_true", help="print the rows as one JSON document")
     sim.add_argument("--trace", type=Path, default=None, metavar="PNG",
                      help="also draw the first run of the (first) scenario as a Gantt image")
@@ -82,31 +86,72 @@ def load_any_design(path: Path) -> Any:
 def _simulate(args: argparse.Namespace) -> int:
     from appliance.config import validate_file
     from appliance.errors import BadInputError
+    from appliance.planning.actions import ActionModel
+    from appliance.sim.humans import HumanSettings
     from appliance.sim.metrics import format_table
     from appliance.sim.scenarios import SCENARIOS, SimulationSettings, run_scenario
 
     if not 1 <= args.runs <= 100_000:
         raise BadInputError("--runs", f"must be between 1 and 100000, got {args.runs}")
     settings = validate_file(SimulationSettings, args.config) if args.config else SimulationSettings()
+    if args.human_mix is not None:
+        if not 0.0 <= args.human_mix <= 1.0:
+            raise BadInputError("--human-mix", f"must be a share between 0 and 1, got {args.human_mix}")
+        random_people = settings.humans.get("random", HumanSettings())
+        settings.humans["random"] = random_people.model_copy(update={"install_share": args.human_mix})
     design = load_any_design(args.design)
     ids = list(SCENARIOS) if args.scenario == "all" else [args.scenario]
-    rows = [run_scenario(design, sid, args.runs, args.seed, settings)[0] for sid in ids]
+    optima, note = ({}, "optimum not computed (--no-optimal)") if args.no_optimal else _optima(
+        design, {SCENARIOS[s].team for s in ids}, ActionModel(settings.durations))
+    rows = [run_scenario(design, sid, args.runs, args.seed, settings,
+                         optimum=optima.get(SCENARIOS[sid].team))[0] for sid in ids]
     if args.trace is not None:
         _write_trace(design, ids[0], args.seed, settings, args.trace)
+    model = ActionModel(settings.durations)
+    policies = sorted({SCENARIOS[s].policy for s in ids})
+    people = [settings.humans.get(p, HumanSettings()).describe(p) for p in policies]
     if args.json:
         doc = {
             "design": design.frame_id,
             "runs": args.runs,
             "seed": args.seed,
             "action_model_cycles": settings.durations.model_dump(),
+            "action_model": model.summary(),
+            "humans": {p: settings.humans.get(p, HumanSettings()).model_dump() for p in policies},
+            "optimum_cycles": optima,
             "rows": [r.to_json() for r in rows],
         }
         print(json.dumps(doc, indent=1))
-    else:
-        print(f"design: {design.frame_id}  runs: {args.runs}  seed: {args.seed}  "
-              f"(mean ± sample std over runs; Bound = lower bound on cycles)")
-        print(format_table(rows), end="")
+        return 0
+    print(f"design: {design.frame_id}  runs: {args.runs}  seed: {args.seed}  (mean ± sample std "
+          f"over runs; xOpt = cycles / exact optimum of the team with no intervention)")
+    print(format_table(rows), end="")
+    print("Moved busy: tasks per run given to another coalition while robots worked on them; "
+          "Cost each: robot-cycles each one lost (work done + recovery)")
+    print(model.summary())
+    for line in people:
+        print(f"people, {line}")
+    if note:
+        print(note)
     return 0
+
+
+def _optima(design: Any, teams: set[str], model: Any) -> tuple[dict[str, int], str]:
+    """The exact optimum per team, or why there is none."""
+    from appliance.planning.optimal import OptimalError, optimal_schedule
+    from appliance.planning.settings import load_team
+
+    out: dict[str, int] = {}
+    notes = []
+    for name in sorted(teams):
+        try:
+            schedule = optimal_schedule(design, load_team(name), model, time_limit_s=60)
+        except OptimalError as exc:
+            return out, f"optimum not computed: {exc}"
+        out[name] = schedule.cycles
+        if not schedule.optimal:
+            notes.append(f"{name}: best found {schedule.cycles}, not proved (bound {schedule.lower_bound})")
+    return out, "; ".join(notes)
 
 
 def _optimal(args: argparse.Namespace) -> int:

@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
+import random
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
 from appliance.design.model import Design
+from appliance.planning.actions import ActionModel
+from appliance.planning.assign import chain_priority, place_new
 from appliance.planning.capability import Capability, Coalition, Region
-from appliance.planning.frontier import Frontier, critical_path_lengths, prerequisites_of
+from appliance.planning.frontier import Frontier, prerequisites_of
 from appliance.planning.settings import TeamSettings
 from appliance.state.events import DetectEvent
 
@@ -81,21 +84,38 @@ def workload_deviation(plan: Plan, robots: Iterable[str]) -> float:
 class Planner:
     """Keeps T_t and P_t across iterations of Algorithm 1."""
 
-    def __init__(self, design: Design, team: TeamSettings, method: str = "minimal_change") -> None:
+    def __init__(
+        self,
+        design: Design,
+        team: TeamSettings,
+        method: str = "minimal_change",
+        model: ActionModel | None = None,
+        seed: int = 0,
+    ) -> None:
         if method not in METHODS:
             raise ValueError(f"unknown planning method {method!r}; use one of {METHODS}")
         self.method = method
         self.team = team
         self.robots = tuple(r.name for r in team.robots)
         self.capability = Capability(design, team)
+        self.model = model or ActionModel()
         prereq = prerequisites_of(design)
         self.frontier = Frontier(prereq)
-        depth = critical_path_lengths(prereq)
-        index = {cid: i for i, cid in enumerate(prereq)}
-        # Tasks that open the longest chains go first; heavier (cooperative) ones next.
-        self.priority = {
-            cid: (-depth[cid], -self.capability.mass[cid], index[cid]) for cid in prereq
+        cap, everyone = self.capability, frozenset(self.robots)
+
+        def coop(cid: str) -> bool:
+            options = cap.smallest_coalitions(cid, everyone)
+            return bool(options) and len(options[0]) > 1
+
+        # Tasks that open the longest chains of work go first (assign.chain_priority).
+        self.priority = chain_priority(prereq, cap.mass, coop, self.model)
+        # how many members cannot be installed without this robot (kept free for them on ties)
+        self.scarcity = {
+            r: sum(1 for c in prereq if all(r in co for co in cap.smallest_coalitions(c, everyone)))
+            for r in self.robots
         }
+        # full replanning starts from nothing each time: equally good robots are drawn at random
+        self._rng = random.Random(seed) if method == "full_replanning" else None
         ranked = sorted(prereq, key=self.priority.__getitem__)
         self.rank = {cid: i for i, cid in enumerate(ranked)}
         self.plan: Plan = EMPTY_PLAN
@@ -110,8 +130,13 @@ class Planner:
         *,
         occupancy: Iterable[str | Region] = (),
         unavailable: Iterable[str] = (),
+        working: Mapping[str, tuple[str, float]] | None = None,
     ) -> Plan:
-        """P_t from I_t and E_t; people (zone names or regions) and robots out of service."""
+        """P_t from I_t and E_t; people (zone names or regions) and robots out of service.
+
+        working: robot -> (task it is on, cycles it still needs), from the executor; only
+        used to place new tasks (a robot about to finish gets the next one).
+        """
         self.t += 1
         delta = self.frontier.update(installed)
         blocked = self.capability.blocked(self.capability.zone_regions(occupancy))
@@ -140,7 +165,9 @@ class Planner:
                     cid not in blocked and cap.feasible(cid, coalition, available)
                 ):
                     kept[cid] = coalition
-        assignments, infeasible = self._assign(frontier, kept, blocked, available)
+        if replan and self.method == "full_replanning":
+            working = None  # from scratch: no knowledge of what the robots are doing
+        assignments, infeasible = self._assign(frontier, kept, blocked, available, working or {})
         order = {cid: self.rank[cid] for cid in assignments}
         empty: Coalition = frozenset()
         changed = sum(
@@ -152,18 +179,25 @@ class Planner:
         self.plan = plan
         return plan
 
+    def _unlocks(self, cid: str) -> tuple[Any, ...] | None:
+        """Priority of the most urgent task that only waits for `cid` (None: no such task)."""
+        fr = self.frontier
+        best = None
+        for dep in fr.dependents[cid]:
+            if fr.missing[dep] == (0 if cid in fr.installed else 1) and dep not in fr.installed:
+                key = self.priority[dep]
+                best = key if best is None or key < best else best
+        return best
+
     def _assign(
         self,
         frontier: frozenset[str],
         kept: dict[str, Coalition],
         blocked: frozenset[str],
         available: frozenset[str],
+        working: Mapping[str, tuple[str, float]],
     ) -> tuple[dict[str, Coalition], dict[str, str]]:
-        """Keep `kept`; give every other task a smallest feasible coalition, balancing workloads."""
-        load = dict.fromkeys(self.robots, 0)
-        for coalition in kept.values():
-            for r in coalition:
-                load[r] += 1
+        """Keep `kept`; give every other task the smallest feasible coalition that starts it first."""
         assignments = dict(kept)
         infeasible: dict[str, str] = {}
         cap = self.capability
@@ -176,48 +210,9 @@ class Planner:
                 choices[cid] = options
             else:
                 infeasible[cid] = cap.why_infeasible(cid, available, blocked)
-        # Most constrained first, then by priority: the greedy then rarely has to undo itself.
-        for cid in sorted(choices, key=lambda c: (len(choices[c]), self.priority[c])):
-            best = min(choices[cid], key=lambda co: _balance_key(co, load))
-            assignments[cid] = best
-            for r in best:
-                load[r] += 1
-        _improve_balance(assignments, choices, load, available)
+        model = self.model
+        rng = self._rng if not kept else None
+        assignments.update(place_new(kept, choices, self.priority,
+                                     lambda co: model.task_cycles(len(co) > 1), self.robots,
+                                     working, self.scarcity, rng, self._unlocks, model.lag))
         return assignments, infeasible
-
-
-def _improve_balance(
-    assignments: dict[str, Coalition],
-    choices: Mapping[str, tuple[Coalition, ...]],
-    load: dict[str, int],
-    available: frozenset[str],
-) -> None:
-    """Move free tasks to other smallest coalitions while that lowers the sum of squared loads."""
-    loads = [load[r] for r in available]
-    if not loads or max(loads) - min(loads) <= 1:
-        return  # already as even as the total work allows
-    movable = [c for c in sorted(choices) if len(choices[c]) > 1]
-    for _ in range(len(movable) + 1):  # every pass lowers the sum of squares or ends
-        improved = False
-        for cid in movable:
-            current = assignments[cid]
-            for option in choices[cid]:
-                if option == current:
-                    continue
-                leave, join = current - option, option - current
-                # sum of squares change: -(2n-1) for each robot left, +(2n+1) for each joined
-                delta = sum(2 * load[r] + 1 for r in join) - sum(2 * load[r] - 1 for r in leave)
-                if delta < 0:
-                    for r in leave:
-                        load[r] -= 1
-                    for r in join:
-                        load[r] += 1
-                    assignments[cid] = current = option
-                    improved = True
-        if not improved:
-            return
-
-
-def _balance_key(coalition: Coalition, load: Mapping[str, int]) -> tuple[int, int, tuple[str, ...]]:
-    loads = [load[r] for r in coalition]
-    return (max(loads), sum(loads), tuple(sorted(coalition)))

@@ -12,8 +12,11 @@ from pydantic import BaseModel, ConfigDict, Field
 POLICIES = ("no_intervention", "random", "adversarial", "cooperative")
 
 
+InstallFrom = Literal["admissible", "idle", "unassigned"]
+
+
 class HumanSettings(BaseModel):
-    """How often a policy acts and how many times at most (so every run ends)."""
+    """How often a policy acts, how many times at most (so every run ends), on which members."""
 
     model_config = ConfigDict(extra="forbid")
 
@@ -23,6 +26,39 @@ class HumanSettings(BaseModel):
     install_share: float = Field(
         0.5, ge=0, le=1, description="Random policy: share of interventions that install"
     )
+    install_from: InstallFrom = Field(
+        "idle",
+        description="which admissible members people install: any (admissible), none a robot "
+        "is working on (idle), or none in the plan at all (unassigned)",
+    )
+    max_mass_kg: float = Field(
+        30.0, gt=0, le=1000, description="people handle members up to this mass (Random, Cooperative)"
+    )
+    types: list[str] | None = Field(
+        None, max_length=20, description="member types people handle (null = every type)"
+    )
+
+    def handles(self, mass: float, kind: str) -> bool:
+        """Whether a person following this policy would pick up such a member."""
+        return mass <= self.max_mass_kg and (self.types is None or kind in self.types)
+
+    def describe(self, policy: str) -> str:
+        """The policy's parameters in one line (printed with every table)."""
+        if policy == "no_intervention":
+            return "no_intervention: nobody touches the frame"
+        who = f"members up to {self.max_mass_kg:g} kg" + (
+            f" of type {', '.join(self.types)}" if self.types else " of any type"
+        )
+        head = f"{policy}: rate {self.rate:g}/cycle from cycle {self.start_after}, at most {self.budget} actions"
+        install = {"admissible": "any admissible member", "idle": "admissible members no robot is working on",
+                   "unassigned": "admissible members in no robot's plan"}[self.install_from]
+        if policy == "random":
+            return (f"{head}; {self.install_share:.0%} installs ({install}), "
+                    f"{1 - self.install_share:.0%} removals (installed members nothing rests on); {who}")
+        if policy == "adversarial":
+            return (f"{head}; removes the installed member whose absence invalidates the most "
+                    f"planned or admissible work (members being worked on count twice)")
+        return f"{head}; installs admissible members, unassigned first, then not being worked on; {who}"
 
 
 @dataclass(frozen=True)
@@ -37,8 +73,15 @@ class Intervention:
 class World:
     """The physical frame as the humans see it: what is installed, what each member needs."""
 
-    def __init__(self, prerequisites: Mapping[str, Sequence[str]]) -> None:
+    def __init__(
+        self,
+        prerequisites: Mapping[str, Sequence[str]],
+        mass: Mapping[str, float] | None = None,
+        kind: Mapping[str, str] | None = None,
+    ) -> None:
         self.prerequisites = {c: tuple(p) for c, p in prerequisites.items()}
+        self.mass = dict(mass or {})
+        self.kind = dict(kind or {})
         self.dependents: dict[str, list[str]] = {c: [] for c in self.prerequisites}
         for cid, pre in self.prerequisites.items():
             for p in pre:
@@ -56,6 +99,10 @@ class World:
         """Installed members nothing installed rests on (a person can take them off)."""
         done = self.installed
         return sorted(c for c in done if not any(d in done for d in self.dependents[c]))
+
+    def handled(self, members: Sequence[str], settings: HumanSettings) -> list[str]:
+        """The members a person with these settings would handle."""
+        return [c for c in members if settings.handles(self.mass.get(c, 0.0), self.kind.get(c, ""))]
 
 
 class HumanPolicy:
@@ -97,15 +144,23 @@ class RandomPolicy(HumanPolicy):
     name = "random"
 
     def choose(self, t: int, world: World, assigned: Mapping[str, object], busy: Sequence[str]) -> Intervention | None:
-        """Coin toss between installing and removing, then a random member."""
+        """Install with probability install_share, else remove; then a random member."""
         install = self.rng.random() < self.settings.install_share
-        options = world.admissible() if install else world.removable()
-        if not options:
-            install = not install
-            options = world.admissible() if install else world.removable()
+        options = self._installable(world, assigned, busy) if install else self._removable(world)
         if not options:
             return None
         return Intervention("install" if install else "remove", self.rng.choice(options), t)
+
+    def _installable(self, world: World, assigned: Mapping[str, object], busy: Sequence[str]) -> list[str]:
+        options = world.handled(world.admissible(), self.settings)
+        if self.settings.install_from == "idle":
+            return [c for c in options if c not in busy]
+        if self.settings.install_from == "unassigned":
+            return [c for c in options if c not in assigned]
+        return options
+
+    def _removable(self, world: World) -> list[str]:
+        return world.handled(world.removable(), self.settings)
 
 
 class AdversarialPolicy(HumanPolicy):
@@ -133,7 +188,7 @@ class CooperativePolicy(HumanPolicy):
 
     def choose(self, t: int, world: World, assigned: Mapping[str, object], busy: Sequence[str]) -> Intervention | None:
         """An admissible member: unassigned first, then assigned but not started."""
-        options = world.admissible()
+        options = world.handled(world.admissible(), self.settings)
         free = [c for c in options if c not in assigned] or [c for c in options if c not in busy]
         if not free:
             return None

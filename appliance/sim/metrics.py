@@ -48,6 +48,16 @@ class ScenarioRow:
     interventions: Stat
     replanning_iterations: Stat
     lower_bound_cycles: int
+    optimum_cycles: int | None  # `plan optimal` for the team (None: not computed)
+    reassigned_in_motion: Stat  # per run: tasks moved to another coalition while being worked on
+    reassignment_cost: Stat  # robot-cycles lost by each such reassignment (all runs pooled)
+    cancelled_in_motion: Stat  # per run: tasks dropped (member put in or support taken) while worked on
+    cancellation_cost: Stat  # robot-cycles lost by each such cancellation
+
+    @property
+    def over_optimum(self) -> float | None:
+        """Mean cycles over the optimum (1.00 = as fast as the exact schedule)."""
+        return self.cycles.mean / self.optimum_cycles if self.optimum_cycles else None
 
     def to_json(self) -> dict[str, Any]:
         """A JSON-ready form."""
@@ -61,6 +71,7 @@ def summarise(
     method: str,
     results: Sequence[EpisodeResult],
     lower_bound: int,
+    optimum: int | None = None,
 ) -> ScenarioRow:
     """Aggregate episode results into one table row."""
     return ScenarioRow(
@@ -78,22 +89,31 @@ def summarise(
         interventions=Stat.of([len(r.interventions) for r in results]),
         replanning_iterations=Stat.of([len(r.edit_distances) for r in results]),
         lower_bound_cycles=lower_bound,
+        optimum_cycles=optimum,
+        reassigned_in_motion=Stat.of([len(r.lost("reassigned")) for r in results]),
+        reassignment_cost=Stat.of([c for r in results for c in r.lost("reassigned")]),
+        cancelled_in_motion=Stat.of([len(r.lost("cancelled")) for r in results]),
+        cancellation_cost=Stat.of([c for r in results for c in r.lost("cancelled")]),
     )
 
 
 HEADER = (
-    f"{'ID':<4}{'Team':<15}{'Human':<17}{'Method':<17}{'Cycles':>15}{'Time (ms)':>17}"
-    f"{'Edit Distance':>17}{'Workload Dev.':>15}{'Cum. Dev.':>15}{'Bound':>7}"
+    f"{'ID':<4}{'Team':<14}{'Human':<16}{'Method':<16}{'Cycles':>13}{'xOpt':>6}{'Opt':>5}"
+    f"{'Time (ms)':>15}{'Edit Dist.':>15}{'Workload Dev.':>14}{'Cum. Dev.':>12}"
+    f"{'Moved busy':>11}{'Cost each':>11}"
 )
 
 
 def format_row(row: ScenarioRow) -> str:
     """One line of the table."""
+    ratio = f"{row.over_optimum:.2f}" if row.over_optimum is not None else "-"
+    opt = str(row.optimum_cycles) if row.optimum_cycles else "-"
+    cost = f"{row.reassignment_cost.mean:.1f}" if row.reassigned_in_motion.mean else "-"
     return (
-        f"{row.scenario:<4}{row.team:<15}{row.policy:<17}{row.method:<17}"
-        f"{row.cycles.fmt(1):>15}{row.time_ms.fmt(3):>17}{row.edit_distance.fmt(3):>17}"
-        f"{row.workload_deviation.fmt(2):>15}{row.cumulative_deviation.fmt(2):>15}"
-        f"{row.lower_bound_cycles:>7}"
+        f"{row.scenario:<4}{row.team:<14}{row.policy:<16}{row.method:<16}"
+        f"{row.cycles.fmt(1):>13}{ratio:>6}{opt:>5}{row.time_ms.fmt(3):>15}"
+        f"{row.edit_distance.fmt(3):>15}{row.workload_deviation.fmt(2):>14}"
+        f"{row.cumulative_deviation.fmt(2):>12}{row.reassigned_in_motion.mean:>11.2f}{cost:>11}"
     )
 
 

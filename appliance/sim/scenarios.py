@@ -10,9 +10,9 @@ from pathlib import Path
 from pydantic import BaseModel, ConfigDict, Field
 
 from appliance.design.model import Design
-from appliance.execution.settings import ActionDurations
+from appliance.planning.actions import ActionDurations, ActionModel
 from appliance.planning.capability import Capability
-from appliance.planning.frontier import prerequisites_of
+from appliance.planning.frontier import critical_path_lengths, prerequisites_of
 from appliance.planning.settings import TeamSettings, load_team
 from appliance.sim.humans import HumanSettings, make_policy
 from appliance.sim.metrics import ScenarioRow, summarise
@@ -20,8 +20,10 @@ from appliance.sim.taskloop import EpisodeResult, run_episode
 
 
 def _default_humans() -> dict[str, HumanSettings]:
+    """The people of the experiment (stated with every table; see HumanSettings.describe)."""
     return {
-        "random": HumanSettings(rate=0.15, budget=8, install_share=0.5),
+        # help that mostly installs, as on site: 9 installs to 1 removal, members no robot works on
+        "random": HumanSettings(rate=0.3, budget=12, install_share=0.9, install_from="idle"),
         "adversarial": HumanSettings(rate=0.3, budget=16),
         "cooperative": HumanSettings(rate=0.3, budget=1000),
     }
@@ -67,29 +69,23 @@ SCENARIOS: dict[str, Scenario] = {
 
 
 def cycles_lower_bound(design: Design, team: TeamSettings, durations: ActionDurations) -> int:
-    """max(critical path, total work / robots) in cycles, plus the tick that starts the first action."""
+    """max(critical path with perception lags, total work / robots) + the cycle the end is seen."""
+    model = ActionModel(durations)
     cap = Capability(design, team)
     everyone = frozenset(cap.robots)
     prereq = prerequisites_of(design)
-    length: dict[str, float] = {}
-    work = 0.0
+    length: dict[str, int] = {}
+    work = 0
     for cid in prereq:
         options = cap.smallest_coalitions(cid, everyone)
         size = len(options[0]) if options else 1
-        if size > 1:
-            length[cid] = durations.move + durations.co_pick + durations.co_install
-        else:
-            length[cid] = durations.move + durations.pick + durations.install
+        length[cid] = model.task_cycles(size > 1)
         work += length[cid] * size
-    finish: dict[str, float] = {}
-
-    def end(cid: str) -> float:
-        if cid not in finish:
-            finish[cid] = length[cid] + max((end(p) for p in prereq[cid]), default=0.0)
-        return finish[cid]
-
-    critical = max(end(c) for c in prereq)
-    return int(math.ceil(max(critical, work / len(cap.robots)))) + 1
+    finish: dict[str, int] = {}
+    for cid in sorted(prereq, key=critical_path_lengths(prereq).__getitem__, reverse=True):
+        finish[cid] = length[cid] + max((finish[p] + model.lag for p in prereq[cid]), default=0)
+    critical = max(finish.values())
+    return int(math.ceil(max(critical, work / len(cap.robots)))) + model.lag
 
 
 def run_scenario(
@@ -99,6 +95,7 @@ def run_scenario(
     seed: int,
     settings: SimulationSettings | None = None,
     configs_dir: Path | None = None,
+    optimum: int | None = None,
 ) -> tuple[ScenarioRow, list[EpisodeResult]]:
     """Simulate one scenario `runs` times; seeds are shared across scenarios (paired runs)."""
     settings = settings or SimulationSettings()
@@ -122,7 +119,8 @@ def run_scenario(
             )
         )
     bound = cycles_lower_bound(design, team, settings.durations)
-    row = summarise(scenario.id, scenario.team, scenario.policy, scenario.method, results, bound)
+    row = summarise(scenario.id, scenario.team, scenario.policy, scenario.method, results, bound,
+                    optimum)
     return row, results
 
 

@@ -12,8 +12,8 @@ from dataclasses import dataclass, field
 
 from appliance.design.model import Design
 from appliance.execution.executor import Executor
-from appliance.execution.settings import ActionDurations
 from appliance.execution.virtual import VirtualCobot
+from appliance.planning.actions import ActionDurations, ActionModel
 from appliance.planning.frontier import prerequisites_of
 from appliance.planning.planner import Planner, workload_deviation
 from appliance.planning.settings import TeamSettings
@@ -35,6 +35,12 @@ class EpisodeResult:
     robot_failures: int = 0
     trace: list[dict[str, str | None]] = field(default_factory=list)  # per cycle: robot -> task
     replan_cycles: list[int] = field(default_factory=list)
+    # every task taken from robots already working on it: (why, robot-cycles lost)
+    disruptions: list[tuple[str, int]] = field(default_factory=list)
+
+    def lost(self, why: str) -> list[int]:
+        """Robot-cycles lost by each disruption of one kind ('reassigned' or 'cancelled')."""
+        return [cost for kind, cost in self.disruptions if kind == why]
 
     @property
     def mean_edit_distance(self) -> float:
@@ -82,8 +88,14 @@ def run_episode(
         r.name: VirtualCobot(r.name, durations, clock, failure_rate, seed) for r in team.robots
     }
     executor = Executor(drivers, design)
-    planner = Planner(design, team, method)
-    world = World(prerequisites_of(design))
+    planner = Planner(design, team, method, ActionModel(durations), seed)
+    world = World(
+        prerequisites_of(design),
+        {c.component_id: c.mass for c in design.components},
+        {c.component_id: c.type for c in design.components},
+    )
+    model = ActionModel(durations)
+    since: dict[str, tuple[str, int]] = {}  # robot -> (task it works on, first cycle on it)
     every = frozenset(design.ids())
     robots = planner.robots
     result = EpisodeResult(cycles=0, completed=False)
@@ -101,14 +113,27 @@ def run_episode(
         event = detect_event(
             prev_uninstalled, uninstalled, expected, failures, planner.plan.assignments
         )
+        working = {r: (task, model.task_cycles(len(planner.plan.assignments.get(task, ())) > 1) - (t - first))
+                   for r, (task, first) in since.items()}
         start = time.perf_counter()
-        plan = planner.update(installed, event)
+        plan = planner.update(installed, event, working=working)
         result.plan_times_ms.append((time.perf_counter() - start) * 1e3)
         if event is not None:
             result.edit_distances.append(plan.edit_distance)
             result.replan_cycles.append(t)
         result.deviations.append(workload_deviation(plan, robots))
-        executor.update(plan)
+        recovering = len(executor.recoveries)
+        update = executor.update(plan)
+        holders = {r for r, _ in executor.recoveries[recovering:]}
+        for cid in update.cancelled:
+            why = "reassigned" if cid in plan.assignments else "cancelled"
+            cost = sum(
+                model.cancel_cost(t - first, robot in holders)
+                for robot, (task, first) in since.items()
+                if task == cid
+            )
+            if cost:
+                result.disruptions.append((why, cost))
         report = executor.tick()
         cycle[0] += 1.0
         expected = {c.component_id for c in report.completed}
@@ -120,6 +145,8 @@ def run_episode(
         result.robot_failures += len(failures)
         world.installed |= expected
         working = executor.busy()
+        since = {r: since[r] if since.get(r, ("", 0))[0] == c else (c, t)
+                 for r, c in working.items() if c is not None}
         if record:
             result.trace.append(dict(working))
             for done in report.completed:

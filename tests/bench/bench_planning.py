@@ -5,7 +5,8 @@ from __future__ import annotations
 import random
 import statistics
 
-from appliance.execution.settings import ActionDurations
+from appliance.planning.actions import ActionDurations, ActionModel
+from appliance.planning.optimal import optimal_schedule
 from appliance.planning.settings import load_team
 from appliance.sim.humans import HumanSettings, make_policy
 from appliance.sim.scenarios import cycles_lower_bound, generated_job, generated_team, run_scenario
@@ -51,8 +52,11 @@ def main() -> None:
     for name in ("homogeneous", "heterogeneous", "scalable"):
         team_r = load_team(name)
         run = run_episode(design, team_r, make_policy("no_intervention", HumanSettings(), random.Random(0)))
-        bound = cycles_lower_bound(design, team_r, durations)
-        print(f"cycles_{name}_27: {run.cycles} cycles (lower bound {bound}, ratio {run.cycles / bound:.2f})")
+        best = optimal_schedule(design, team_r, ActionModel(durations), time_limit_s=60)
+        proof = "optimal" if best.optimal else f"not proved, bound {best.lower_bound}"
+        print(f"optimal_{name}_27_solve: {best.solve_s:.2f} s (target < 60 on one core; {proof})")
+        print(f"cycles_{name}_27: {run.cycles} cycles, optimum {best.cycles}, ratio "
+              f"{run.cycles / best.cycles:.3f} (target <= 1.10)")
     bound = cycles_lower_bound(job, team, durations)
     print(f"cycles_1000x10: {big.cycles} cycles with {len(big.interventions)} random interventions "
           f"(lower bound {bound}, ratio {big.cycles / bound:.2f})")

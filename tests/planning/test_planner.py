@@ -152,21 +152,40 @@ def test_failed_robot_tasks_move_to_the_robots_still_in_service() -> None:
 
 @settings(max_examples=150, deadline=None)
 @given(replanning_cases())
-def test_no_single_reassignment_of_a_free_task_balances_the_workload_better(case) -> None:  # type: ignore[no-untyped-def]
+def test_new_tasks_get_a_smallest_coalition_and_no_robot_is_left_idle_while_one_waits(case) -> None:  # type: ignore[no-untyped-def]
     masses, prereq, payloads, first, second, down, person = case
     planner = Planner(make_design(masses, prereq), make_team(payloads))
     prev = planner.update(first)
     plan = planner.update(second, HUMAN, unavailable=down)
     available = frozenset(planner.robots) - frozenset(down)
+    cap = planner.capability
+    fresh = [c for c in plan.assignments if not (c in prev.frontier and prev.assignments.get(c) == plan.assignments[c])]
+    for cid in fresh:
+        assert plan.assignments[cid] in cap.smallest_coalitions(cid, available)
+    singles = [c for c in fresh if len(plan.assignments[c]) == 1]
     load = plan.workload(planner.robots)
-    squares = sum(n * n for n in load.values())
-    for cid, coalition in plan.assignments.items():
-        if prev.assignments.get(cid) == coalition and cid in prev.frontier:
-            continue  # kept: moving it would cost edit distance
-        for option in planner.capability.smallest_coalitions(cid, available):
-            moved = dict(load)
-            for r in coalition:
-                moved[r] -= 1
-            for r in option:
-                moved[r] += 1
-            assert sum(n * n for n in moved.values()) >= squares
+    idle = [r for r in available if load[r] == 0]
+    # with equal task lengths a robot with nothing to do gets a single task before anyone gets two
+    if idle and singles:
+        assert all(load[next(iter(plan.assignments[c]))] == 1 or
+                   next(iter(plan.assignments[c])) not in cap.eligible_set[c] for c in singles) or not [
+            c for c in singles if any(r in cap.eligible_set[c] and cap.feasible(c, frozenset({r}), available) for r in idle)]
+
+
+def test_a_new_task_goes_to_the_robot_that_will_be_free_first() -> None:
+    planner = Planner(make_design([2.0, 2.0, 2.0, 2.0], {2: [0], 3: [1]}), make_team([11.0, 11.0]))
+    first = planner.update(set())
+    assert {first.assignments["c0"], first.assignments["c1"]} == {frozenset({"cobot_1"}), frozenset({"cobot_2"})}
+    holder = next(iter(first.assignments["c1"]))
+    other = next(iter(first.assignments["c0"]))
+    working = {holder: ("c1", 3.0), other: ("c0", 1.0)}
+    plan = planner.update({"c0"}, working=working)  # c0 done: c2 admissible
+    assert plan.assignments["c2"] == {other} and plan.assignments["c1"] == first.assignments["c1"]
+    plan = planner.update({"c0", "c2"}, working={holder: ("c1", 1.0)})
+    assert plan.edit_distance == 0 and plan.assignments["c1"] == first.assignments["c1"]
+
+
+def test_the_strong_robot_is_kept_for_what_only_it_can_lift_on_equal_starts() -> None:
+    planner = Planner(make_design([14.0, 2.0]), make_team([15.0, 6.0]))
+    plan = planner.update(set())
+    assert plan.assignments == {"c0": {"cobot_1"}, "c1": {"cobot_2"}}

@@ -11,6 +11,7 @@ import pytest
 
 from appliance.design.model import save_design
 from appliance.execution.settings import ActionDurations
+from appliance.planning.actions import ActionModel
 from appliance.planning.frontier import prerequisites_of
 from appliance.planning.settings import load_team
 from appliance.sim.humans import AdversarialPolicy, HumanSettings, World, make_policy
@@ -25,7 +26,8 @@ DESIGN = provisional_design()
 def test_every_scenario_completes_above_its_lower_bound(sid: str) -> None:
     row, results = run_scenario(DESIGN, sid, runs=3, seed=1)
     assert row.completed == 1.0
-    assert all(r.cycles >= row.lower_bound_cycles for r in results) or SCENARIOS[sid].policy == "cooperative"
+    if SCENARIOS[sid].policy in ("no_intervention", "adversarial"):  # people who install beat it
+        assert all(r.cycles >= row.lower_bound_cycles for r in results)
     assert row.workload_deviation.mean >= 0.0
     assert row.time_ms.mean > 0.0
 
@@ -90,7 +92,7 @@ def test_cli_simulate_prints_json_rows_and_rejects_a_missing_design(tmp_path) ->
     path = tmp_path / "components.json"
     save_design(DESIGN, path)
     cmd = [sys.executable, "-m", "appliance.cli", "plan", "simulate", "--scenario", "S6",
-           "--runs", "2", "--seed", "0", "--json", "--design", str(path)]
+           "--runs", "2", "--seed", "0", "--json", "--no-optimal", "--design", str(path)]
     out = subprocess.run(cmd, capture_output=True, text=True, check=True)
     doc = json.loads(out.stdout)
     assert doc["rows"][0]["scenario"] == "S6" and doc["rows"][0]["runs"] == 2
@@ -108,3 +110,62 @@ def test_recorded_trace_has_one_column_per_cycle_and_draws() -> None:
     assert len(run.trace) == run.cycles and run.trace[0] == {"cobot_1": "bottom_plate", "cobot_2": "bottom_plate"}
     img = render_trace(run.trace, {c.component_id: c.type for c in DESIGN.components}, TYPE_COLORS, run.replan_cycles)
     assert img.shape[1] > run.cycles * 12 and img.shape[2] == 3
+
+
+def test_default_random_people_speed_the_build_up() -> None:
+    s1, _ = run_scenario(DESIGN, "S1", runs=1, seed=0)
+    s2, results = run_scenario(DESIGN, "S2", runs=10, seed=0)
+    kinds = [i.kind for r in results for i in r.interventions]
+    assert kinds.count("install") > kinds.count("remove") > 0
+    assert s2.cycles.mean < s1.cycles.mean
+
+
+def test_random_people_never_install_a_member_a_robot_is_working_on() -> None:
+    world = World(prerequisites_of(DESIGN))
+    world.installed = {"bottom_plate"}
+    policy = make_policy("random", HumanSettings(rate=1.0, start_after=0, install_share=1.0), random.Random(0))
+    admissible = world.admissible()
+    busy = admissible[:-1]
+    acts = [policy.act(t, world, {}, busy) for t in range(5)]
+    assert {a.component_id for a in acts if a is not None} == {admissible[-1]}
+
+
+def test_policy_parameters_are_stated_in_one_line_each() -> None:
+    people = SimulationSettings().humans
+    line = people["random"].describe("random")
+    assert "rate 0.3/cycle" in line and "90% installs" in line and "at most 12 actions" in line
+    heavy = HumanSettings(max_mass_kg=5.0, types=["stud"])
+    assert "up to 5 kg of type stud" in heavy.describe("cooperative")
+    assert heavy.handles(4.0, "stud") and not heavy.handles(6.0, "stud") and not heavy.handles(1.0, "cripple")
+
+
+def test_minimal_change_never_moves_work_in_motion_and_full_replanning_pays_for_it() -> None:
+    s5, _ = run_scenario(DESIGN, "S5", runs=4, seed=2)
+    s6, results = run_scenario(DESIGN, "S6", runs=4, seed=2)
+    assert s5.reassigned_in_motion.mean == 0.0
+    assert s6.reassigned_in_motion.mean > 0.0
+    costs = [c for r in results for c in r.lost("reassigned")]
+    worst = ActionModel().task_cycles(True) * 2 + ActionModel().recovery_cycles(True) * 2
+    assert all(0 < c <= worst for c in costs)
+
+
+def test_cli_human_mix_changes_the_random_policy_and_is_checked(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    from appliance.cli import main
+
+    path = tmp_path / "components.json"
+    save_design(DESIGN, path)
+    cmd = ["plan", "simulate", "--scenario", "S2", "--runs", "1", "--no-optimal", "--design", str(path)]
+    assert main([*cmd, "--human-mix", "1.5"]) == 2
+    out = subprocess.run([sys.executable, "-m", "appliance.cli", *cmd, "--human-mix", "0.25"],
+                         capture_output=True, text=True, check=True).stdout
+    assert "25% installs" in out and "action model:" in out
+
+
+@pytest.mark.parametrize("team", ["homogeneous", "heterogeneous"])
+def test_no_intervention_run_ends_within_ten_percent_of_the_exact_optimum(team: str) -> None:
+    pytest.importorskip("ortools")
+    from appliance.planning.optimal import optimal_schedule
+
+    best = optimal_schedule(DESIGN, load_team(team), time_limit_s=30)
+    run = run_episode(DESIGN, load_team(team), make_policy("no_intervention", HumanSettings(), random.Random(0)))
+    assert best.optimal and best.cycles <= run.cycles <= 1.10 * best.cycles
