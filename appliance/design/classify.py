@@ -57,6 +57,10 @@ def _x_overlap(a: np.ndarray, b: np.ndarray) -> float:
     return min(a[2], b[2]) - max(a[0], b[0])
 
 
+def _y_overlap(a: np.ndarray, b: np.ndarray) -> float:
+    return min(a[3], b[3]) - max(a[1], b[1])
+
+
 def _cap(m: Member, top: bool) -> np.ndarray:
     """The end of a member at its top (or bottom): its two highest (lowest) corners."""
     order = np.argsort(m.corners[:, 1])
@@ -138,9 +142,10 @@ def classify(members: list[Member], tol: float) -> FrameRoles:
     for k in horizontals:
         if not types[k]:
             types[k] = "sill_plate"
-    paired = [k for k in studs if any(j != k and types[j] in {"stud", "king_stud"}
-                                      and separation(members[k].corners, members[j].corners) <= tol
-                                      for j in verticals)]
+    paired = [k for k in studs if any(
+        j != k and types[j] in {"stud", "king_stud"} and boxes[j][0] <= boxes[k][2] + tol
+        and boxes[k][0] <= boxes[j][2] + tol and _y_overlap(boxes[j], boxes[k]) > tol
+        and separation(members[k].corners, members[j].corners) <= tol for j in verticals)]
     return FrameRoles(types, bottoms, tops, studs, braces, openings, blocking, paired)
 
 
@@ -154,7 +159,9 @@ def _blocking(horizontals, verticals, full, members, boxes, tol: float) -> list[
             continue
         order = np.argsort(m.corners[:, 0])
         ends = (m.corners[order[:2]], m.corners[order[2:]])
-        if not all(any(separation(e, members[j].corners) <= tol for j in full) for e in ends):
+        beside = [j for j in full if boxes[j][0] <= box[2] + tol and box[0] <= boxes[j][2] + tol
+                  and _y_overlap(boxes[j], box) > tol]
+        if not all(any(separation(e, members[j].corners) <= tol for j in beside) for e in ends):
             continue
         on_faces = [j for j in verticals if j not in full and _x_overlap(boxes[j], box) > tol
                     and (abs(boxes[j][1] - box[3]) <= tol or abs(boxes[j][3] - box[1]) <= tol)]

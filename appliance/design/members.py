@@ -69,8 +69,11 @@ def _end(caps: list[tuple[float, float, float]], near: float) -> tuple[float, fl
     """The mean of the caps within ``near`` of the first one (an end drawn twice, a little
     apart, is one end)."""
     group = [c for c in caps if abs(c[0] - caps[0][0]) <= near]
-    return (float(np.mean([c[0] for c in group])), float(np.mean([c[1] for c in group])),
-            float(np.mean([c[2] for c in group])))
+    if len(group) == 1:
+        return caps[0]
+    n = len(group)
+    return (sum(c[0] for c in group) / n, sum(c[1] for c in group) / n,
+            sum(c[2] for c in group) / n)
 
 
 def pair_members(lines: list[Line], dims: tuple[float, ...], tol: float,

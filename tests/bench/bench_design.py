@@ -1,7 +1,9 @@
-"""Design import time: the reference drawing and a generated ~300-member wall (one core)."""
+"""Design import time on one core: the reference drawing, and a ~300-member wall as DXF,
+as BTLx (written by compas_timber) and as IFC (written with ifcopenshell)."""
 
 from __future__ import annotations
 
+import dataclasses
 import statistics
 import tempfile
 import time
@@ -24,17 +26,27 @@ def main() -> None:
     from appliance.design.authoring import DrawingStyle, write_drawing
     from appliance.design.importer import import_design
     from appliance.design.walls import build_wall, long_wall
+    from tests.design.models import write_btlx, write_ifc
 
     import_design(REFERENCE)  # warm caches and lazy imports
     ref = _time(lambda: import_design(REFERENCE), 5)
     print(f"design_import_reference: {ref:.3f} s (target < 0.5 s, 27 components)")
     with tempfile.TemporaryDirectory() as tmp:
-        members = build_wall(long_wall(12))
-        path = write_drawing(members, Path(tmp) / "long-wall.dxf",
-                             DrawingStyle(lumber_note="2x6 SPF @ 16 in O.C."))
+        spec = long_wall(12)
+        path = write_drawing(build_wall(spec), Path(tmp) / "long-wall.dxf",
+                             DrawingStyle(lumber_note="2x6 SPF @ 16 in O.C.", ply_layers=False))
         count = len(import_design(path).components)
         big = _time(lambda: import_design(path), 3)
-    print(f"design_import_300_members: {big:.3f} s (target < 3 s, {count} components)")
+        print(f"design_import_300_members_dxf: {big:.3f} s (target < 1 s, {count} components)")
+        square = dataclasses.replace(spec, braces=[])  # BTLx/IFC parts are boxes: no let-in braces
+        btlx = write_btlx(square, 5.5, Path(tmp) / "long-wall.btlx")
+        count = len(import_design(btlx).components)
+        t = _time(lambda: import_design(btlx), 3)
+        print(f"design_import_300_members_btlx: {t:.3f} s (target < 1 s, {count} components)")
+        ifc = write_ifc(square, 5.5, Path(tmp) / "long-wall.ifc")
+        count = len(import_design(ifc).components)
+        t = _time(lambda: import_design(ifc), 3)
+        print(f"design_import_300_members_ifc: {t:.3f} s (target < 3 s, {count} components)")
 
 
 if __name__ == "__main__":

@@ -66,3 +66,29 @@ def test_design_image_transform_maps_design_corners_into_the_image(tmp_path):
     stud = design.by_id()["stud_5"].geometry.center
     x, y = np.round(t.to_px(np.array([stud]))[0]).astype(int)
     assert tuple(img[y + 30, x]) == TYPE_COLORS["stud"]
+
+
+def test_lumber_option_and_site_configuration_set_the_depth_and_are_printed(tmp_path, capsys):
+    out = tmp_path / "o4"
+    assert main(["design", "import", str(REFERENCE), "--out", str(out), "--lumber", "2x4"]) == 0
+    printed = capsys.readouterr().out
+    assert "2x4 (command_line)" in printed and "LUMBER_WALL" in printed
+    stud = load_design(out / "components.json").by_id()["stud_1"]
+    assert stud.geometry.z_range == [0.0, 3.5]
+    assert stud.model_extra["lumber"] == {"size": "2x4", "depth_in": 3.5, "source": "command_line"}
+    site = tmp_path / "site.yaml"
+    site.write_text("design_import:\n  lumber: 38x89\n")
+    assert main(["design", "import", str(REFERENCE), "--out", str(out), "--config", str(site),
+                 "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert (summary["lumber"], summary["lumber_source"]) == ("38x89", "site_config")
+    assert summary["member_lumber"]["stud_1"]["source"] == "site_config"
+    assert [e["code"] for e in summary["import_audit"]][0] == "UNITS"
+
+
+def test_bad_lumber_size_exits_2_and_writes_nothing(tmp_path, capsys):
+    out = tmp_path / "o5"
+    assert main(["design", "import", str(REFERENCE), "--out", str(out), "--lumber", "2x5"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "--lumber" in err and "2x5" in err
+    assert not out.exists()

@@ -130,15 +130,19 @@ def parts_to_source(parts: list[Part], path: str, name: str, units_note: str,
     audit.add("WALL_PLANE", f"{len(parts)} parts; {how}; z measured from the face toward "
               "the table")
     members: list[Member] = []
-    tol = settings.tolerance_in
+    tol, cell = settings.tolerance_in, 1.0
+    grid: dict[tuple[int, int], list[Member]] = {}
     for p, (uv, (w0, w1)) in zip(parts, feet, strict=True):
         z = (round(w0 - w_lo, 6), round(w1 - w_lo, 6))
-        hit = next((m for m in members if same_polygon(m.corners, uv, settings.ply_tolerance_in)),
+        cx, cy = (int(np.floor(v / cell)) for v in uv.mean(axis=0))
+        near = [m for i in (-1, 0, 1) for j in (-1, 0, 1) for m in grid.get((cx + i, cy + j), [])]
+        hit = next((m for m in near if same_polygon(m.corners, uv, settings.ply_tolerance_in)),
                    None)
         if hit is None:
             m = _member(uv, p.part_id)
             m.z_plies, m.depth_in, m.ply_handles = [z], z[1] - z[0], [{p.part_id}]
             members.append(m)
+            grid.setdefault((cx, cy), []).append(m)
             continue
         assert hit.z_plies is not None
         clash = next((i for i, q in enumerate(hit.z_plies) if min(q[1], z[1]) - max(q[0], z[0]) > tol),
