@@ -16,4 +16,5 @@ STEPS: tuple[str, ...] = (
     "appliance.provision.secrets",
     "appliance.provision.can",
     "appliance.provision.fleet",
+    "appliance.updates.provision",
 )

@@ -140,5 +140,8 @@ def run(ctx: Provision) -> list[str]:
     ctx.write(ctx.etc / "workcell.yaml", workcell_text, 0o644, replace=ctx.args.workcell is not None)
     host = answers["http_host"]
     shown = ctx.args.hostname if host in ("0.0.0.0", "::") else host
+    from appliance.service.tls import is_loopback
+
+    scheme = "http" if is_loopback(host) else "https"  # the LAN is served over HTTPS only
     return [f"site file: {ctx.on_box(path)} ({'written' if wrote else 'unchanged'})",
-            f"status page: http://{shown}:{answers['http_port']}/"]
+            f"status page: {scheme}://{shown}:{answers['http_port']}/"]

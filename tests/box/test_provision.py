@@ -31,7 +31,7 @@ def test_first_boot_writes_site_files_and_root_only_secrets(tmp_path, capsys):
     assert pin.isdigit() and len(pin) >= 6 and len(token) >= 32
     assert _mode(etc / "credentials") == 0o700
     assert _mode(etc / "credentials/crew-pin") == _mode(etc / "credentials/site-token") == 0o600
-    assert f"crew PIN: {pin}" in out and "http://box-7:8080/" in out
+    assert f"crew PIN: {pin}" in out and "https://box-7:8080/" in out
     assert token not in out  # the token stays in its file
 
 
@@ -74,3 +74,23 @@ def test_version_works_without_the_sub_commands(capsys):
 
     assert main(["--version"]) == 0
     assert capsys.readouterr().out.strip() == f"framewright {__version__}"
+
+
+def test_trusted_update_keys_revocation_and_the_https_certificate(tmp_path, capsys):
+    from appliance.service.tls import fingerprint
+    from appliance.updates.keys import TrustStore, keygen
+
+    _, pub, kid = keygen(tmp_path / "office")
+    assert _provision(tmp_path, "--camera", "sim", "--trust-key", str(pub)) == 0
+    out = capsys.readouterr().out
+    etc = tmp_path / "etc/framewright"
+    assert bytes.fromhex(kid) in TrustStore.load(etc / "keys").keys
+    cert = etc / "tls/box.crt"
+    assert f"SHA-256 {fingerprint(cert)}" in out
+    assert _mode(etc / "tls/box.key") in (0o600, 0o640)
+    before = cert.read_bytes()
+    assert _provision(tmp_path, "--revoke-key", kid) == 0
+    assert cert.read_bytes() == before  # kept: phones trusted this one
+    assert bytes.fromhex(kid) in TrustStore.load(etc / "keys").revoked
+    _provision(tmp_path, "--rotate-tls")
+    assert cert.read_bytes() != before
