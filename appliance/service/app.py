@@ -48,6 +48,7 @@ class AppServices:
     auth: Authenticator
     updates: Any = None  # appliance.updates.staging.Updates, when field updates are on
     tls_fingerprint: str | None = None  # SHA-256 of the box's certificate when serving HTTPS
+    tls_cert: Path | None = None  # that certificate, offered to phones to trust once
 
 
 class HttpError(Exception):
@@ -165,6 +166,13 @@ def create_app(config: Any, services: AppServices) -> FastAPI:
         if loop.fleet is not None:
             out["fleet"] = loop.fleet.health()
         return JSONResponse(out, status_code=503 if out["status"] == "fault" else 200)
+
+    @api.get("/certificate", summary="The box's TLS certificate (PEM), for a phone to trust once")
+    def certificate() -> Response:
+        if services.tls_cert is None:
+            raise HttpError(404, "this service is not serving HTTPS")
+        return Response(services.tls_cert.read_bytes(), media_type="application/x-x509-ca-cert",
+                        headers={"Content-Disposition": 'attachment; filename="framewright.crt"'})
 
     @api.get("/status", dependencies=read, summary="What the appliance is doing")
     def status() -> dict[str, Any]:

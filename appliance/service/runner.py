@@ -289,7 +289,8 @@ def run_service(config: Any, base: Path, build: BuildServices, *, max_cycles: in
     bind = host or settings.http.host
     tls = tls_for(settings.http, bind, store.path.parent)
     app = create_app(config, AppServices(loop, auth, updates=hooks.updates,
-                                         tls_fingerprint=tls.fingerprint if tls else None))
+                                         tls_fingerprint=tls.fingerprint if tls else None,
+                                         tls_cert=tls.cert if tls else None))
     http = start_http(app, bind, settings.http.port if port is None else port, tls)
     say(f"status page: {http.url}" + (f" (certificate SHA-256 {tls.fingerprint})" if tls else ""))
     stop = threading.Event()

@@ -114,13 +114,14 @@ def test_https_with_the_box_certificate_and_fingerprint_on_health(svc, tmp_path)
     assert tls is not None and tls.fingerprint == fingerprint(cert)
     assert (key.stat().st_mode & 0o777) == 0o600
     app = create_app(None, AppServices(svc.loop, Authenticator(TOKEN, PIN),
-                                       tls_fingerprint=tls.fingerprint))
+                                       tls_fingerprint=tls.fingerprint, tls_cert=tls.cert))
     http = start_http(app, "127.0.0.1", 0, tls)
     try:
         assert http.url.startswith("https://")
         ctx = ssl.create_default_context(cafile=str(cert))  # the phone, once it trusts the cert
         with httpx.Client(base_url=http.url, verify=ctx, trust_env=False) as c:
             assert c.get("/v1/health").json()["tls_fingerprint"] == tls.fingerprint
+            assert c.get("/v1/certificate").content == cert.read_bytes()
         with pytest.raises(httpx.ConnectError):  # an untrusted client is not fooled
             httpx.get(http.url + "v1/health", trust_env=False)
     finally:
