@@ -44,7 +44,8 @@ class SimulatedCamera(Camera):
         s = self.settings
         # One fixed scene (table, light, camera pose) for the whole stream, as on a real site.
         self._scene = SceneSpec.model_validate(
-            {"setting": s.setting, "clutter": s.clutter, "people": int(s.people), "seed": s.seed}
+            {"setting": s.setting, "clutter": s.clutter, "people": int(s.people), "seed": s.seed,
+             "reported_pose": "nominal"}  # the frames carry the nominal pose; the box solves it
         )
         if self.workcell is None:
             from appliance.workcell import load_workcell

@@ -33,11 +33,13 @@ from appliance.perception.calibration import (
     marker_layout,
     marker_shift,
 )
-from appliance.perception.pose_check import PoseCheck, check_pose
+from appliance.perception.pose_check import PoseCheck, check_pose, table_drift
 from appliance.perception.settings import CalibrationSettings
 
 log = logging.getLogger(__name__)
 
+TABLE_MOVED_M = 0.012  # the bare table this far off the calibration's z = 0: recalibrate
+TABLE_TILTED_MRAD = 4.0
 Source = Literal["markers", "cached", "camera.json", "truth"]
 
 
@@ -138,6 +140,22 @@ class PoseSolver:
         self.cache = cache
         self.design = design
 
+    def table_moved(self, frame: Frame, T: np.ndarray) -> str:
+        """Why the table no longer lies at T's z = 0 ("" when it does or cannot be seen)."""
+        from appliance.perception.calibration import _region
+
+        region = _region(self.workcell, marker_layout(self.workcell)[1])
+        extent = None
+        if self.design is not None:
+            extent = tuple(v * 0.0254 for v in self.design.extent())
+        got = table_drift(frame.depth_m(), frame.camera.K(), T, region, extent)  # type: ignore[arg-type]
+        if got is None:
+            return ""
+        offset, tilt = got
+        if abs(offset) > TABLE_MOVED_M or tilt > TABLE_TILTED_MRAD:
+            return f"table {offset * 100:+.1f} cm, tilted {tilt:.1f} mrad under the calibration"
+        return ""
+
     def solve(self, frame: Frame, source_name: str | Path | None = None) -> PoseDecision:
         """The decision for one frame; PoseRefusedError (naming ``source_name``, the frame's
         camera.json) when no marker calibration can be had and the depth contradicts the pose."""
@@ -147,6 +165,10 @@ class PoseSolver:
         if cached is not None:
             found, shift = marker_shift(frame, cached, margin_px=int(max(24, 4 * self.settings.moved_px)))
             in_place = shift <= self.settings.moved_px
+            drift = self.table_moved(frame, cached.T_camera_design)
+            if drift:
+                in_place = False
+                log.info("the table plane moved under the cached calibration: %s", drift)
             if found >= min(2, len(cached.marker_ids)) and in_place:
                 return PoseDecision(cached.T_camera_design, "cached", True,
                                     f"{found} of its markers still where the calibration puts "

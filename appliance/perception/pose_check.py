@@ -22,6 +22,7 @@ import numpy as np
 
 from appliance.design.model import Design
 from appliance.perception.geometry import INCH, DesignRaster, raster_maps, to_raster
+from appliance.perception.geometry import project as _project
 from appliance.perception.surface import smoothed_height
 from appliance.perception.table_plane import _blocks
 
@@ -228,3 +229,43 @@ def check_pose(depth_m: np.ndarray, K: np.ndarray, T: np.ndarray,
     if verdict == "ok" and m_verdict == "ok":
         return PoseCheck("ok", "the table plane and the member tops fit the pose", tilt, err, shifts)
     return PoseCheck("unverified", "; ".join(r for r in (reason, m_reason) if r), tilt, err, shifts)
+
+
+def table_drift(depth_m: np.ndarray, K: np.ndarray, T: np.ndarray,
+                region: tuple[float, float, float, float],
+                frame_extent_m: tuple[float, float, float, float] | None = None,
+                samples: int = 24) -> tuple[float, float] | None:
+    """Cheap per-frame check that the table still lies at the pose's z = 0: the robust
+    height offset (m) and tilt (mrad) of the bare table strips around the frame, from a
+    sparse grid of depth pixels; None when too little bare table shows."""
+    x0, y0, x1, y1 = region
+    gx, gy = np.meshgrid(np.linspace(x0 + 0.05, x1 - 0.05, samples),
+                         np.linspace(y0 + 0.05, y1 - 0.05, samples // 2))
+    pts = np.c_[gx.ravel(), gy.ravel()]
+    if frame_extent_m is not None:
+        fx0, fy0, fx1, fy1 = frame_extent_m
+        inside = (pts[:, 0] > fx0 - 0.05) & (pts[:, 0] < fx1 + 0.05) & (
+            pts[:, 1] > fy0 - 0.05) & (pts[:, 1] < fy1 + 0.05)
+        pts = pts[~inside]
+    uv = np.round(_project(np.c_[pts, np.zeros(len(pts))], K, T)).astype(int)
+    h, w = depth_m.shape
+    ok = (uv[:, 0] >= 2) & (uv[:, 0] < w - 2) & (uv[:, 1] >= 2) & (uv[:, 1] < h - 2)
+    pts, uv = pts[ok], uv[ok]
+    if len(pts) < 12:
+        return None
+    d = np.array([np.median(depth_m[v - 2:v + 3, u - 2:u + 3]) for u, v in uv])
+    rays = np.c_[(uv[:, 0] - K[0, 2]) / K[0, 0], (uv[:, 1] - K[1, 2]) / K[1, 1], np.ones(len(uv))]
+    cam = rays * d[:, None]
+    z = (cam - T[:3, 3]) @ T[:3, :3][:, 2]  # design z of each seen point
+    good = (d > 0) & (np.abs(z) < 0.1)
+    if good.sum() < 12:
+        return None
+    A = np.c_[pts[good] - pts[good].mean(axis=0), np.ones(int(good.sum()))]
+    coef = np.linalg.lstsq(A, z[good], rcond=None)[0]
+    for _ in range(2):  # drop clutter standing on the table
+        r = z[good] - A @ coef
+        keep = np.abs(r) < max(3 * 1.4826 * float(np.median(np.abs(r))), 0.01)
+        if keep.sum() < 12:
+            return None
+        coef = np.linalg.lstsq(A[keep], z[good][keep], rcond=None)[0]
+    return float(coef[2]), float(np.hypot(coef[0], coef[1]) * 1000)

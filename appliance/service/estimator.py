@@ -46,6 +46,7 @@ class PipelineEstimator:
 
         self.tracker = Tracker()
         self.fusion = self._fusion()
+        self.pose: Any = None  # appliance.service.calibration.CalibrationKeeper, when wired
 
     def _fusion(self) -> Any:
         try:
@@ -64,7 +65,13 @@ class PipelineEstimator:
         from appliance.perception.pipeline import perceive
         from appliance.state.synthesis import synthesize
 
-        if self.T is not None:
+        notes: list[Any] = []
+        calibration_ok = True
+        if self.pose is not None:
+            from appliance.service.calibration import frame_pose
+
+            calibration_ok, notes = frame_pose(self.pose, frame)
+        elif self.T is not None:
             frame.camera = frame.camera.model_copy(update={"T_camera_design": self.T.tolist()})
         timings: dict[str, float] = {}
         t0 = time.perf_counter()
@@ -93,4 +100,5 @@ class PipelineEstimator:
         occupied = occupied_components(perception.evidence, self.config.execution.people.min_share)
         return Estimate(state=state, backend=self.last_backend, agents_asked=asked,
                         timings_ms=timings, fallback=fallback, occupied=occupied,
-                        lumber=check_lumber(self.design, perception.evidence))
+                        lumber=check_lumber(self.design, perception.evidence),
+                        calibration_ok=calibration_ok, notes=notes)

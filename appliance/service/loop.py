@@ -16,6 +16,7 @@ from collections.abc import Callable
 from typing import Any, Literal
 
 from appliance.errors import BadInputError
+from appliance.service.calibration import apply_notes
 from appliance.service.health import Health
 from appliance.service.hub import EventHub
 from appliance.service.jsonable import to_jsonable
@@ -71,6 +72,9 @@ class ServiceLoop:
     def resume(self) -> None:
         """Carry on from the store: last state, plan and the active confirmations."""
         found = self.store.resume()
+        keeper = self.services.extra.get("pose")
+        if keeper is not None and found.calibration:
+            keeper.restore(found.calibration)  # verified against the first frame
         if found.design_version == self.design_version:
             self.cycle_no = found.cycle
             if found.installed is not None:
@@ -149,6 +153,7 @@ class ServiceLoop:
         try:
             estimate = self.services.estimator.estimate(frame)
         except PART_ERRORS as exc:
+            apply_notes(self, getattr(exc, "notes", []))  # a refused pose says why
             if self.health.failed("perception", str(exc)):
                 self.event("fault", "degraded", f"perception failing: {exc}",
                            {"part": "perception"})
@@ -173,6 +178,7 @@ class ServiceLoop:
             self.health.raise_attention("calibration", "calibration lost: markers not found")
         else:
             self.health.clear_attention("calibration")
+        apply_notes(self, estimate.notes)  # the pose keeper: calibrations, a moved camera
         return estimate
 
     def _calibrate(self, frame: Any) -> None:

@@ -33,6 +33,8 @@ class Estimate:
     timings_ms: dict[str, float] = field(default_factory=dict)
     fallback: str | None = None  # why the first back-end was not used, if it was not
     calibration_ok: bool = True
+    #: what the pose keeper reports this cycle (appliance.service.calibration.Note)
+    notes: list[Any] = field(default_factory=list)
     occupied: list[str] | None = None  # members with a person / arm over them (None = unknown)
     lumber: Any = None  # appliance.state.lumber.LumberCheck of this frame (None: not checked)
 

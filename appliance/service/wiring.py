@@ -84,6 +84,10 @@ def build_services(config: Any, design: Design, base: Path) -> Services:
         if isinstance(backend, Preloading):
             parts[f"model:{backend.name}"] = backend  # checksum and load progress on /health
     estimator = PipelineEstimator(design, config, chain)
+    from appliance.service.calibration import CalibrationKeeper
+
+    keeper = CalibrationKeeper(workcell, design, config.perception.calibration)
+    estimator.pose = keeper  # every frame's pose solved on the box
     planner = Planner(design, config.team)
     prerequisites = prerequisites_of(design)
     all_ids = set(design.ids())
@@ -104,8 +108,8 @@ def build_services(config: Any, design: Design, base: Path) -> Services:
     def calibrate(frame: Any) -> tuple[list[list[float]], float]:
         from appliance.perception.calibration import calibrate as run_calibration
 
-        result = run_calibration(frame, workcell)
-        estimator.set_calibration(result.T_camera_design)
+        result = run_calibration(frame, workcell, config.perception.calibration)
+        keeper.adopt_request(result)
         return result.T_camera_design.tolist(), float(result.error_in)
 
     services = Services(
@@ -114,7 +118,7 @@ def build_services(config: Any, design: Design, base: Path) -> Services:
         before_cycle=world.before_cycle if world is not None else None,
         reopen_camera=lambda: BackgroundCamera(make_camera, first_wait_s=0.0),
         restore=world.restore if world is not None else None,
-        extra={"chain": chain, "world": world, "parts": parts},
+        extra={"chain": chain, "world": world, "parts": parts, "pose": keeper},
     )
     if world is not None:
         world.executor = executor
