@@ -73,6 +73,8 @@ def test_thousand_wrong_pins_from_one_client_lock_it_out_with_growing_waits(limi
         assert codes[:5] == [401] * 4 + [429]  # the 5th failure locks the phone out
         assert codes.count(401) <= 5 * len(waits) and codes.count(429) >= 1000 - 5 * len(waits)
         assert waits[:3] == [0.3, 0.6, 1.0][:len(waits[:3])] and max(waits) <= 1.0  # growing
+        while auth.locked("127.0.0.1") == 0:  # the last lock-out may have just run out
+            _login(c, "000000")
         assert _login(c, PIN) == 429  # the right PIN too, while locked out
         _wait_unlocked(auth, "127.0.0.1")
         assert _login(c, PIN) == 200
