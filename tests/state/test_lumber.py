@@ -93,3 +93,40 @@ def test_check_needs_consistent_heights_and_enough_members():
     low = [_ev(s, 3.5 + 0.05 * (i % 3)) for i, s in enumerate(studs)]
     found = check_lumber(design, low)
     assert found.mismatch and found.measured_in == pytest.approx(3.5, abs=0.1)
+
+
+@pytest.mark.slow
+def test_framewright_run_raises_the_attention_on_its_health(built_2x4, tmp_path):
+    import subprocess
+    import sys
+    import time
+
+    import httpx
+
+    site = tmp_path / "site.yaml"
+    site.write_text(f"""
+site_name: lumber check
+design: {built_2x4 / 'design_2x6.json'}
+camera: {{type: folder, path: {built_2x4 / 'frames'}, loop: true}}
+service:
+  loop_hz: 5
+  store: {tmp_path / 'fw.db'}
+  usb: {{enabled: false}}
+  sim_crew: {{enabled: false}}
+""")
+    proc = subprocess.Popen([sys.executable, "-m", "appliance.cli", "run", "--config", str(site),
+                             "--port", "0", "--quiet"], cwd=REPO, stdout=subprocess.PIPE,
+                            stderr=subprocess.DEVNULL, text=True)
+    try:
+        assert proc.stdout is not None
+        url = next(line.split(": ", 1)[1].strip() for line in proc.stdout
+                   if line.startswith("status page: "))
+        deadline, attention = time.monotonic() + 90, {}
+        with httpx.Client(base_url=url, timeout=10, trust_env=False) as client:
+            while time.monotonic() < deadline and "lumber" not in attention:
+                attention = client.get("/health").json().get("attention", {})
+                time.sleep(0.2)
+        assert "the design says 5.5 in: is the lumber size right?" in attention["lumber"]
+    finally:
+        proc.terminate()
+        proc.wait(timeout=30)
