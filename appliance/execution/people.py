@@ -1,9 +1,10 @@
 """People in the loop: what perception sees above the frame becomes regions the planner avoids.
 
-Perception reports, per member footprint, the share of pixels nearer the camera than the
-member's top (`ComponentEvidence.occluded`: a person leaning over, an arm, a tool held up).
-A footprint covered enough is occupied; the member a robot is working on right now is
-skipped (that is the robot's own arm). Each occupied footprint becomes a `Region` for
+Perception's height surface over the table (design raster) is well above every member top
+where a person leans over or reaches in (arms, hands, a tool held up). Each such blob big
+enough to be a hand becomes a box in design inches (`Perception.people`). Members the box
+touches are occupied; the member a robot is working on right now is skipped (that is the
+robot's own arm). Each occupied footprint becomes a `Region` for
 `Planner.update(occupancy=...)`, whose `blocked()` check keeps the team's clearance around it.
 """
 
@@ -14,42 +15,79 @@ from typing import Any
 
 from appliance.planning.capability import Region
 
-
-def occupied_components(evidence: Iterable[Any], min_share: float) -> list[str]:
-    """Members whose footprint is covered by something above it (share >= min_share)."""
-    return sorted(e.component_id for e in evidence if float(e.occluded) >= min_share)
+#: a blob this much above the highest member top is a person or an arm, metres
+ABOVE_TOPS_M = 0.12
 
 
-def occupancy_regions(
-    boxes: Mapping[str, Sequence[float]],
-    occupied: Iterable[str],
-    robots_at: Iterable[str | None] = (),
-) -> list[Region]:
-    """Design-inch regions of the occupied footprints, leaving out the members robots work on."""
-    own = {c for c in robots_at if c}
-    return [Region(*map(float, boxes[c])) for c in sorted(set(occupied) - own) if c in boxes]
+def people_boxes(surface_m: Any, raster: Any, tops_m: Sequence[float], region: Any = None,
+                 min_area_in2: float = 6.0) -> list[list[float]]:
+    """Boxes [x0, y0, x1, y1] (design inches) of what stands well above the members' tops."""
+    import cv2
+    import numpy as np
+
+    high = np.nan_to_num(surface_m, nan=0.0) > max(tops_m) + ABOVE_TOPS_M
+    if region is not None:
+        high &= region
+    count, _, stats, _ = cv2.connectedComponentsWithStats(high.astype(np.uint8), connectivity=8)
+    ppi = float(raster.px_per_inch)
+    boxes = []
+    for i in range(1, count):
+        x, y, w, h, area = (int(v) for v in stats[i])
+        if area / (ppi * ppi) < min_area_in2:
+            continue
+        corners = raster.to_design(np.array([[x, y], [x + w, y + h]], float))
+        xs, ys = sorted(corners[:, 0]), sorted(corners[:, 1])
+        boxes.append([round(float(v), 2) for v in (xs[0], ys[0], xs[1], ys[1])])
+    return boxes
+
+
+def occupied_components(boxes_by_id: Mapping[str, Sequence[float]],
+                        people: Iterable[Sequence[float]]) -> list[str]:
+    """Members whose bounding box a person's box touches."""
+    regions = [Region(*map(float, b)) for b in people]
+    return sorted(c for c, box in boxes_by_id.items() if any(r.overlaps(box) for r in regions))
+
+
+def _iou(a: Sequence[float], b: Sequence[float]) -> float:
+    ix = max(0.0, min(a[2], b[2]) - max(a[0], b[0]))
+    iy = max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
+    inter = ix * iy
+    union = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter
+    return inter / union if union > 0 else 0.0
 
 
 class PeopleTracker:
-    """Occupied members per cycle, held for a few cycles after the person leaves (no flicker)."""
+    """People boxes per cycle -> regions; learns what stands still from the start (clutter, a
+    parked arm) as background, and holds a region a few cycles after the person left."""
 
     def __init__(self, boxes: Mapping[str, Sequence[float]], hold_cycles: int = 2,
-                 enabled: bool = True) -> None:
+                 enabled: bool = True, baseline_frames: int = 3) -> None:
         self.boxes = dict(boxes)
         self.hold = hold_cycles
         self.enabled = enabled
+        self.baseline_frames = baseline_frames
+        self.background: list[Sequence[float]] = []
+        self.frames = 0
         self.seen: dict[str, int] = {}
         self.cycle = 0
         self.regions: list[Region] = []
+        self.people: list[Sequence[float]] = []
 
-    def update(self, occupied: Iterable[str] | None, robots_at: Iterable[str | None] = ()) -> list[Region]:
-        """This cycle's regions; `occupied` None = no frame this cycle (keep what was seen)."""
+    def update(self, people: Iterable[Sequence[float]] | None,
+               robots_at: Iterable[str | None] = ()) -> list[Region]:
+        """This cycle's regions; `people` None = no frame this cycle (keep what was seen)."""
         self.cycle += 1
         if not self.enabled:
             return []
-        if occupied is not None:
-            for cid in occupied:
+        if people is not None:
+            boxes = [list(map(float, b)) for b in people]
+            self.frames += 1
+            if self.frames <= self.baseline_frames:  # what is there from the start is the scene
+                self.background += [b for b in boxes if all(_iou(b, k) < 0.5 for k in self.background)]
+            self.people = [b for b in boxes if all(_iou(b, k) < 0.5 for k in self.background)]
+            for cid in occupied_components(self.boxes, self.people):
                 self.seen[cid] = self.cycle
         self.seen = {c: t for c, t in self.seen.items() if self.cycle - t <= self.hold}
-        self.regions = occupancy_regions(self.boxes, self.seen, robots_at)
+        own = {c for c in robots_at if c}
+        self.regions = [Region(*map(float, self.boxes[c])) for c in sorted(self.seen) if c not in own]
         return self.regions

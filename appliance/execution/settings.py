@@ -144,9 +144,6 @@ class PeopleSettings(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     enabled: bool = Field(True, description="block members with a person over them")
-    min_share: float = Field(
-        0.2, gt=0, le=1, description="share of a footprint covered from above that means occupied"
-    )
     hold_cycles: int = Field(
         2, ge=0, le=100, description="cycles a region stays blocked after the person is gone"
     )

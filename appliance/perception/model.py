@@ -47,6 +47,9 @@ class Perception(BaseModel):
     rectangles: list[Rectangle]
     evidence: list[ComponentEvidence] = Field(default_factory=list)
     timings_ms: dict[str, float] = Field(default_factory=dict)
+    people: list[list[float]] = Field(
+        default_factory=list, description="boxes [x0, y0, x1, y1] in of people / arms above the frame"
+    )
 
     def save(self, path: str | Path) -> None:
         Path(path).write_text(json.dumps(self.model_dump(mode="json"), indent=1) + "\n")

@@ -277,7 +277,10 @@ def perceive(frame: Frame, design: Design, settings: PerceptionSettings | None =
     evidence = component_evidence(design, raster, surf, lab, settings)
     times["evidence"] = (time.perf_counter() - t) * 1000
     times["total"] = (time.perf_counter() - t0) * 1000
-    return Perception(design=design.frame_id, profile=profile, rectangles=rectangles,
+    from appliance.execution.people import people_boxes  # people over the frame (planning)
+
+    people = people_boxes(surf.surface, raster, tops, region)
+    return Perception(design=design.frame_id, profile=profile, rectangles=rectangles, people=people,
                       evidence=evidence, timings_ms={k: round(v, 2) for k, v in times.items()},
                       mask_share=round(mask_share, 4), depth_offset_px=list(surf.offset),
                       profile_auto=None if decision is None else {

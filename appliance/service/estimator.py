@@ -94,11 +94,9 @@ class PipelineEstimator:
         state = self.last_state
         if self.fusion is not None:
             state = self.fusion.update(state, perception.evidence)
-        from appliance.execution.people import occupied_components
         from appliance.state.lumber import check_lumber
 
-        occupied = occupied_components(perception.evidence, self.config.execution.people.min_share)
         return Estimate(state=state, backend=self.last_backend, agents_asked=asked,
-                        timings_ms=timings, fallback=fallback, occupied=occupied,
+                        timings_ms=timings, fallback=fallback, people=perception.people,
                         lumber=check_lumber(self.design, perception.evidence),
                         calibration_ok=calibration_ok, notes=notes)

@@ -53,7 +53,7 @@ class ServiceLoop:
         self.lock = threading.RLock()  # guards the state below against the HTTP threads
         self.cycle_no = 0
         self.perceived: set[str] = set()
-        self.occupied: list[str] | None = None  # members a person is over (this cycle's frame)
+        self.people: list[list[float]] | None = None  # people seen over the frame this cycle
         self.installed: set[str] = set()
         self.state: dict[str, Any] | None = None
         self.plan: Any = None
@@ -226,7 +226,7 @@ class ServiceLoop:
         t0 = time.perf_counter()
         feasibility = getattr(services.executor, "feasibility", None)
         if feasibility is not None:  # people seen over the frame, robots out of service
-            people, unavailable = feasibility(self.occupied)
+            people, unavailable = feasibility(self.people)
             plan = services.planner.update(installed, event, occupancy=people,
                                            unavailable=unavailable)
         else:
@@ -288,7 +288,7 @@ class ServiceLoop:
         if estimate is not None:
             with self.lock:
                 self.perceived = set(estimate.state.installed)
-        self.occupied = estimate.occupied if estimate is not None else None
+        self.people = estimate.people if estimate is not None else None
         installed, confirmed = self._overlay(observed=estimate is not None)
         self._plan_and_execute(installed, previous, confirmed)
         with self.lock:

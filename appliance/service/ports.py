@@ -35,7 +35,7 @@ class Estimate:
     calibration_ok: bool = True
     #: what the pose keeper reports this cycle (appliance.service.calibration.Note)
     notes: list[Any] = field(default_factory=list)
-    occupied: list[str] | None = None  # members with a person / arm over them (None = unknown)
+    people: list[list[float]] | None = None  # boxes of people / arms over the frame (in; None = unknown)
     lumber: Any = None  # appliance.state.lumber.LumberCheck of this frame (None: not checked)
 
 

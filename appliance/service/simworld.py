@@ -46,11 +46,11 @@ class ExecutionAdapter:
                 self.world.robot_installed(done.component_id)
         self.failures.extend(report.failures)
 
-    def feasibility(self, occupied: list[str] | None) -> tuple[list[Any], list[str]]:
+    def feasibility(self, people: list[list[float]] | None) -> tuple[list[Any], list[str]]:
         """People regions (perceived occupancy, robots' own targets left out) and robots out of service."""
         regions = []
         if self.people is not None:
-            regions = self.people.update(occupied, self.executor.busy().values())
+            regions = self.people.update(people, self.executor.busy().values())
         return regions, self.executor.unavailable()
 
     def take_reports(self, installed: set[str], grace: int) -> tuple[set[str], list[Any]]:
