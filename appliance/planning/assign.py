@@ -59,8 +59,6 @@ def place_new(
     working: Mapping[str, tuple[str, float]] | None = None,
     scarcity: Mapping[str, int] | None = None,
     rng: random.Random | None = None,
-    unlocks: Callable[[str], tuple[Any, ...] | None] | None = None,
-    lag: int = 1,
 ) -> dict[str, Coalition]:
     """A coalition for every task in `choices`, the earliest-starting one; `kept` stays as it is.
 
@@ -68,45 +66,30 @@ def place_new(
     scarcity: robot -> members only it can serve; on equal starts the less needed robots go.
     rng: break the remaining ties at random (a from-scratch planner has no reason to prefer
     the robot that already had the task); None = by robot name.
-    unlocks: task -> priority of the best task its completion makes admissible (None: none).
-    A robot whose last task unlocks a more urgent one is charged the delay a new task would
-    cause it there, so less urgent work goes to robots that do not hold up a chain.
     """
     working = working or {}
     scarcity = scarcity or {}
     free: dict[str, float] = dict.fromkeys(robots, 0.0)
-    last: dict[str, str] = {}
     running: set[tuple[str, str]] = set()
     for robot, (task, left) in working.items():
         if robot in free and task in kept:
             free[robot] = max(0.0, float(left))
             running.add((robot, task))
-            last[robot] = task
     for cid in sorted(kept, key=priority.__getitem__):
         rest = frozenset(r for r in kept[cid] if (r, cid) not in running)
         if rest:
             _book(free, rest, duration(kept[cid]))
-            last.update(dict.fromkeys(rest, cid))
-    urgent = {r: unlocks(c) for r, c in last.items()} if unlocks is not None else {}
     out: dict[str, Coalition] = {}
     for cid in sorted(choices, key=priority.__getitem__):
-        options = choices[cid]
 
-        mine = priority[cid]
-
-        def key(co: Coalition, mine: tuple[Any, ...] = mine) -> tuple[Any, ...]:
+        def key(co: Coalition) -> tuple[Any, ...]:
             tie: Any = rng.random() if rng is not None else tuple(sorted(co))
             need = sum(scarcity.get(r, 0) for r in co)
-            hold = any((u := urgent.get(r)) is not None and u < mine for r in co)
-            start = max(free[r] for r in co) + (duration(co) - lag if hold else 0)
-            return (start, need, sum(free[r] for r in co), tie)
+            return (max(free[r] for r in co), need, sum(free[r] for r in co), tie)
 
-        best = min(options, key=key)
+        best = min(choices[cid], key=key)
         _book(free, best, duration(best))
         out[cid] = best
-        for r in best:
-            last[r] = cid
-            urgent[r] = unlocks(cid) if unlocks is not None else None
     return out
 
 

@@ -179,16 +179,6 @@ class Planner:
         self.plan = plan
         return plan
 
-    def _unlocks(self, cid: str) -> tuple[Any, ...] | None:
-        """Priority of the most urgent task that only waits for `cid` (None: no such task)."""
-        fr = self.frontier
-        best = None
-        for dep in fr.dependents[cid]:
-            if fr.missing[dep] == (0 if cid in fr.installed else 1) and dep not in fr.installed:
-                key = self.priority[dep]
-                best = key if best is None or key < best else best
-        return best
-
     def _assign(
         self,
         frontier: frozenset[str],
@@ -214,5 +204,5 @@ class Planner:
         rng = self._rng if not kept else None
         assignments.update(place_new(kept, choices, self.priority,
                                      lambda co: model.task_cycles(len(co) > 1), self.robots,
-                                     working, self.scarcity, rng, self._unlocks, model.lag))
+                                     working, self.scarcity, rng))
         return assignments, infeasible

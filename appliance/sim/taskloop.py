@@ -113,10 +113,10 @@ def run_episode(
         event = detect_event(
             prev_uninstalled, uninstalled, expected, failures, planner.plan.assignments
         )
-        working = {r: (task, model.task_cycles(len(planner.plan.assignments.get(task, ())) > 1) - (t - first))
-                   for r, (task, first) in since.items()}
+        progress = {r: (task, model.task_cycles(len(planner.plan.assignments.get(task, ())) > 1) - (t - first))
+                    for r, (task, first) in since.items()}
         start = time.perf_counter()
-        plan = planner.update(installed, event, working=working)
+        plan = planner.update(installed, event, working=progress)
         result.plan_times_ms.append((time.perf_counter() - start) * 1e3)
         if event is not None:
             result.edit_distances.append(plan.edit_distance)
