@@ -162,14 +162,13 @@ def test_new_tasks_get_a_smallest_coalition_and_no_robot_is_left_idle_while_one_
     fresh = [c for c in plan.assignments if not (c in prev.frontier and prev.assignments.get(c) == plan.assignments[c])]
     for cid in fresh:
         assert plan.assignments[cid] in cap.smallest_coalitions(cid, available)
-    singles = [c for c in fresh if len(plan.assignments[c]) == 1]
     load = plan.workload(planner.robots)
     idle = [r for r in available if load[r] == 0]
-    # with equal task lengths a robot with nothing to do gets a single task before anyone gets two
-    if idle and singles:
-        assert all(load[next(iter(plan.assignments[c]))] == 1 or
-                   next(iter(plan.assignments[c])) not in cap.eligible_set[c] for c in singles) or not [
-            c for c in singles if any(r in cap.eligible_set[c] and cap.feasible(c, frozenset({r}), available) for r in idle)]
+    # equal task lengths: no robot gets a second task that a robot with none could do alone
+    for cid in fresh:
+        (robot,) = plan.assignments[cid] if len(plan.assignments[cid]) == 1 else (None,)
+        if robot is not None and load[robot] >= 2:
+            assert not [r for r in idle if frozenset({r}) in cap.smallest_coalitions(cid, available)]
 
 
 def test_a_new_task_goes_to_the_robot_that_will_be_free_first() -> None:
