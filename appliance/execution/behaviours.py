@@ -231,11 +231,14 @@ class RobotQueue(py_trees.composites.Composite):
         super().__init__(name, [])
         self.order: dict[py_trees.behaviour.Behaviour, int] = {}
         self.context: dict[py_trees.behaviour.Behaviour, TaskContext] = {}
+        self.recoveries: list[Recovery] = []
 
     def enqueue(self, child: py_trees.behaviour.Behaviour, task: TaskContext, order: int) -> None:
         """Add a task subtree with its shared context and execution rank."""
         self.add_child(child)
         self.context[child] = task
+        if isinstance(child, Recovery):
+            self.recoveries.append(child)
         self.set_order(child, order)
 
     def set_order(self, child: py_trees.behaviour.Behaviour, order: int) -> None:
@@ -249,13 +252,15 @@ class RobotQueue(py_trees.composites.Composite):
             child.stop(Status.INVALID)
         self.order.pop(child, None)
         self.context.pop(child, None)
+        if child in self.recoveries:
+            self.recoveries.remove(child)
         self.remove_child(child)
         if self.current_child is child:
             self.current_child = None
 
     def recovering(self) -> bool:
         """Whether a recovery subtree is still to run."""
-        return any(isinstance(c, Recovery) for c in self.children)
+        return bool(self.recoveries)
 
     def tick(self) -> Iterator[py_trees.behaviour.Behaviour]:
         """Tick the running task; when it succeeds, start the next pending one."""
@@ -268,7 +273,7 @@ class RobotQueue(py_trees.composites.Composite):
                 return
             self.current_child = child
             yield from child.tick()
-            if isinstance(child, Recovery) and child.status is Status.SUCCESS:
+            if child.status is Status.SUCCESS and child in self.recoveries:
                 self.detach(child)
                 continue
             if child.status is not Status.SUCCESS:
@@ -277,9 +282,8 @@ class RobotQueue(py_trees.composites.Composite):
                 return
 
     def _next(self) -> py_trees.behaviour.Behaviour | None:
-        recovery = next((c for c in self.children if isinstance(c, Recovery)), None)
-        if recovery is not None:
-            return recovery
+        if self.recoveries:
+            return self.recoveries[0]
         running = self.current_child
         if running is not None and running in self.children and running.status is Status.RUNNING:
             return running

@@ -182,16 +182,17 @@ class Executor:
         report = TickReport(self.tick_count)
         for queue in self.queues.values():
             queue.tick_once()
-        for task in list(self.tasks.values()):
-            if task.ctx.cooperative and task.ctx.commit():
+        # only tasks a robot has begun can open a barrier, finish or fail
+        started = [(cid, t) for cid, t in self.tasks.items() if t.ctx.started is not None]
+        for _, task in started:
+            if len(task.branches) > 1 and task.ctx.commit():
                 # a barrier opened: all members go on (Co-Install, Release) in this same cycle
                 for robot in sorted(task.ctx.coalition):
                     self.queues[robot].tick_once()
-        for cid in list(self.tasks):
-            task = self.tasks[cid]
+        for cid, task in started:
             statuses = [b.status for b in task.branches.values()]
-            robots = tuple(sorted(task.ctx.coalition))
             if all(s is Status.SUCCESS for s in statuses):
+                robots = tuple(sorted(task.ctx.coalition))
                 report.completed.append(Completed(cid, robots, self.tick_count))
                 self._drop(cid)
                 self.awaiting[(cid, task.ctx.coalition)] = self._plan_t
@@ -200,6 +201,7 @@ class Executor:
                     task.ctx.reported = True
                     self._recover(task)
                     robot, action, reason = task.ctx.failure
+                    robots = tuple(sorted(task.ctx.coalition))
                     report.failures.append(RobotFailure(cid, robots, f"{robot} {action}: {reason}"))
         return report
 
