@@ -17,6 +17,7 @@ from appliance.agents.base import AgentBackend, AgentInputs
 from appliance.agents.geometric_base import base_match
 from appliance.agents.geometric_evidence import (
     core_heights,
+    placed_corners,
     small_member_evidence,
     width_profiles,
 )
@@ -67,9 +68,10 @@ class GeometricBackend(AgentBackend):
                                           use_depth=False)
         keep = set(kept)
         frame = inputs.frame
-        profiles = width_profiles(frame, inputs.design) if frame is not None else None
-        cores = core_heights(frame, inputs.design) if frame is not None else None
         evidence = inputs.perception.evidence
+        placed = placed_corners(evidence)
+        profiles = width_profiles(frame, inputs.design, placed=placed) if frame is not None else None
+        cores = core_heights(frame, inputs.design, placed=placed) if frame is not None else None
         if frame is not None:
             evidence = small_member_evidence(frame, inputs.design, evidence)
         return match_components(inputs.design, [r for r in rects if r.id in keep],

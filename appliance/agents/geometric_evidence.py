@@ -75,9 +75,26 @@ class WidthProfile:
                     and abs(h[-1] - h[0]) >= 1.5 * drop_in)
 
 
-def _grid(c: Component) -> np.ndarray:
+def placed_corners(evidence: list[ComponentEvidence]) -> dict[str, np.ndarray]:
+    """Members perception found a little off their footprints (within tolerance): where
+    they lie. Their raw-depth samples are taken there, not on the design footprint."""
+    out = {}
+    for e in evidence:
+        corners = getattr(e, "placed_corners", None)
+        if corners is not None and getattr(e, "placement", None) == "on_footprint":
+            out[e.component_id] = np.asarray(corners, dtype=float)
+    return out
+
+
+def _corners(c: Component, placed: dict[str, np.ndarray] | None) -> np.ndarray:
+    if placed and c.component_id in placed:
+        return placed[c.component_id]
+    return np.asarray(c.geometry.corners, dtype=float)
+
+
+def _grid(c: Component, placed: dict[str, np.ndarray] | None = None) -> np.ndarray:
     """(ACROSS * ALONG, 2) points on a footprint, rows across the width."""
-    cr = np.asarray(c.geometry.corners, dtype=float)
+    cr = _corners(c, placed)
     a, b, d = cr[0], cr[1], cr[3]
     if np.hypot(*(b - a)) < np.hypot(*(d - a)):
         b, d = d, b
@@ -88,14 +105,16 @@ def _grid(c: Component) -> np.ndarray:
 
 
 def width_profiles(frame: Frame, design: Design, occluder_in: float = 2.5,
-                   min_valid: float = 0.3) -> dict[str, WidthProfile]:
+                   min_valid: float = 0.3,
+                   placed: dict[str, np.ndarray] | None = None) -> dict[str, WidthProfile]:
     """Every member's width profile from the raw depth (cached on the frame)."""
-    key = ("fw_width_profiles", design.frame_id, tuple(design.ids()))
+    key = ("fw_width_profiles", design.frame_id, tuple(design.ids()),
+           tuple(sorted((k, v.tobytes()) for k, v in (placed or {}).items())))
     cached = frame.meta.get("fw_width_profiles")
     if cached is not None and cached[0] == key:
         return cached[1]  # type: ignore[no-any-return]
     comps = design.components
-    pts = np.concatenate([_grid(c) for c in comps])
+    pts = np.concatenate([_grid(c, placed) for c in comps])
     tops = np.repeat([float(c.geometry.z_range[1]) for c in comps], ACROSS * ALONG)
     h = heights_at(frame, pts, tops).reshape(len(comps), ACROSS, ALONG)
     top_c = np.array([float(c.geometry.z_range[1]) for c in comps])[:, None, None]
@@ -126,7 +145,8 @@ class CoreHeights:
 
 
 def core_heights(frame: Frame, design: Design, tolerance: float = 1.0,
-                 occluder_in: float = 2.5, grid: int = 5) -> dict[str, CoreHeights]:
+                 occluder_in: float = 2.5, grid: int = 5,
+                 placed: dict[str, np.ndarray] | None = None) -> dict[str, CoreHeights]:
     """Every member's core (inner 60 % of its footprint) at its top height, from raw depth.
 
     For members too small for pixel shares (a 0.9 in cripple is a handful of pixels) the
@@ -136,7 +156,7 @@ def core_heights(frame: Frame, design: Design, tolerance: float = 1.0,
     ss, tt = (m.reshape(-1, 1) for m in np.meshgrid(t, t))
     pts, tops = [], []
     for c in design.components:
-        cr = np.asarray(c.geometry.corners, dtype=float)
+        cr = _corners(c, placed)
         a, b, d = cr[0], cr[1], cr[3]
         pts.append(a + ss * (b - a) + tt * (d - a))
         tops.append(float(c.geometry.z_range[1]))
@@ -164,7 +184,7 @@ def small_member_evidence(frame: Frame, design: Design, evidence: list[Component
     small = {c.component_id for c in design.components if c.geometry.length < small_length_in}
     if not small:
         return evidence
-    cores = core_heights(frame, design)
+    cores = core_heights(frame, design, placed=placed_corners(evidence))
     out = []
     for e in evidence:
         core = cores.get(e.component_id)

@@ -184,6 +184,13 @@ def decide(c: Component, fit: _Fit, ev: ComponentEvidence | None, hidden: bool,
     """
     rect_ok = fit.rect is not None and fit.quality >= p.good_quality
     status, matched, why = "not_matched", None, ""
+    if ev is not None and getattr(ev, "placement", None) == "misplaced":
+        dx, dy = getattr(ev, "offset_in", None) or (0.0, 0.0)
+        why = (f"a board lies {float(np.hypot(dx, dy)):.1f} in and "
+               f"{abs(float(getattr(ev, 'angle_deg', 0.0))):.1f} deg off its footprint "
+               f"(offset {dx:+.1f}, {dy:+.1f} in): outside a crew's tolerance, misplaced")
+        return ComponentMatch(component_id=c.component_id, match_status="misplaced",
+                              matched_to=None, design_rectangle_id=None, reason=why[:400])
     if profile is not None and profile.sunken():
         why = ("depth across its width is not at its top ("
                + ", ".join(f"{h:.1f}" for h in profile.heights)

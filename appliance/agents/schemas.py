@@ -16,6 +16,7 @@ MatchStatus = Literal[
     "not_matched",
     "unclear",
     "inferred_installed",
+    "misplaced",  # a board lies there, far outside a crew's placement tolerance: not installed
 ]
 InferenceType = Literal["dependency_inference", "multi_layer_inference"]
 

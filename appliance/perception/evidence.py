@@ -13,6 +13,7 @@ import numpy as np
 from appliance.design.model import Design
 from appliance.perception.geometry import INCH, DesignRaster
 from appliance.perception.model import ComponentEvidence
+from appliance.perception.registration import Placement, Registration, placed_pixels
 from appliance.perception.segmentation import lumber_like
 from appliance.perception.settings import PerceptionSettings
 from appliance.perception.surface import Surface, level_tolerance
@@ -104,13 +105,22 @@ def lumber_pixels(lab: np.ndarray, model: tuple[np.ndarray, np.ndarray] | None) 
 
 
 def component_evidence(design: Design, raster: DesignRaster, surf: Surface,
-                       lab: np.ndarray, settings: PerceptionSettings) -> list[ComponentEvidence]:
+                       lab: np.ndarray, settings: PerceptionSettings,
+                       placements: dict[str, Placement] | None = None,
+                       reg: Registration | None = None) -> list[ComponentEvidence]:
     """Per-component shares at top / table / occluded / no depth / lumber-coloured.
 
     Each share is measured where the camera sees the footprint at the height it is about:
     "at top" and "occluded" on the member's own top level, "at table" on the table plane.
+    A member the registration found a little off its footprint (within a crew's
+    tolerance) is measured where it lies; every member carries its placement keys.
     """
-    pix = footprint_pixels(design, raster)
+    placements = placements or {}
+    pix = dict(footprint_pixels(design, raster))
+    if reg is not None:
+        for cid, pl in placements.items():
+            if pl.status == "on_footprint" and pl.moved:
+                pix[cid] = placed_pixels(reg, cid, pl.corners)
     near = local_levels(design, raster)
     table = surf.heights[0.0].ravel()
     by_level = {lv: surf.heights[lv].ravel() for lv in surf.levels}
@@ -144,7 +154,8 @@ def component_evidence(design: Design, raster: DesignRaster, surf: Surface,
         idx = pix[c.component_id]
         n = int(idx.size)
         if n == 0:
-            out.append(ComponentEvidence(component_id=c.component_id))
+            out.append(ComponentEvidence(component_id=c.component_id,
+                                         **_placement_keys(placements.get(c.component_id))))
             continue
         top = c.geometry.z_range[1] * INCH
         lv = level_of(top)
@@ -165,5 +176,16 @@ def component_evidence(design: Design, raster: DesignRaster, surf: Surface,
             no_depth=round(float((~ok).sum()) / n, 4),
             lumber_color=round(float(lumber_pixels(flat_lab[idx], model).sum()) / n, 4),
             height_in=None if med is None else round(med, 2),
+            **_placement_keys(placements.get(c.component_id)),
         ))
     return out
+
+
+def _placement_keys(pl: Placement | None) -> dict:
+    """The optional placement keys of one component's evidence (none without registration)."""
+    if pl is None:
+        return {}
+    keys = pl.as_evidence()
+    if pl.moved and pl.status in ("on_footprint", "misplaced"):
+        keys["placed_corners"] = [[round(float(x), 3), round(float(y), 3)] for x, y in pl.corners]
+    return keys

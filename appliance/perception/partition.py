@@ -135,10 +135,19 @@ def _clip_along(fp: Footprint, u0: float, u1: float) -> np.ndarray:
 
 
 def member_rectangles(fps: list[Footprint], surf: Surface, min_coverage: float = 0.5,
-                      end_snap_in: float = 1.5) -> list[tuple[str, np.ndarray]]:
-    """(component id, corners) of every member whose core stands at its top level."""
+                      end_snap_in: float = 1.5, placed: dict[str, np.ndarray] | None = None
+                      ) -> list[tuple[str, np.ndarray]]:
+    """(component id, corners) of every member whose core stands at its top level.
+
+    ``placed``: members found off their footprints by the registration, as they lie
+    (their rectangle is that footprint, whatever the design footprint shows).
+    """
     out = []
+    placed = placed or {}
     for fp in fps:
+        if fp.component_id in placed:
+            out.append((fp.component_id, np.asarray(placed[fp.component_id], float)))
+            continue
         at = surf.at[min(surf.levels, key=lambda lv: abs(lv - fp.top_m))].ravel()
         if fp.core.size == 0 or at[fp.core].mean() < min_coverage:
             continue

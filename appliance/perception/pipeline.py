@@ -26,6 +26,7 @@ from appliance.perception.evidence import component_evidence
 from appliance.perception.model import Perception, Rectangle
 from appliance.perception.profile import detect_profile
 from appliance.perception.refinement import refine, shape_of
+from appliance.perception.registration import Placement, registration
 from appliance.perception.segmentation import fill_holes, lab_image, segment
 from appliance.perception.settings import PerceptionSettings
 from appliance.perception.surface import Surface, level_maps, measure_surface
@@ -181,13 +182,14 @@ def _to_rectangle(number: int, corners: np.ndarray, obs: Observation, held: bool
 
 
 def _product_rectangles(design: Design, surf: Surface, raster: geo.DesignRaster,
-                        region: np.ndarray, settings: PerceptionSettings) -> list[np.ndarray]:
+                        region: np.ndarray, settings: PerceptionSettings,
+                        placed: dict[str, np.ndarray] | None = None) -> list[np.ndarray]:
     """Design-partition rectangles of members plus member-like foreign blobs."""
     import cv2
 
     fps = part.footprints(design, raster, settings.core_in)
     members = part.member_rectangles(fps, surf, settings.member_min_coverage,
-                                     settings.end_snap_in)
+                                     settings.end_snap_in, placed)
     explained = np.zeros((raster.height, raster.width), np.uint8)
     for _, corners in members:
         cv2.fillPoly(explained, [np.round(raster.to_px(corners) * 16).astype(np.int32)], 1,
@@ -252,8 +254,17 @@ def perceive(frame: Frame, design: Design, settings: PerceptionSettings | None =
     on_design = design_mask(design, raster)
     times["observe"] = (time.perf_counter() - t0) * 1000
     t = time.perf_counter()
+    placements: dict[str, Placement] = {}
+    if settings.placement_search:
+        t = time.perf_counter()
+        reg = registration(design, raster)
+        placements = reg.run(surf)
+        times["registration"] = (time.perf_counter() - t) * 1000
+        t = time.perf_counter()
+    moved = {cid: p.corners for cid, p in placements.items()
+             if p.status in ("on_footprint", "misplaced") and p.moved}
     if settings.fast:
-        rects = _product_rectangles(design, surf, raster, region, settings)
+        rects = _product_rectangles(design, surf, raster, region, settings, moved)
         mask_share = float(np.mean([surf.at[lv].mean() for lv in surf.levels[1:]]))
         times["segmentation_rectangles"] = (time.perf_counter() - t) * 1000
     else:
@@ -274,7 +285,8 @@ def perceive(frame: Frame, design: Design, settings: PerceptionSettings | None =
         order = sorted(rects, key=lambda r: (round(r[:, 0].mean()), r[:, 1].mean()))
         tracked = [(i, r, False) for i, r in enumerate(order)]
     rectangles = [_to_rectangle(n, r, obs_out, held) for n, r, held in tracked]
-    evidence = component_evidence(design, raster, surf, lab, settings)
+    evidence = component_evidence(design, raster, surf, lab, settings, placements,
+                                  reg if settings.placement_search else None)
     times["evidence"] = (time.perf_counter() - t) * 1000
     times["total"] = (time.perf_counter() - t0) * 1000
     from appliance.execution.people import people_boxes  # people over the frame (planning)

@@ -111,6 +111,8 @@ class PerceptionSettings(_S):
     foreign_min_share: float = Field(
         0.5, ge=0, le=1, description="a blob off the design: shortest member share it must reach")
     core_in: float = Field(0.5, ge=0, le=3, description="footprint core: shrink from the edges, in")
+    placement_search: bool = Field(
+        True, description="find each member near its footprint (crew placement), report misplaced")
     member_min_coverage: float = Field(
         0.5, gt=0, le=1, description="share of a footprint core at the member's top: detected")
     end_snap_in: float = Field(1.5, ge=0, le=12, description="extent this near a design end: snap")

@@ -78,6 +78,8 @@ def observe(match: ComponentMatch, ev: ComponentEvidence | None,
     (measured from the raw depth), which is decisive absence whatever the pixel shares say.
     """
     present = match.match_status in DIRECT_STATUSES
+    if match.match_status == "misplaced":  # a board lies there, but not where it belongs
+        return Observation(False, False, True, True, f"misplaced: {match.reason}"[:200])
     if sunken:
         return Observation(present, False, True, True, "depth across its width is below its top")
     if ev is None or ev.pixels <= 0:

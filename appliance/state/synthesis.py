@@ -38,6 +38,15 @@ def _outside(design: Design, perception: Perception, matched: dict[str, str | No
     return out
 
 
+def _placement(ev: object) -> dict:
+    """Optional state.json keys: how the member lies (perception's registration)."""
+    status = getattr(ev, "placement", None)
+    if status not in ("on_footprint", "misplaced"):
+        return {}
+    return {"placement": status, "offset_in": getattr(ev, "offset_in", None),
+            "angle_deg": getattr(ev, "angle_deg", None)}
+
+
 def synthesize(design: Design, frame: Frame | None, perception: Perception, chain: AgentChain,
                use_filter: bool = True, mode: Mode = "design_aligned",
                settings: ReconcileSettings | None = None, rules: RuleSet | None = None,
@@ -66,9 +75,15 @@ def synthesize(design: Design, frame: Frame | None, perception: Perception, chai
     tops = {c.component_id: float(c.geometry.z_range[1]) for c in design.components}
     sunken: set[str] = set()
     if frame is not None and mode == "design_aligned":
-        from appliance.agents.geometric_evidence import small_member_evidence, width_profiles
+        from appliance.agents.geometric_evidence import (
+            placed_corners,
+            small_member_evidence,
+            width_profiles,
+        )
 
-        sunken = {cid for cid, prof in width_profiles(frame, design).items() if prof.sunken()}
+        placed = placed_corners(perception.evidence)
+        sunken = {cid for cid, prof in width_profiles(frame, design, placed=placed).items()
+                  if prof.sunken()}
         evidence = {e.component_id: e for e in small_member_evidence(
             frame, design, list(evidence.values()))}
     obs = {cid: observe(decisions[cid], evidence.get(cid), settings.evidence, tops[cid],
@@ -98,7 +113,7 @@ def synthesize(design: Design, frame: Frame | None, perception: Perception, chai
             component_id=cid, type=c.type, bounding_box=list(c.geometry.bounding_box),
             status="installed" if installed else "uninstalled", match_status=status,
             matched_to=m.matched_to if installed else None, inference_type=inference,
-            reason=reason[:400]))
+            reason=reason[:400], **_placement(evidence.get(cid))))
     result = StateResult(
         design=design.frame_id,
         installed=[c.component_id for c in components if c.status == "installed"],
