@@ -86,6 +86,16 @@ def placed_corners(evidence: list[ComponentEvidence]) -> dict[str, np.ndarray]:
     return out
 
 
+def registered(ev: ComponentEvidence | None, coverage: float = 0.7, at_top: float = 0.8) -> bool:
+    """Whether perception found the board where it lies (a little off its footprint) with
+    its top face seen on most of it: direct evidence that outweighs the width profile,
+    which a sub-inch shift (crew placement, calibration, depth registration) turns into a
+    ramp across a narrow member."""
+    return (ev is not None and getattr(ev, "placement", None) == "on_footprint"
+            and float(getattr(ev, "placement_coverage", 0.0)) >= coverage
+            and ev.at_top >= at_top)
+
+
 def _corners(c: Component, placed: dict[str, np.ndarray] | None) -> np.ndarray:
     if placed and c.component_id in placed:
         return placed[c.component_id]

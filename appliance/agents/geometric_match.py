@@ -15,7 +15,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 from scipy.optimize import linear_sum_assignment
 
-from appliance.agents.geometric_evidence import CoreHeights, WidthProfile
+from appliance.agents.geometric_evidence import CoreHeights, WidthProfile, registered
 from appliance.agents.geometric_geometry import (
     angle_diff,
     axis_offsets,
@@ -191,7 +191,7 @@ def decide(c: Component, fit: _Fit, ev: ComponentEvidence | None, hidden: bool,
                f"(offset {dx:+.1f}, {dy:+.1f} in): outside a crew's tolerance, misplaced")
         return ComponentMatch(component_id=c.component_id, match_status="misplaced",
                               matched_to=None, design_rectangle_id=None, reason=why[:400])
-    if profile is not None and profile.sunken():
+    if profile is not None and profile.sunken() and not registered(ev):
         why = ("depth across its width is not at its top ("
                + ", ".join(f"{h:.1f}" for h in profile.heights)
                + " in): an empty place beside a neighbour's side face")

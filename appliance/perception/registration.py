@@ -73,6 +73,7 @@ class Window:
     u: np.ndarray
     v: np.ndarray
     angles: np.ndarray  # trial turns, degrees
+    stride: int  # every stride-th angle is a whole-degree (coarse) trial
     vmax: float  # across-width reach of the histograms, in
     nbins: int
     all_hist: np.ndarray  # (angles, bins) counts of all strided unclaimed cells
@@ -89,20 +90,25 @@ class Params:
     along_search_in: float = 5.0
     end_margin_in: float = 0.75
     found: float = 0.5  # band coverage at which a member is found
+    near_best: float = 0.03  # poses within this coverage of the best count as as good
+    near_best_fine: float = 0.01  # the same among the fine turns
     tol_offset_in: float = 1.25  # a crew's tolerance: beyond it the member is misplaced
     tol_angle_deg: float = 3.5
     misplaced_gain: float = 0.15  # the off pose must explain this much more than the design
     min_candidate: float = 0.5  # unclaimed share a candidate band needs
-    table_gap: float = 0.7  # share of an uncovered end at table height to trust the gap
-    table_in: float = 1.0  # below this height a cell shows the table
-    min_end_gap_in: float = 2.0  # an uncovered end shorter than this is depth-edge loss
+    table_gap: float = 0.85  # share of an uncovered end at table height to trust the gap
+    min_end_gap_in: float = 3.0
+    conflict: float = 0.4  # two found boards overlapping this share of the smaller: one
+    run_on: float = 0.8  # share past the other end at its level, covered or out of view  # an uncovered end shorter than this is depth-edge loss
 
 
-def _angles(p: Params, half: float) -> np.ndarray:
-    """Trial turns for a member of this half length (degrees)."""
+def _angles(p: Params, half: float) -> tuple[np.ndarray, int]:
+    """Trial turns for a member of this half length (degrees) and the coarse stride: whole
+    degrees first, then steps that move an end by about a bin (long members turn finely)."""
     limit = min(p.max_turn_deg, math.degrees(math.atan(p.max_end_turn_in / max(half, 1.0))))
-    n = max(int(round(limit / p.turn_step_deg)), 1)
-    return (np.arange(-n, n + 1) * p.turn_step_deg).astype(np.float32)
+    k = max(1, int(round(p.turn_step_deg / max(math.degrees(BIN_IN / max(half, 1.0)), 0.1))))
+    m = max(int(math.ceil(limit / p.turn_step_deg)), 1)
+    return (np.arange(-m * k, m * k + 1) * (p.turn_step_deg / k)).astype(np.float32), k
 
 
 def _rotated(u: np.ndarray, v: np.ndarray, angles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -123,6 +129,21 @@ def _fill(raster: DesignRaster, corners: np.ndarray, roi: tuple[int, int, int, i
     return m.astype(bool)
 
 
+def _crossing(comps: list) -> set[tuple[str, str]]:
+    """Pairs of members whose design footprints overlap (crossing or stacked): both may be
+    found on shared cells."""
+    import cv2
+
+    out = set()
+    polys = [(c.component_id, np.asarray(c.geometry.corners, np.float32)) for c in comps]
+    for i, (ia, pa) in enumerate(polys):
+        for ib, pb in polys[i + 1:]:
+            inter, _ = cv2.intersectConvexConvex(pa, pb)
+            if inter > 0.05:
+                out |= {(ia, ib), (ib, ia)}
+    return out
+
+
 class Registration:
     """Per design and raster: the windows; per frame: :meth:`run`."""
 
@@ -132,6 +153,8 @@ class Registration:
         comps = list(design.components)
         boxes = {c.component_id: tuple(round(v, 1) for v in c.geometry.bounding_box) for c in comps}
         self.windows = [self._window(c, comps, boxes) for c in comps]
+        self.design_corners = {w.component_id: w.corners for w in self.windows}
+        self.crossing = _crossing(comps)
         full = (0, raster.height, 0, raster.width)
         covered = np.zeros((raster.height, raster.width), bool)
         for c in comps:
@@ -146,7 +169,7 @@ class Registration:
         n = np.array([-a[1], a[0]])
         c = np.asarray(s.center, float)
         half = s.length / 2
-        angles = _angles(p, half)
+        angles, stride = _angles(p, half)
         vmax = p.max_shift_in + s.width
         lat = vmax + half * math.sin(math.radians(float(angles.max())))
         lon = half + p.along_search_in
@@ -177,19 +200,41 @@ class Registration:
         cells = (rr * r.width + cc).ravel()
         w = Window(comp.component_id, round(comp.geometry.z_range[1] * 0.0254, 5), c, a, n, half,
                    s.width, corners, roi, claimed, cells, u.astype(np.float32),
-                   v.astype(np.float32), angles, vmax, int(math.ceil(2 * vmax / BIN_IN)),
+                   v.astype(np.float32), angles, stride, vmax, int(math.ceil(2 * vmax / BIN_IN)),
                    np.zeros(0))
-        w.all_hist = self._hist(w, np.ones(len(u), bool))
+        w.all_hist = self._hist(w, np.ones(len(u), bool), np.arange(len(angles)))
         return w
 
-    def _hist(self, w: Window, sel: np.ndarray) -> np.ndarray:
-        """(angles, bins) counts of the selected window cells within the member's length."""
-        uu, vv = _rotated(w.u[sel], w.v[sel], w.angles)
+    def _hist(self, w: Window, sel: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        """(rows, bins) counts of the selected window cells within the member's length, in
+        the trial frames ``w.angles[rows]``."""
+        uu, vv = _rotated(w.u[sel], w.v[sel], w.angles[rows])
         ok = (np.abs(uu) <= w.half - self.p.end_margin_in) & (np.abs(vv) < w.vmax)
         b = ((vv + w.vmax) * (1.0 / BIN_IN)).astype(np.int32)
-        idx = (np.arange(len(w.angles), dtype=np.int32)[None, :] * w.nbins + b)[ok]
-        return np.bincount(idx, minlength=len(w.angles) * w.nbins).reshape(
-            len(w.angles), w.nbins).astype(np.float32)
+        idx = (np.arange(len(rows), dtype=np.int32)[None, :] * w.nbins + b)[ok]
+        return np.bincount(idx, minlength=len(rows) * w.nbins).reshape(
+            len(rows), w.nbins).astype(np.float32)
+
+    def _coverage(self, w: Window, at: np.ndarray, rows: np.ndarray, nb: int) -> np.ndarray:
+        """Share of each candidate band (trial turn x sideways shift) at the member's level;
+        0 where the band lies mostly on other members' footprints or out of the window."""
+        hit = self._bands(self._hist(w, at, rows), nb)
+        tot = self._bands(w.all_hist[rows], nb)
+        expected = max(2 * (w.half - self.p.end_margin_in), 1.0) * w.width * (
+            self.raster.px_per_inch / STRIDE) ** 2
+        return np.where(tot >= self.p.min_candidate * expected, hit / np.maximum(tot, 1.0), 0.0)
+
+    def _pick(self, w: Window, cov: np.ndarray, rows: np.ndarray, d: np.ndarray,
+              near_best: float) -> tuple[int, int]:
+        """Of the poses about as good as the best, the one nearest the design pose (depth
+        noise moves the maximum by a bin or a step; the unmoved fit is the likelier one)."""
+        p = self.p
+        cov_in = np.where((np.abs(d) <= p.max_shift_in)[None, :], cov, -1.0)
+        near = cov_in >= float(cov_in.max()) - near_best
+        cost = (np.abs(d)[None, :] / p.tol_offset_in
+                + np.abs(w.angles[rows])[:, None] / p.tol_angle_deg)
+        ia, jd = np.unravel_index(int(np.argmin(np.where(near, cost, np.inf))), cov.shape)
+        return int(ia), int(jd)
 
     def _bands(self, hist: np.ndarray, nb: int) -> np.ndarray:
         """Sums over every band of ``nb`` bins: (angles, bins - nb + 1)."""
@@ -199,14 +244,47 @@ class Registration:
     def run(self, surf: Surface) -> dict[str, Placement]:
         """Every member's placement in this frame."""
         out = {}
-        with np.errstate(invalid="ignore"):
-            at_table = (surf.heights[0.0] <= np.float32(self.p.table_in * 0.0254)).ravel()
+        at_table = surf.at[0.0].ravel()
         inside = surf.inside.ravel()
         blocked = self.covered | ~inside  # where a board running on cannot be seen
         for w in self.windows:
             lv = min(surf.levels, key=lambda x: abs(x - w.level))
             level = surf.at[lv].ravel()
             out[w.component_id] = self._one(w, level[w.cells], level, at_table, blocked, inside)
+        return self._resolve(out)
+
+    def _resolve(self, out: dict[str, Placement]) -> dict[str, Placement]:
+        """Two boards found on one place: the better explained keeps it, the other is not
+        found (a neighbour turned or shifted into an empty slot is not that slot's board)."""
+        import cv2
+
+        found = [p for p in out.values() if p.status in ("on_footprint", "misplaced") and (
+            p.moved or p.status == "misplaced")]
+        found += [p for p in out.values() if p.status == "on_footprint" and not p.moved]
+        for i, a in enumerate(found):
+            if out[a.component_id].status == "not_found":
+                continue
+            pa = a.corners.astype(np.float32)
+            area_a = float(cv2.contourArea(pa))
+            for b in found[i + 1:]:
+                if out[b.component_id].status == "not_found" or (
+                        a.component_id, b.component_id) in self.crossing:
+                    continue
+                pb = b.corners.astype(np.float32)
+                if pa[:, 0].max() < pb[:, 0].min() or pb[:, 0].max() < pa[:, 0].min() or \
+                        pa[:, 1].max() < pb[:, 1].min() or pb[:, 1].max() < pa[:, 1].min():
+                    continue
+                inter, _ = cv2.intersectConvexConvex(pa, pb)
+                if inter <= self.p.conflict * min(area_a, float(cv2.contourArea(pb))):
+                    continue
+                loser = a if a.coverage < b.coverage else b
+                if loser.design_coverage >= self.p.found:
+                    continue  # it is seen on its own footprint as well: fit noise, not a clash
+                out[loser.component_id] = Placement(
+                    loser.component_id, "not_found", loser.coverage, loser.design_coverage,
+                    (0.0, 0.0), 0.0, self.design_corners[loser.component_id])
+                if loser is a:
+                    break
         return out
 
     def _one(self, w: Window, at: np.ndarray, level: np.ndarray, at_table: np.ndarray,
@@ -218,26 +296,25 @@ class Registration:
         if at.sum() < 4:
             return none
         nb = max(int(round(w.width / BIN_IN)), 1)
-        hit = self._bands(self._hist(w, at), nb)
-        tot = self._bands(w.all_hist, nb)
-        expected = max(2 * (w.half - p.end_margin_in), 1.0) * w.width * (
-            self.raster.px_per_inch / STRIDE) ** 2
-        cov = np.where(tot >= p.min_candidate * expected, hit / np.maximum(tot, 1.0), 0.0)
-        d = -w.vmax + (np.arange(cov.shape[1]) + nb / 2) * BIN_IN  # band centres
-        a0 = int(np.argmin(np.abs(w.angles)))
+        d = -w.vmax + (np.arange(w.nbins - nb + 1) + nb / 2) * BIN_IN  # band centres
+        coarse = np.arange(0, len(w.angles), w.stride)
+        cov_c = self._coverage(w, at, coarse, nb)
+        a0 = int(np.argmin(np.abs(w.angles[coarse])))
         j0 = int(np.argmin(np.abs(d)))
-        design_cov = float(cov[a0, max(j0 - 1, 0):j0 + 2].max())
-        in_range = np.abs(d) <= p.max_shift_in
-        score = cov - 0.004 * np.abs(d)[None, :] - 0.002 * np.abs(w.angles)[:, None]
-        score[:, ~in_range] = -1.0
-        ia, jd = np.unravel_index(int(np.argmax(score)), score.shape)
+        design_cov = float(cov_c[a0, max(j0 - 1, 0):j0 + 2].max())
+        ic, _ = self._pick(w, cov_c, coarse, d, p.near_best)
+        centre = int(coarse[ic])
+        fine = np.arange(max(centre - w.stride + 1, 0), min(centre + w.stride, len(w.angles)))
+        cov = self._coverage(w, at, fine, nb)
+        ia, jd = self._pick(w, cov, fine, d, p.near_best_fine)
+        theta = float(w.angles[fine[ia]])
         best = float(cov[ia, jd])
         if best < p.found:
             return Placement(w.component_id, "not_found", best, design_cov, (0.0, 0.0), 0.0, w.corners)
-        theta, shift = float(w.angles[ia]), float(d[jd])
+        shift = float(d[jd])
         along = 0.0
         if abs(theta) <= p.tol_angle_deg:
-            along = self._along(w, at, level, at_table, claimed, shift)
+            along = self._along(w, at, level, at_table, claimed, theta, shift)
         t = math.radians(theta)
         a2 = math.cos(t) * w.axis + math.sin(t) * w.normal
         n2 = -math.sin(t) * w.axis + math.cos(t) * w.normal
@@ -250,26 +327,32 @@ class Registration:
             far = False  # the design pose explains it about as well: not evidence of a move
         far = far or (along != 0.0 and math.hypot(*off) > p.tol_offset_in)  # an end seen empty
         status = "misplaced" if far else "on_footprint"
-        if not far and math.hypot(*off) < 0.3 and abs(theta) < 0.3:
+        if not far and math.hypot(*off) < 0.2 and math.radians(abs(theta)) * w.half < 0.2:
             corners, off, theta = w.corners, (0.0, 0.0), 0.0
         return Placement(w.component_id, status, best, design_cov, off, theta, corners)
 
-    def _samples(self, w: Window, lo: float, hi: float, shift: float) -> np.ndarray:
+    def _samples(self, w: Window, lo: float, hi: float, theta: float,
+                 shift: float) -> np.ndarray:
         """Flat raster indices of points along the band centre (and +-0.35 width), lo..hi."""
+        t = math.radians(theta)
+        a2 = math.cos(t) * w.axis + math.sin(t) * w.normal
+        n2 = -math.sin(t) * w.axis + math.cos(t) * w.normal
         uu, vv = np.meshgrid(np.arange(lo, hi, 0.5), np.linspace(-0.35, 0.35, 3) * w.width + shift)
-        pts = w.center + uu.reshape(-1, 1) * w.axis + vv.reshape(-1, 1) * w.normal
+        pts = w.center + uu.reshape(-1, 1) * a2 + vv.reshape(-1, 1) * n2
         px = np.round(self.raster.to_px(pts) - 0.5).astype(int)
         ok = (px[:, 0] >= 0) & (px[:, 0] < self.raster.width) & (px[:, 1] >= 0) & (
             px[:, 1] < self.raster.height)
         return px[ok, 1] * self.raster.width + px[ok, 0]
 
     def _along(self, w: Window, at: np.ndarray, level: np.ndarray, at_table: np.ndarray,
-               claimed: np.ndarray, shift: float) -> float:
+               claimed: np.ndarray, theta: float, shift: float) -> float:
         """Shift along the member, measured on its unturned band: one end seen empty (the
         table) for at least ``min_end_gap_in`` and the other end running on (past the
         design end at its level, into another member, or out of view)."""
+        t = math.radians(theta)
         u_at, v_at = w.u[at], w.v[at]
-        u2 = u_at[np.abs(v_at - shift) <= w.width / 2]
+        u2 = u_at * math.cos(t) + v_at * math.sin(t)
+        u2 = u2[np.abs(-u_at * math.sin(t) + v_at * math.cos(t) - shift) <= w.width / 2 + 0.5]
         if u2.size < 8:
             return 0.0
         lo_obs, hi_obs = np.percentile(u2, [1.0, 99.0])
@@ -280,11 +363,11 @@ class Registration:
             g, s, gap, run = g_hi, -g_hi, (hi_obs + 1.0, w.half - 0.5), (-w.half - g_hi, -w.half)
         if g < self.p.min_end_gap_in:
             return 0.0  # ends lose up to an inch or two to depth edges: not a measurable shift
-        empty = self._samples(w, gap[0], gap[1], shift)
+        empty = self._samples(w, gap[0], gap[1], theta, shift)
         if empty.size < 4 or at_table[empty].mean() < self.p.table_gap:
             return 0.0  # the uncovered end is not seen empty (occluded, no depth)
-        on = self._samples(w, run[0] + 0.5, run[1] - 0.5, shift)
-        if on.size >= 3 and (level[on] | claimed[on]).mean() < 0.5:
+        on = self._samples(w, run[0] + 0.5, run[1] - 0.5, theta, shift)
+        if on.size >= 3 and (level[on] | claimed[on]).mean() < self.p.run_on:
             return 0.0  # the other end does not run on: a short or partly hidden board
         return float(s)
 

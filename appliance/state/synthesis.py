@@ -77,13 +77,14 @@ def synthesize(design: Design, frame: Frame | None, perception: Perception, chai
     if frame is not None and mode == "design_aligned":
         from appliance.agents.geometric_evidence import (
             placed_corners,
+            registered,
             small_member_evidence,
             width_profiles,
         )
 
         placed = placed_corners(perception.evidence)
         sunken = {cid for cid, prof in width_profiles(frame, design, placed=placed).items()
-                  if prof.sunken()}
+                  if prof.sunken() and not registered(evidence.get(cid))}
         evidence = {e.component_id: e for e in small_member_evidence(
             frame, design, list(evidence.values()))}
     obs = {cid: observe(decisions[cid], evidence.get(cid), settings.evidence, tops[cid],
