@@ -76,7 +76,8 @@ class Window:
     stride: int  # every stride-th angle is a whole-degree (coarse) trial
     vmax: float  # across-width reach of the histograms, in
     nbins: int
-    all_hist: np.ndarray  # (angles, bins) counts of all strided unclaimed cells
+    all_hist: np.ndarray  # (angles, bins) counts of all strided unclaimed cells (lazy rows)
+    done: np.ndarray  # which rows of all_hist are computed
 
 
 @dataclass(frozen=True)
@@ -201,8 +202,9 @@ class Registration:
         w = Window(comp.component_id, round(comp.geometry.z_range[1] * 0.0254, 5), c, a, n, half,
                    s.width, corners, roi, claimed, cells, u.astype(np.float32),
                    v.astype(np.float32), angles, stride, vmax, int(math.ceil(2 * vmax / BIN_IN)),
-                   np.zeros(0))
-        w.all_hist = self._hist(w, np.ones(len(u), bool), np.arange(len(angles)))
+                   np.zeros(0), np.zeros(0, bool))
+        w.all_hist = np.zeros((len(angles), w.nbins), np.float32)
+        w.done = np.zeros(len(angles), bool)
         return w
 
     def _hist(self, w: Window, sel: np.ndarray, rows: np.ndarray) -> np.ndarray:
@@ -219,6 +221,10 @@ class Registration:
         """Share of each candidate band (trial turn x sideways shift) at the member's level;
         0 where the band lies mostly on other members' footprints or out of the window."""
         hit = self._bands(self._hist(w, at, rows), nb)
+        todo = rows[~w.done[rows]]
+        if todo.size:  # the window's own histogram, per trial turn, computed once
+            w.all_hist[todo] = self._hist(w, np.ones(len(w.u), bool), todo)
+            w.done[todo] = True
         tot = self._bands(w.all_hist[rows], nb)
         expected = max(2 * (w.half - self.p.end_margin_in), 1.0) * w.width * (
             self.raster.px_per_inch / STRIDE) ** 2

@@ -1,0 +1,68 @@
+"""Members as a crew places them: found near their footprints, misplaced ones reported."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from appliance.agents.base import AgentChain
+from appliance.agents.geometric import GeometricBackend
+from appliance.perception.pipeline import perceive
+from appliance.sim.render.frame import render_frame
+from appliance.sim.scene import MemberPlacement, PlacementSpec, random_scene
+from appliance.state.synthesis import synthesize
+
+MOVED = {"stud_3": MemberPlacement(offset_in=(3.0, 0.0)),
+         "stud_7": MemberPlacement(angle_deg=7.0),
+         "window_1_cripple_up_1": MemberPlacement(offset_in=(-2.5, 0.4), angle_deg=-6.0)}
+
+
+@pytest.fixture(scope="module")
+def placed(design):
+    scene = random_scene(31, "indoor").model_copy(update={
+        "placement": PlacementSpec(crew=True, overrides=MOVED)})
+    frame = render_frame(design, set(design.ids()), scene)
+    p = perceive(frame, design)
+    state = synthesize(design, frame, p, AgentChain([GeometricBackend()]))
+    return frame, p, state
+
+
+def test_misplaced_members_are_reported_misplaced_and_not_installed(placed):
+    frame, p, state = placed
+    by = {c.component_id: c for c in state.components}
+    for cid in MOVED:
+        assert by[cid].match_status == "misplaced", (cid, by[cid].reason)
+        assert by[cid].status == "uninstalled"
+        assert by[cid].model_extra["placement"] == "misplaced"
+    ev = {e.component_id: e.model_extra for e in p.evidence}
+    assert abs(ev["stud_3"]["offset_in"][0] - 3.0) <= 0.5
+    assert abs(abs(ev["stud_7"]["angle_deg"]) - 7.0) <= 1.0
+    assert not [a for a in state.audit if a.component_id in MOVED and a.action == "added"]
+
+
+def test_correctly_placed_members_are_found_where_they_lie(placed):
+    frame, p, state = placed
+    truth = frame.truth["placement"]
+    ev = {e.component_id: e.model_extra for e in p.evidence}
+    errors = []
+    for c in state.components:
+        if c.component_id in MOVED or frame.truth["visible"].get(c.component_id, 0) < 0.5:
+            continue
+        assert c.status == "installed", (c.component_id, c.reason)
+        assert c.match_status != "misplaced"
+        e = ev[c.component_id]
+        if e["placement"] == "on_footprint":
+            tx, ty = truth[c.component_id]["offset_in"]
+            errors.append(math.hypot(e["offset_in"][0] - tx, e["offset_in"][1] - ty))
+    assert len(errors) >= 15
+    assert sorted(errors)[len(errors) // 2] <= 0.4  # median centre error of the fit, inches
+
+
+def test_an_empty_slot_is_not_found_on_its_neighbour(design):
+    scene = random_scene(32, "indoor").model_copy(update={"placement": PlacementSpec(crew=True)})
+    installed = set(design.ids()) - {"window_1_trimmer_left_2", "window_1_trimmer_right_2"}
+    p = perceive(render_frame(design, installed, scene), design)
+    ev = {e.component_id: e.model_extra for e in p.evidence}
+    for cid in ("window_1_trimmer_left_2", "window_1_trimmer_right_2"):
+        assert ev[cid]["placement"] == "not_found", (cid, ev[cid])
