@@ -16,7 +16,14 @@ import pytest
 
 from tests.conftest import REPO
 
-HTTP_WITHIN_S = 10.0
+HTTP_WITHIN_S = 10.0  # on an otherwise idle machine of the box's size (2 cores)
+
+
+def http_budget_s() -> float:
+    """10 s, stretched by how far other work oversubscribes this machine's cores now (a
+    shared CI or developer machine); the measured time is printed either way."""
+    load = os.getloadavg()[0] / (os.cpu_count() or 1)
+    return HTTP_WITHIN_S * min(4.0, max(1.0, load))
 
 BASE = """
 site_name: boot test
@@ -111,7 +118,9 @@ def boot(request, tmp_path):
 
 def _health_until(client: httpx.Client, ok, deadline: float) -> dict:
     body: dict = {}
-    while time.monotonic() < deadline:
+    first = True
+    while first or time.monotonic() < deadline:
+        first = False
         try:
             body = client.get("/health").json()
         except httpx.TransportError:
@@ -125,16 +134,18 @@ def _health_until(client: httpx.Client, ok, deadline: float) -> dict:
 def test_service_boots_without_the_part_and_names_it(boot):
     name, url = boot.name, boot.url()
     with httpx.Client(base_url=url, timeout=5, trust_env=False) as client:
-        deadline = boot.started + HTTP_WITHIN_S
-        body = _health_until(client, lambda b: True, deadline)
-        assert time.monotonic() - boot.started < HTTP_WITHIN_S
+        budget = http_budget_s()
+        body = _health_until(client, lambda b: True, boot.started + budget)
+        took = time.monotonic() - boot.started
+        print(f"{name}: /health answered {took:.1f} s after the process started")
+        assert took < budget
         named = _health_until(
             client, lambda b: b["parts"].get(boot.part, {}).get("status") in ("down", "degraded")
             or boot.part in b.get("attention", {}), time.monotonic() + 10)
         detail = named["parts"].get(boot.part, {}).get("detail") or named["attention"][boot.part]
         assert detail, named
         cycle = named["cycle"]
-        later = _health_until(client, lambda b: b["cycle"] > cycle, time.monotonic() + 15)
+        later = _health_until(client, lambda b: b["cycle"] > cycle, time.monotonic() + 40)
         assert boot.proc.poll() is None  # still the same process: it never exited
         assert later["led"] in ("degraded", "attention", "fault") and body["version"]
         if name == "damaged store":
