@@ -159,12 +159,15 @@ def _initial_pose(found: dict[int, np.ndarray], layout: dict[int, np.ndarray], i
     return best[1], best[2], img
 
 
-def calibrate(frame: Frame, workcell: Any, settings: CalibrationSettings | None = None) -> Calibration:
+def calibrate(frame: Frame, workcell: Any, settings: CalibrationSettings | None = None,
+              max_error_in: float | None = None) -> Calibration:
     """Solve T_camera_design from the markers and the table depth; CalibrationError if untrustworthy.
 
     Marker PnP gives a first pose; the table plane fitted to the depth around it pins the
     tilt and height; a joint least squares over corners and plane gives the pose, and its
     covariance, scaled by ``settings.error_factor``, the reported error bound ``error_in``.
+    ``max_error_in`` overrides ``settings.max_error_in`` (the per-frame pose accepts more and
+    flags it).
     """
     settings = settings or CalibrationSettings()
     name, layout = marker_layout(workcell)
@@ -216,10 +219,11 @@ def calibrate(frame: Frame, workcell: Any, settings: CalibrationSettings | None 
         raise CalibrationError(
             f"marker reprojection error {error_px:.2f} px exceeds {settings.max_error_px} px "
             "(markers moved relative to the layout, or a wrong workcell file)")
-    if error_in > settings.max_error_in:
+    limit = settings.max_error_in if max_error_in is None else max_error_in
+    if error_in > limit:
         raise CalibrationError(
             f"calibration error bound on the table {error_in:.3f} in exceeds "
-            f"{settings.max_error_in} in ({len(ids)} markers {ids}"
+            f"{limit} in ({len(ids)} markers {ids}"
             + (", no table depth" if plane is None else "") + "): too few or badly spread markers")
     return Calibration(T, error_px, error_in, ids, depth_error, name, residual_in, layout)
 

@@ -4,7 +4,9 @@
 1. a calibration cached for this camera is kept when the markers it saw are still where it
    put them (a cheap check around each expected marker), so a person over a corner or two
    does not stop the box;
-2. otherwise the frame is calibrated from its own markers and the table plane in depth;
+2. otherwise the frame is calibrated from its own markers and the table plane in depth (a
+   calibration from too few markers whose bound exceeds ``max_error_in`` but not
+   ``degraded_error_in`` is used, and the state flagged unreliable);
 3. when no calibration can be had, the best pose at hand (the cached one when its markers
    are simply hidden, else camera.json's) is checked against the depth
    (:mod:`appliance.perception.pose_check`): contradicted -> refused with the reason;
@@ -175,14 +177,20 @@ class PoseSolver:
                                     f"them (median shift {shift:.2f} px)", cached)
             hidden = found == 0 or in_place  # not seen moved: a candidate if all else fails
         try:
-            cal = calibrate(frame, self.workcell, self.settings)
+            cal = calibrate(frame, self.workcell, self.settings,
+                            max(self.settings.degraded_error_in, self.settings.max_error_in))
         except CalibrationError as exc:
             why = str(exc)
         else:
-            if self.cache is not None:
-                self.cache.put(key, cal)
-            return PoseDecision(cal.T_camera_design, "markers", True,
-                                f"calibrated from markers {cal.marker_ids}", cal)
+            if cal.error_in <= self.settings.max_error_in:
+                if self.cache is not None:
+                    self.cache.put(key, cal)
+                return PoseDecision(cal.T_camera_design, "markers", True,
+                                    f"calibrated from markers {cal.marker_ids}", cal)
+            return PoseDecision(cal.T_camera_design, "markers", False,
+                                f"calibrated from only {len(cal.marker_ids)} markers "
+                                f"{cal.marker_ids}: error bound {cal.error_in:.2f} in exceeds "
+                                f"{self.settings.max_error_in} in", cal)
         candidates: list[tuple[np.ndarray, Source, Calibration | None]] = []
         if cached is not None and hidden:
             candidates.append((cached.T_camera_design, "cached", cached))

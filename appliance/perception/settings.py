@@ -71,6 +71,9 @@ class CalibrationSettings(_S):
         2, ge=1, le=50, description="fewest markers a calibration may use (with the table depth)")
     max_error_px: float = Field(2.0, gt=0, le=50, description="largest RMS reprojection error, px")
     max_error_in: float = Field(0.25, gt=0, le=10, description="largest error bound on the table, in")
+    degraded_error_in: float = Field(
+        0.5, gt=0, le=10, description="per-frame pose: a bound up to this is still used (few "
+        "markers visible), the state flagged unreliable; above it the calibration is refused")
     moved_px: float = Field(3.0, gt=0, le=100, description="marker shift that means 'moved', px")
     use_depth: bool = Field(True, description="fit the table plane from depth to pin tilt/height")
     min_markers_without_depth: int = Field(

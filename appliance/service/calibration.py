@@ -109,7 +109,7 @@ class CalibrationKeeper:
             notes.append(self._flag(f"frame refused: {exc.problem}"))
             raise PoseRefused(str(exc), notes) from None
         self.last = decision
-        if decision.source == "markers" and decision.calibration is not None:
+        if decision.source == "markers" and decision.calibration is not None and decision.reliable:
             notes.append(self._adopt(decision.calibration, "auto", frame.camera.K()))
         elif decision.source == "cached" and decision.reliable and self.restored:
             self.restored = False

@@ -46,6 +46,7 @@ class PoseStats:
     bounds_in: list[float] = field(default_factory=list)
     errors_in: list[float] = field(default_factory=list)  # true error of calibrated frames
     violations: int = 0  # calibrations whose true error exceeds their bound
+    degraded: int = 0  # calibrated from too few markers for the target bound (flagged)
     listed: list[dict[str, str]] = field(default_factory=list)
 
     def add(self, name: str, decision: PoseDecision, frame: Frame, region: tuple) -> None:
@@ -57,6 +58,7 @@ class PoseStats:
                 self.listed.append({"frame": name, "flagged": decision.reason[:240]})
         true = (frame.truth or {}).get("T_camera_design")
         if decision.calibration is not None and decision.source == "markers":
+            self.degraded += int(not decision.reliable)
             self.bounds_in.append(decision.calibration.error_in)
             if true is not None:
                 err = table_error_in(decision.T, np.asarray(true, float), frame.camera.K(), region)
@@ -76,7 +78,7 @@ class PoseStats:
                                        "p95": round(float(np.percentile(v, 95)), 4),
                                        "max": round(float(max(v)), 4)}
         return {"mode": self.mode, "sources": self.sources, "flagged": self.flagged,
-                "refused": self.refused, "bound_in": stats(self.bounds_in),
+                "refused": self.refused, "degraded": self.degraded, "bound_in": stats(self.bounds_in),
                 "true_error_in": stats(self.errors_in), "bound_violations": self.violations,
                 "listed": self.listed}
 
@@ -89,7 +91,8 @@ class PoseStats:
         d = self.as_dict()
         cal = self.sources.get("markers", 0)
         out = [f"pose: every frame solved on its own (markers + table depth, no cache); "
-               f"calibrated {cal}/{frames}, refused {self.refused}, flagged unreliable "
+               f"calibrated {cal}/{frames} ({self.degraded} from too few markers for a "
+               f"the target bound: used, flagged), refused {self.refused}, flagged unreliable "
                f"{self.flagged}"
                + "".join(f", {k} {v}" for k, v in sorted(self.sources.items()) if k != "markers")]
         if d["bound_in"]:

@@ -35,6 +35,7 @@ def main() -> None:
     from appliance.camera.frame import read_frame_dir
     from appliance.config import AppConfig
     from appliance.perception.pipeline import perceive
+    from appliance.perception.pose import CalibrationCache, PoseRefusedError, PoseSolver
     from appliance.sim.dataset import make_dataset
     from appliance.state.evaluate import COLUMNS, dataset_frames, evaluate
     from appliance.state.rules import build_rules
@@ -47,24 +48,44 @@ def main() -> None:
         make_dataset(design, Path(tmp), indoor=indoor, outdoor=outdoor, seed=7)
         chain = AgentChain([GeometricBackend()])
         rules = build_rules(design)
-        times, synth = [], []
+        from appliance.workcell import load_workcell
+
+        solver = PoseSolver(load_workcell(), cache=CalibrationCache(), design=design)
+        times, synth, check = [], [], []
         for path in dataset_frames(Path(tmp)):
             frame = read_frame_dir(path)
-            # a cell's camera is fixed: its pose's sampling maps are built once, not per frame
+            # a cell's camera is fixed: it is calibrated once (and its pose's sampling maps
+            # built once); every frame then checks the cached calibration against its markers
+            # and the table plane
+            nominal = frame.camera
+            try:
+                decision = solver.solve(frame)
+            except PoseRefusedError:
+                continue  # refused frames are counted by the accuracy figures below
+            frame.camera = nominal.model_copy(update={"T_camera_design": decision.T.tolist()})
             perceive(frame, design)
+            frame.camera = nominal
             t0 = time.perf_counter()
+            decision = solver.solve(frame)
+            frame.camera = nominal.model_copy(update={"T_camera_design": decision.T.tolist()})
+            tp = time.perf_counter()
             perception = perceive(frame, design)
             t1 = time.perf_counter()
             synthesize(design, frame, perception, chain, rules=rules)
             t2 = time.perf_counter()
             times.append((t2 - t0) * 1000)
             synth.append((t2 - t1) * 1000)
+            check.append((tp - t0) * 1000)
         print(f"state_frame_p50: {np.percentile(times, 50):.1f} ms (target < 200 ms, perception "
-              f"included, {len(times)} frames)")
+              f"and the per-frame pose check included, {len(times)} frames)")
+        print(f"state_pose_check_p50: {np.percentile(check, 50):.1f} ms (target none; cached "
+              "calibration checked against its markers and the table plane)")
         print(f"state_frame_p90: {np.percentile(times, 90):.1f} ms (target none)")
         print(f"state_agents_reconcile_p50: {np.percentile(synth, 50):.1f} ms (target none; "
               f"filter + match + reconciliation only)")
-        result = evaluate(design, Path(tmp), ["geometric"], AppConfig())
+        result = evaluate(design, Path(tmp), ["geometric"], AppConfig())  # poses solved per frame
+        for line in result.pose.lines(sum(result.frames.values())):
+            print(f"# {line}")
         for col, _, _ in COLUMNS:
             for setting in ("indoor", "outdoor"):
                 d = result.cells["geometric"][col][setting].as_dict()
