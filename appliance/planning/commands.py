@@ -22,15 +22,9 @@ def register(sub: Any) -> None:
     sim.add_argument("--scenario", default="all", choices=(*SCENARIO_IDS, "all"))
     sim.add_argument("--runs", type=int, default=100, help="simulated assemblies per scenario")
     sim.add_argument("--seed", type=int, default=0)
-    sim.add_argument(
-        "--design",
-        type=Path,
-        default=CONFIGS_DIR / "designs" / "reference-frame.dxf",
-        help="DXF or components.json (default: the reference frame)",
-    )
-    sim.add_argument("--config", type=Path, default=None, help="simulation settings YAML")
+    _design_and_config(sim, CONFIGS_DIR)
     sim.add_argument("--human-mix", type=float, default=None, metavar="SHARE",
-                     help="Random policy: share of interventions that install (0-1; default 0.8)")
+                     help="Random policy: share of interventions that install (0-1; default 0.9)")
     sim.add_argument("--no-optimal", action="store_true",
                      help="skip the exact optimum (OR-Tools) column")
     sim.add_argument("--json", action="store_true", help="print the rows as one JSON document")
@@ -42,13 +36,7 @@ def register(sub: Any) -> None:
         "optimal", help="the minimum-makespan schedule with no intervention (OR-Tools CP-SAT)"
     )
     opt.add_argument("--team", default="homogeneous", help="team preset name or YAML file")
-    opt.add_argument(
-        "--design",
-        type=Path,
-        default=CONFIGS_DIR / "designs" / "reference-frame.dxf",
-        help="DXF or components.json (default: the reference frame)",
-    )
-    opt.add_argument("--config", type=Path, default=None, help="simulation settings YAML (durations)")
+    _design_and_config(opt, CONFIGS_DIR)
     opt.add_argument("--time-limit", type=float, default=60.0, metavar="S",
                      help="solver time on one core; the best schedule so far and its bound after it")
     opt.add_argument("--json", action="store_true", help="print the schedule as one JSON document")
@@ -62,6 +50,17 @@ def register(sub: Any) -> None:
                      help="a person is in this named zone (repeatable)")
     nxt.add_argument("--json", action="store_true")
     nxt.set_defaults(func=_next)
+
+
+def _design_and_config(parser: Any, configs_dir: Path) -> None:
+    parser.add_argument(
+        "--design",
+        type=Path,
+        default=configs_dir / "designs" / "reference-frame.dxf",
+        help="DXF or components.json (default: the reference frame)",
+    )
+    parser.add_argument("--config", type=Path, default=None,
+                        help="simulation settings YAML (durations, people)")
 
 
 def load_any_design(path: Path) -> Any:
