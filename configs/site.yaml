@@ -12,6 +12,8 @@ team:
   robots:
     - {name: cobot_1, payload_kg: 11.0}
     - {name: cobot_2, payload_kg: 11.0}
+# Two Universal Robots controller emulators (own processes, loopback) instead of the virtual cobots:
+# execution: {driver: ur, ur: {twins: true, speed_l: 1.5, speed_j: 2.0}}
 # The fleet link (off by default; `framewright provision --fleet-broker HOST` turns it on):
 # fleet:
 #   enabled: true

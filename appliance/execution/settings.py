@@ -65,10 +65,10 @@ class URSettings(BaseModel):
     stop_decel: float = Field(2.0, gt=0, le=150, description="deceleration of a cancel or halt (stopL), m/s^2")
     keepalive_hz: float = Field(20.0, ge=2, le=250, description="how often the box kicks the controller's RTDE watchdog")
     watchdog_hz: float = Field(
-        2.0, ge=0.5, le=100,
+        1.0, ge=0.5, le=100,
         description="the controller stops the program (and the arm) when not kicked this often",
     )
-    lost_after_s: float = Field(1.0, gt=0, le=10, description="no new RTDE state this long = robot lost")
+    lost_after_s: float = Field(1.5, gt=0, le=10, description="no new RTDE state this long = robot lost")
     gripper_io: Literal["tool", "standard"] = Field("tool", description="digital output bank of the gripper")
     gripper_output: int = Field(0, ge=0, le=7, description="digital output that closes the gripper (high = closed)")
     gripper_input: int | None = Field(

@@ -87,7 +87,15 @@ class URLink:
 
     # -- connect and recover --------------------------------------------------------
     def open(self, timeout_s: float) -> None:
-        """Reach the controller, power it up when allowed, start ur-rtde's control script."""
+        """Reach the controller, power it up when allowed, start ur-rtde's control script.
+
+        One robot at a time: ur-rtde's constructors hold the GIL throughout (0.1-0.5 s), and
+        so stall the keep-alive of every other robot the box drives.
+        """
+        with _OPENING:
+            self._open(timeout_s)
+
+    def _open(self, timeout_s: float) -> None:
         dashboard_client, rtde_control, rtde_receive, rtde_io = _ur()
         deadline = time.monotonic() + timeout_s
         try:
@@ -256,6 +264,7 @@ class URLink:
 
 
 _CLOSING: set[threading.Thread] = set()
+_OPENING = threading.Lock()
 
 
 @atexit.register

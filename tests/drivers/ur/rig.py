@@ -21,7 +21,7 @@ REPO = Path(__file__).resolve().parents[3]
 NEAR_TARGET_Q = (0.1226, -3.4479, 1.9338, -0.0567, -1.5708, 1.1698)
 FAST = URSettings(
     speed_l=1.0, accel_l=4.0, speed_j=3.0, accel_j=12.0, stop_decel=4.0, keepalive_hz=25.0,
-    watchdog_hz=4.0, lost_after_s=0.4, gripper_input=0, grip_s=0.4, connect_timeout_s=10.0,
+    watchdog_hz=1.0, lost_after_s=0.5, gripper_input=0, grip_s=0.4, connect_timeout_s=10.0,
 )
 
 
@@ -88,7 +88,7 @@ class URRig:
 
     emu: EmulatorProcess
     settings: URSettings = field(default_factory=lambda: FAST)
-    heartbeat_s: float = 0.4
+    heartbeat_s: float = 0.5
     driver: object = field(init=False)
 
     def __post_init__(self) -> None:

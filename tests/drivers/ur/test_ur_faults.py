@@ -61,8 +61,8 @@ def test_box_sigkilled_mid_motion_and_the_controller_stops_the_arm(emulator: Emu
         assert wait_for(lambda: emulator("state")["moving"], 3.0)
         os.kill(box.pid, signal.SIGKILL)
         box.wait(timeout=5)
-        # the watchdog (4 Hz) stops the program, then the arm decelerates
-        assert wait_for(lambda: not emulator("state")["moving"], 1.0)
+        # the watchdog (1 Hz) stops the program, then the arm decelerates
+        assert wait_for(lambda: not emulator("state")["moving"], 2.0)
         state = emulator("state")
         assert state["runtime_state"] == "STOPPED"
         assert any(e.startswith("watchdog input_int_register_0 not updated") for e in _events(emulator))
@@ -77,7 +77,7 @@ def test_a_dropped_link_reads_lost_and_the_controller_stops_the_arm(rig: URRig) 
     rig.emu("drop 1.5")
     assert rig.wait_for(lambda: rig.driver.status().mode is RobotMode.LOST, 2.5 * rig.heartbeat_s)
     assert isinstance(rig.driver.poll(handle).error, CobotLostError)
-    assert rig.wait_for(lambda: not rig.peer_moving(), 1.0)
+    assert rig.wait_for(lambda: not rig.peer_moving(), 2.0)
     assert any("watchdog" in e for e in _events(rig.emu))
     # the link comes back: a reset reconnects and the robot takes work again
     assert rig.wait_for(lambda: _reset_ok(rig), 4.0)

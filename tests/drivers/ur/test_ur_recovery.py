@@ -60,7 +60,8 @@ def test_a_dropped_link_in_a_co_lift_puts_the_member_back_and_frees_the_partner(
         # both grip the plate at the stock, then cobot_2's link goes (cable pulled for 3 s)
         gripped = wait_for(lambda: tick() or all(d.status().holding == "bottom_plate"
                                                  for d in drivers.values()), 8.0, 0.02)
-        assert gripped, executor.snapshot()
+        assert gripped, [(r, [e for e in emulators[r]("state")["events"] if e["what"] not in
+                              ("movel", "movej", "stop", "digital output")]) for r in ROBOTS]
         emulators["cobot_2"]("drop 3")
         assert wait_for(lambda: tick() or bool(failures), 3.0, 0.02)
         assert failures[0].component_id == "bottom_plate"
@@ -72,8 +73,8 @@ def test_a_dropped_link_in_a_co_lift_puts_the_member_back_and_frees_the_partner(
         assert drivers["cobot_1"].status().available
         assert emulators["cobot_1"]("state")["tool_out"][0] == 0  # gripper open
         # the robot whose link dropped was stopped by its own controller (the box's watchdog)
+        assert wait_for(lambda: "watchdog" in _kinds(emulators["cobot_2"]), 2.0)
         assert not emulators["cobot_2"]("state")["moving"]
-        assert "watchdog" in _kinds(emulators["cobot_2"])
         # the next plan gives the lost robot's work to the other one
         planner = Planner(design, team)
         planner.update({"bottom_plate"})
