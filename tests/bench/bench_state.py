@@ -51,7 +51,7 @@ def main() -> None:
         from appliance.workcell import load_workcell
 
         solver = PoseSolver(load_workcell(), cache=CalibrationCache(), design=design)
-        times, synth, check = [], [], []
+        times, synth, check, cpu = [], [], [], []
         for path in dataset_frames(Path(tmp)):
             frame = read_frame_dir(path)
             # a cell's camera is fixed: it is calibrated once (and its pose's sampling maps
@@ -65,7 +65,7 @@ def main() -> None:
             frame.camera = nominal.model_copy(update={"T_camera_design": decision.T.tolist()})
             perceive(frame, design)
             frame.camera = nominal
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             decision = solver.solve(frame)
             frame.camera = nominal.model_copy(update={"T_camera_design": decision.T.tolist()})
             tp = time.perf_counter()
@@ -73,11 +73,14 @@ def main() -> None:
             t1 = time.perf_counter()
             synthesize(design, frame, perception, chain, rules=rules)
             t2 = time.perf_counter()
+            cpu.append((time.process_time() - c0) * 1000)
             times.append((t2 - t0) * 1000)
             synth.append((t2 - t1) * 1000)
             check.append((tp - t0) * 1000)
         print(f"state_frame_p50: {np.percentile(times, 50):.1f} ms (target < 200 ms, perception "
               f"and the per-frame pose check included, {len(times)} frames)")
+        print(f"state_frame_cpu_p50: {np.percentile(cpu, 50):.1f} ms (target < 200 ms; CPU time, "
+              "run pinned to one core: taskset -c 1)")
         print(f"state_pose_check_p50: {np.percentile(check, 50):.1f} ms (target none; cached "
               "calibration checked against its markers and the table plane)")
         print(f"state_frame_p90: {np.percentile(times, 90):.1f} ms (target none)")
