@@ -67,6 +67,9 @@ BOX_EXTRAS := realsense llm systemd ur ifc
 BOX_EXTRAS_ARM64 := llm systemd ur
 IMAGE_APT := debootstrap dpkg-dev
 image: setup
+	@$(PY) image-build/lock-check.py image-build/lock/amd64-py311.txt $(BOX_EXTRAS) && \
+	  $(PY) image-build/lock-check.py image-build/lock/arm64-py310.txt $(BOX_EXTRAS_ARM64) || \
+	  $(MAKE) --no-print-directory lock
 	image-build/build-deb.sh
 
 # Installs the .deb into a clean debootstrapped bookworm root with no network for the install.

@@ -34,6 +34,8 @@ if [ -z "${CMAKE_ARGS:-}" ]; then
   esac
 fi
 export CMAKE_ARGS
+if [ "$ARCH" = arm64 ]; then EXTRAS="llm systemd ur"; else EXTRAS="realsense llm systemd ur ifc"; fi
+"$PY" image-build/lock-check.py "$LOCK" $EXTRAS || exit 2
 rm -rf "$WORK"
 mkdir -p "$WORK/wheels" dist
 echo "build-deb: wheels for $ARCH, Python $PYV, lock $LOCK (CMAKE_ARGS=$CMAKE_ARGS)"
