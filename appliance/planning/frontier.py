@@ -40,22 +40,32 @@ class Frontier:
         self.known = frozenset(self.prerequisites)
         self.installed: set[str] = set()
         self.members: set[str] = {cid for cid, n in self.missing.items() if n == 0}
+        self.held: frozenset[str] = frozenset()
 
     @classmethod
     def from_design(cls, design: Design) -> Frontier:
         """A frontier over the design's components with nothing installed yet."""
         return cls(prerequisites_of(design))
 
-    def update(self, installed: Iterable[str]) -> FrontierDelta:
-        """Bring T_t up to date with the full installed set I_t; return what changed."""
+    def update(self, installed: Iterable[str], held: Iterable[str] = ()) -> FrontierDelta:
+        """Bring T_t up to date with the full installed set I_t; return what changed.
+
+        ``held``: members kept out of T_t although admissible (a misplaced board lies in
+        their place: the crew sets it right, no robot builds there).
+        """
         now = installed if isinstance(installed, (set, frozenset)) else set(installed)
         installs = now - self.installed
         removals = self.installed - now
-        if not (installs or removals):
+        held_now = frozenset(held) & self.known
+        if not (installs or removals) and held_now == self.held:
             return NO_CHANGE
         if not installs <= self.known:
             raise KeyError(f"unknown component id(s): {sorted(installs - self.known)[:5]}")
-        return self.apply(installs, removals)
+        before = self.snapshot()
+        self.apply(installs, removals)
+        self.held = held_now
+        after = self.snapshot()
+        return FrontierDelta(frozenset(after - before), frozenset(before - after))
 
     def apply(self, installs: Iterable[str], removals: Iterable[str]) -> FrontierDelta:
         """Apply component changes directly (installs and removals since the last update)."""
@@ -81,8 +91,8 @@ class Frontier:
         return FrontierDelta(frozenset(self.members - before), frozenset(before - self.members))
 
     def snapshot(self) -> frozenset[str]:
-        """T_t as an immutable set."""
-        return frozenset(self.members)
+        """T_t as an immutable set (held members left out)."""
+        return frozenset(self.members - self.held)
 
 
 def frontier_from_scratch(

@@ -131,6 +131,7 @@ class Planner:
         occupancy: Iterable[str | Region] = (),
         unavailable: Iterable[str] = (),
         working: Mapping[str, tuple[str, float]] | None = None,
+        held: Iterable[str] = (),
     ) -> Plan:
         """P_t from I_t and E_t; people (zone names or regions) and robots out of service.
 
@@ -138,7 +139,7 @@ class Planner:
         used to place new tasks (a robot about to finish gets the next one).
         """
         self.t += 1
-        delta = self.frontier.update(installed)
+        delta = self.frontier.update(installed, held)  # held: misplaced, not to build on
         blocked = self.capability.blocked(self.capability.zone_regions(occupancy))
         available = frozenset(self.robots) - frozenset(unavailable)
         prev = self.plan

@@ -59,6 +59,7 @@ class ServiceLoop:
         self.plan: Any = None
         self.plan_json: Any = None
         self.frontier: list[str] = []
+        self.misplaced: set[str] = set()
         self.robots: dict[str, Any] = {}
         self.done = False
         self.started = time.time()
@@ -221,16 +222,16 @@ class ServiceLoop:
         ids = set(services.design.ids())
         t0 = time.perf_counter()
         event = services.detect_event(ids - previous, ids - installed, self.plan, confirmed)
-        self.frontier = sorted(services.frontier(installed))
+        self.frontier = sorted(set(services.frontier(installed)) - self.misplaced)
         self._timed("event", t0)
         t0 = time.perf_counter()
         feasibility = getattr(services.executor, "feasibility", None)
         if feasibility is not None:  # people seen over the frame, robots out of service
             people, unavailable = feasibility(self.people)
             plan = services.planner.update(installed, event, occupancy=people,
-                                           unavailable=unavailable)
+                                           unavailable=unavailable, held=self.misplaced)
         else:
-            plan = services.planner.update(installed, event)
+            plan = services.planner.update(installed, event, held=self.misplaced)
         self._timed("plan", t0)
         plan_json = to_jsonable(plan)
         changed = plan_key(plan_json) != plan_key(self.plan_json) or self.plan is None
@@ -289,6 +290,9 @@ class ServiceLoop:
             with self.lock:
                 self.perceived = set(estimate.state.installed)
         self.people = estimate.people if estimate is not None else None
+        if estimate is not None:  # boards lying far off their footprints: the crew fixes them
+            self.misplaced = {c.component_id for c in estimate.state.components
+                              if c.match_status == "misplaced"}
         installed, confirmed = self._overlay(observed=estimate is not None)
         self._plan_and_execute(installed, previous, confirmed)
         with self.lock:
@@ -352,6 +356,7 @@ class ServiceLoop:
                 "installed": [c for c in ids if c in self.installed],
                 "uninstalled": [c for c in ids if c not in self.installed],
                 "frontier": list(self.frontier), "assignments": self.assignments(),
+                "misplaced": sorted(self.misplaced),
                 "confirmed": {c: v.action for c, v in self.overlay.active.items()},
                 "robots": self.robots, "attention": dict(self.health.attention),
                 "components": [{"component_id": c, "type": by_id[c].type} for c in ids],

@@ -52,14 +52,18 @@ function renderComponents() {
   const list = $("components");
   const installed = new Set(status.installed);
   const frontier = new Set(status.frontier);
-  const rank = (c) => frontier.has(c.component_id) ? 0 : installed.has(c.component_id) ? 2 : 1;
+  const misplaced = new Set(status.misplaced || []);
+  const rank = (c) => misplaced.has(c.component_id) ? -1 : frontier.has(c.component_id) ? 0 :
+    installed.has(c.component_id) ? 2 : 1;
   const ordered = status.components.slice().sort((a, b) => rank(a) - rank(b));
   const items = ordered.map((c) => {
     const li = document.createElement("li");
     const on = installed.has(c.component_id);
-    li.className = on ? "installed" : "";
+    const off = misplaced.has(c.component_id);
+    li.className = off ? "misplaced" : on ? "installed" : "";
     li.dataset.component = c.component_id;
     const label = text(document.createElement("span"), c.component_id +
+      (off ? " (misplaced: set it on its mark)" : "") +
       (status.confirmed[c.component_id] ? " (confirmed " + status.confirmed[c.component_id] + ")" : ""));
     label.className = "cid";
     const button = document.createElement("button");
