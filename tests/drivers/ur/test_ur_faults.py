@@ -28,12 +28,12 @@ FAR = Pose(-0.3, -0.6, 0.4, 3.14159, 0.0, 0.0, frame="r")
 BOX = """
 import sys, time
 from appliance.execution.driver import Motion
-from tests.drivers.ur.rig import FAST
-from tests.drivers.ur.test_ur_faults import FAR
+from appliance.execution.poses import Pose
+from appliance.execution.settings import URSettings
 from drivers.cobots.ur.driver import URCobot
-d = URCobot("r", sys.argv[1], FAST.model_copy(update={"speed_j": 0.3}))
+d = URCobot("r", sys.argv[1], URSettings(speed_j=0.3, watchdog_hz=4.0))
 d.connect()
-d.start(Motion("move", "stud_1", FAR))
+d.start(Motion("move", "stud_1", Pose(-0.3, -0.6, 0.4, 3.14159, 0.0, 0.0, frame="r")))
 print("moving", flush=True)
 time.sleep(60)
 """
@@ -61,8 +61,8 @@ def test_box_sigkilled_mid_motion_and_the_controller_stops_the_arm(emulator: Emu
         assert wait_for(lambda: emulator("state")["moving"], 3.0)
         os.kill(box.pid, signal.SIGKILL)
         box.wait(timeout=5)
-        # the watchdog (1 Hz) stops the program, then the arm decelerates
-        assert wait_for(lambda: not emulator("state")["moving"], 2.0)
+        # the watchdog (4 Hz in this box) stops the program, then the arm decelerates
+        assert wait_for(lambda: not emulator("state")["moving"], 1.0)
         state = emulator("state")
         assert state["runtime_state"] == "STOPPED"
         assert any(e.startswith("watchdog input_int_register_0 not updated") for e in _events(emulator))
@@ -74,7 +74,7 @@ def test_box_sigkilled_mid_motion_and_the_controller_stops_the_arm(emulator: Emu
 def test_a_dropped_link_reads_lost_and_the_controller_stops_the_arm(rig: URRig) -> None:
     handle = rig.driver.start(Motion("move", "stud_1", FAR))
     assert rig.wait_for(rig.peer_moving, 3.0)
-    rig.emu("drop 1.5")
+    rig.emu("drop 1.0")
     assert rig.wait_for(lambda: rig.driver.status().mode is RobotMode.LOST, 2.5 * rig.heartbeat_s)
     assert isinstance(rig.driver.poll(handle).error, CobotLostError)
     assert rig.wait_for(lambda: not rig.peer_moving(), 2.0)
