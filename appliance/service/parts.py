@@ -30,8 +30,9 @@ class Retrying(Generic[T]):
 
     def __init__(self, name: str, attempt: Callable[[], T], *, first_wait_s: float = 1.5,
                  initial_s: float = 1.0, max_s: float = 60.0,
-                 errors: tuple[type[BaseException], ...] = (Exception,)) -> None:
-        self.name, self.attempt, self.errors = name, attempt, errors
+                 errors: tuple[type[BaseException], ...] = (Exception,),
+                 announce: bool = True) -> None:
+        self.name, self.attempt, self.errors, self.announce = name, attempt, errors, announce
         self.initial_s, self.max_s = initial_s, max_s
         self.value: T | None = None
         self.error = ""
@@ -77,7 +78,7 @@ class Retrying(Generic[T]):
             except self.errors as exc:
                 self.error = " ".join(str(exc).split())[:300] or type(exc).__name__
                 self.next_try = time.monotonic() + delay
-                if self.attempts == 1:
+                if self.attempts == 1 and self.announce:
                     log.warning("%s not available at start: %s; retrying", self.name, self.error)
                 self._stop.wait(delay)
                 delay = min(self.max_s, delay * 2)

@@ -116,7 +116,7 @@ def build_services(config: Any, design: Design, base: Path) -> Services:
         design=design, camera=BackgroundCamera(make_camera), estimator=estimator, planner=planner,
         executor=executor, detect_event=detect, frontier=frontier, calibrate=calibrate,
         before_cycle=world.before_cycle if world is not None else None,
-        reopen_camera=lambda: BackgroundCamera(make_camera, first_wait_s=0.0),
+        reopen_camera=lambda: BackgroundCamera(make_camera, first_wait_s=0.0, announce=False),
         restore=world.restore if world is not None else None,
         extra={"chain": chain, "world": world, "parts": parts, "pose": keeper},
     )

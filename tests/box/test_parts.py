@@ -1,0 +1,36 @@
+"""A part missing at boot is retried in the background with doubling waits, then used."""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+
+from appliance.service.health import Health
+from appliance.service.parts import PartMissingError, Retrying, sync_health
+
+
+def test_a_part_is_retried_with_doubling_waits_until_it_opens_and_health_follows():
+    calls: list[float] = []
+
+    def attempt() -> str:
+        calls.append(time.monotonic())
+        if len(calls) < 4:
+            raise OSError("no such device")
+        return "camera"
+
+    part = Retrying("camera", attempt, first_wait_s=0.0, initial_s=0.05, max_s=1.0)
+    health = Health(fault_after=3)
+    with pytest.raises(PartMissingError, match="camera"):
+        part.get()
+    deadline = time.monotonic() + 10
+    while not part.ready:
+        sync_health(health, {"camera": part})
+        assert time.monotonic() < deadline
+        time.sleep(0.01)
+    gaps = [b - a for a, b in zip(calls, calls[1:], strict=False)]
+    assert gaps[1] > 1.5 * gaps[0] and gaps[2] > 1.5 * gaps[1]  # 0.05, 0.1, 0.2 s
+    assert health.parts["camera"].status == "down" and "no such device" in health.parts[
+        "camera"].detail
+    sync_health(health, {"camera": part})
+    assert part.get() == "camera" and health.parts["camera"].status == "ok"
