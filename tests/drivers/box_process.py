@@ -17,7 +17,7 @@ def main() -> None:
     parser.add_argument("--node-id", type=int, default=1)
     args = parser.parse_args()
     settings = CanopenSettings(interface="socketcand", port=args.port, heartbeat_ms=50,
-                               box_timeout_ms=200)
+                               box_timeout_ms=300)
     driver = CanopenCobot("r", args.node_id, settings)
     driver.connect(5.0)
     driver.start(Motion("move", "stud_1", Pose(0.9, 0.5, 0.2, TOOL_DOWN, frame="r")))

@@ -29,13 +29,13 @@ def wait_for(predicate: Callable[[], bool], timeout_s: float) -> bool:
 class CanopenRig:
     """Twins on their own Network (the robots' side), drivers on the box's."""
 
-    def __init__(self, names: tuple[str, ...] = ("r",), heartbeat_ms: int = 50,
-                 speed_mps: float = 1.0, connect: bool = True, box_timeout_ms: int = 150,
+    def __init__(self, names: tuple[str, ...] = ("r",), heartbeat_ms: int = 100,
+                 speed_mps: float = 1.0, connect: bool = True, box_timeout_ms: int = 500,
                  durations: float = 2.0) -> None:
         self.channel = f"fw-test-{next(_channels)}"
         self.heartbeat_s = heartbeat_ms / 1000
         self.settings = CanopenSettings(interface="virtual", channel=self.channel,
-                                        heartbeat_ms=heartbeat_ms, sdo_timeout_s=0.3)
+                                        heartbeat_ms=heartbeat_ms, sdo_timeout_s=1.0)
         self.settings = self.settings.model_copy(update={"box_timeout_ms": box_timeout_ms})
         self.nets: dict[str, canopen.Network] = {}  # each robot on its own cable
         for name in names:

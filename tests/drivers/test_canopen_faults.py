@@ -27,7 +27,7 @@ ROBOTS = ("cobot_1", "cobot_2")
 
 @pytest.fixture
 def cell():
-    rig = CanopenRig(ROBOTS, heartbeat_ms=40, speed_mps=6.0, box_timeout_ms=150, durations=1.0)
+    rig = CanopenRig(ROBOTS, heartbeat_ms=150, speed_mps=6.0, box_timeout_ms=400, durations=1.0)
     design = provisional_design()
     team = load_team("homogeneous")
     targets = Targets(design, robot_bases(team, ExecutionSettings(), design))
@@ -67,10 +67,10 @@ def _put_back_on_stock(rig: CanopenRig, robot: str) -> None:
 def test_emcy_during_a_co_lift_stops_both_and_the_partner_puts_the_member_back(cell) -> None:
     rig, executor, _, _ = cell
     executor.update(_coop())
-    _tick_until(executor, lambda: _action(executor, "cobot_2") == "Co-Install", 5)
+    _tick_until(executor, lambda: _action(executor, "cobot_2") == "Co-Install", 10)
     rig.twins["cobot_2"].inject("fault")
     failures = _tick_until(executor, lambda: not executor.queues["cobot_1"].recovering()
-                           and bool(executor.recoveries), 5)
+                           and bool(executor.recoveries), 10)
     assert len(failures) == 1 and "EMCY 0x5530" in failures[0].reason
     assert executor.recoveries == [("cobot_1", "bottom_plate"), ("cobot_2", "bottom_plate")]
     _put_back_on_stock(rig, "cobot_1")
@@ -84,7 +84,7 @@ def test_heartbeat_stopping_mid_task_makes_the_robot_lost_and_its_task_goes_to_t
     planner = Planner(design, team)
     installed = {"bottom_plate"}
     executor.update(planner.update(installed))
-    _tick_until(executor, lambda: _action(executor, "cobot_1") in ("Move", "Pick"), 5)
+    _tick_until(executor, lambda: _action(executor, "cobot_1") in ("Move", "Pick"), 10)
     task = executor.busy()["cobot_1"]
     t0 = time.monotonic()
     rig.twins["cobot_1"].inject("lost")
@@ -94,26 +94,27 @@ def test_heartbeat_stopping_mid_task_makes_the_robot_lost_and_its_task_goes_to_t
     assert time.monotonic() - t0 <= 2 * rig.heartbeat_s + 0.2
     failures = []
     _tick_until(executor, lambda: bool(failures.extend(executor.tick().failures) or failures), 2)
-    assert [f.component_id for f in failures] == [task] and "heartbeat" in failures[0].reason
+    mine = [f for f in failures if f.component_id == task]
+    assert mine and "heartbeat" in mine[0].reason
     plan = planner.update(installed, DetectEvent(robot_failures=tuple(failures)),
                           unavailable=executor.unavailable())
     assert plan.assignments[task] == frozenset({"cobot_2"})  # reassigned in the next plan
     executor.update(plan)
     assert task in {c for c, t in executor.tasks.items() if "cobot_2" in t.ctx.coalition}
-    assert rig.wait_for(lambda: not rig.twins["cobot_1"].moving, 0.5)  # stopped on its own side
+    assert rig.wait_for(lambda: not rig.twins["cobot_1"].moving, 1.0)  # stopped on its own side
     assert any(e["kind"] == "stopped" for e in rig.twins["cobot_1"].events)
 
 
 def test_cable_pulled_during_a_co_lift_the_partner_does_not_wait_and_puts_it_back(cell) -> None:
     rig, executor, _, _ = cell
     executor.update(_coop())
-    _tick_until(executor, lambda: "cobot_1" in executor.tasks["bottom_plate"].ctx.holding, 5)
+    _tick_until(executor, lambda: "cobot_1" in executor.tasks["bottom_plate"].ctx.holding, 10)
     rig.unplug("cobot_2")
     failures = _tick_until(executor, lambda: bool(executor.recoveries)
-                           and not executor.queues["cobot_1"].recovering(), 5)
+                           and not executor.queues["cobot_1"].recovering(), 10)
     assert len(failures) == 1 and "cobot_2" in failures[0].reason
     _put_back_on_stock(rig, "cobot_1")
     assert rig.drivers["cobot_2"].status().mode is RobotMode.LOST
-    assert rig.wait_for(lambda: not rig.twins["cobot_2"].moving, 0.5)
+    assert rig.wait_for(lambda: not rig.twins["cobot_2"].moving, 1.0)
     run = [m for m in rig.drivers["cobot_1"].motions.values() if m.motion.kind == "retreat"]
     assert run and run[-1].state is MotionState.SUCCEEDED

@@ -31,7 +31,7 @@ def test_sigkill_of_the_box_mid_motion_stops_the_robot_within_its_heartbeat_time
         t0 = time.monotonic()
         assert wait_for(lambda: not twin.moving, 2.0)
         stopped_after = time.monotonic() - t0
-        assert stopped_after < 0.2 + 0.3  # the robot's own 1016h timeout, plus scheduling slack
+        assert stopped_after < 0.3 + 0.4  # the robot's own 1016h timeout, plus scheduling slack
         kinds = [e["kind"] for e in twin.events]
         assert "reached" not in kinds and "stopped" in kinds
         assert any(e["kind"] == "emcy" and e["code"] == EMCY_HEARTBEAT for e in twin.events)

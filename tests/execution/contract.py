@@ -87,7 +87,7 @@ class CobotContract:
         assert time.perf_counter() - t0 < 0.05
         assert state is MotionState.RUNNING
         assert rig.wait_for(lambda: not _running(rig, handle), self.motion_s)
-        assert rig.driver.poll(handle).state is MotionState.SUCCEEDED
+        assert rig.driver.poll(handle).state is MotionState.SUCCEEDED, rig.driver.poll(handle)
 
     def test_the_robot_receives_the_target_in_its_base_frame(self, rig: Rig) -> None:
         handle = rig.driver.start(Motion("move", "stud_1", TARGET))
@@ -101,7 +101,7 @@ class CobotContract:
     def test_pick_closes_the_gripper_and_install_opens_it(self, rig: Rig) -> None:
         pick = rig.driver.start(Motion("pick", "stud_1", TARGET, 0.05))
         assert rig.wait_for(lambda: not _running(rig, pick), self.motion_s)
-        assert rig.driver.poll(pick).state is MotionState.SUCCEEDED
+        assert rig.driver.poll(pick).state is MotionState.SUCCEEDED, rig.driver.poll(pick)
         assert rig.driver.status().holding == "stud_1"
         place = rig.driver.start(Motion("install", "stud_1", TARGET.raised(0.01), 0.05))
         assert rig.wait_for(lambda: not _running(rig, place), self.motion_s)
@@ -125,7 +125,7 @@ class CobotContract:
         assert rig.driver.status().available
         again = rig.driver.start(Motion("move", "stud_1", TARGET.raised(0.02)))
         assert rig.wait_for(lambda: not _running(rig, again), self.motion_s)
-        assert rig.driver.poll(again).state is MotionState.SUCCEEDED
+        assert rig.driver.poll(again).state is MotionState.SUCCEEDED, rig.driver.poll(again)
 
     def test_a_fault_fails_the_motion_with_a_typed_error_until_reset(self, rig: Rig) -> None:
         handle = rig.driver.start(Motion("move", "stud_1", TARGET))

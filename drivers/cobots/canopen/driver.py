@@ -152,7 +152,10 @@ class CanopenCobot(CobotDriver):
         self._closed = False
         node = BaseNode402(self.node_id, str(eds))
         node.sdo.RESPONSE_TIMEOUT = self.settings.sdo_timeout_s
+        # canopen's state-machine waits are upper bounds; a loaded box needs more than its defaults
         node.TIMEOUT_SWITCH_STATE_FINAL = max(timeout_s, 0.8)
+        node.TIMEOUT_SWITCH_STATE_SINGLE = node.TIMEOUT_RESET_FAULT = 1.0
+        node.TIMEOUT_CHECK_TPDO = 1.0
         self.shared.network.add_node(node)
         self.node = node
         node.nmt.add_heartbeat_callback(self._on_heartbeat)
