@@ -159,3 +159,52 @@ def wait_all(parts: dict[str, Any], timeout_s: float = 1.5) -> None:
     deadline = time.monotonic() + timeout_s
     for part in parts.values():
         part.wait(max(0.0, deadline - time.monotonic()))
+
+
+class LaterLed:
+    """The configured status LED, opened in the background when it was missing at start
+    (an overlay not loaded yet, permissions not applied); patterns are kept in memory meanwhile
+    and the current one is shown as soon as the LED opens."""
+
+    def __init__(self, open_led: Callable[[], Any], first_error: str,
+                 initial_s: float = 5.0) -> None:
+        from appliance.service.led import VirtualLed
+
+        self.memory = VirtualLed()
+        self.first_error = first_error
+        self.part: Retrying[Any] = Retrying("led", open_led, first_wait_s=0.0, initial_s=initial_s,
+                                            max_s=300.0, announce=False)
+        self._shown: Any = None
+
+    @property
+    def pattern(self) -> Any:
+        """The pattern shown now."""
+        return self.memory.pattern
+
+    @property
+    def changes(self) -> int:
+        """How often the pattern changed."""
+        return self.memory.changes
+
+    @property
+    def problem(self) -> str:
+        """Why the LED is not shown yet ("" once it is, or the real LED's own problem)."""
+        if self.part.ready:
+            return str(getattr(self.part.value, "problem", ""))
+        return f"status LED unavailable: {self.first_error}; retrying"
+
+    def show(self, name: Any) -> None:
+        """Switch to a pattern (on the real LED once it is open)."""
+        self.memory.show(name)
+        self.refresh()
+
+    def refresh(self) -> None:
+        """Show the current pattern on the real LED if it has opened since."""
+        if self.part.ready and self._shown != self.memory.pattern:
+            self.part.get().show(self.memory.pattern)
+            self._shown = self.memory.pattern
+
+    def close(self) -> None:
+        """Turn the LED off and stop trying."""
+        self.part.stop()
+        self.show("off")

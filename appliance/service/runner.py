@@ -22,7 +22,7 @@ from appliance.service.health import Health
 from appliance.service.led import StatusLed, VirtualLed, create_led
 from appliance.service.loop import ServiceLoop
 from appliance.service.notify import Notifier
-from appliance.service.parts import sync_health
+from appliance.service.parts import LaterLed, sync_health
 from appliance.service.ports import Services
 from appliance.service.worker import Worker
 from appliance.state.store import Store, StoreError
@@ -69,15 +69,17 @@ def set_store_aside(path: Path) -> Path | None:
 
 
 def open_led(settings: Any, health: Health | None = None) -> StatusLed:
-    """The configured LED; a missing device is logged, shown on /health and replaced by a
-    virtual LED."""
+    """The configured LED; a missing device is logged, shown on /health and opened again in
+    the background (the patterns are kept in memory until then)."""
     try:
         return create_led(settings)
     except (FramewrightError, OSError, ImportError) as exc:
-        log.error("status LED unavailable (%s); using a virtual LED", exc)
+        log.error("status LED unavailable (%s); retrying in the background", exc)
         if health is not None:
-            health.down("led", f"status LED unavailable: {exc}; shown on the status page only")
-        return VirtualLed()
+            health.down("led", f"status LED unavailable: {exc}; retrying")
+        if settings.type == "virtual":
+            return VirtualLed()
+        return LaterLed(lambda: create_led(settings), str(exc))  # type: ignore[return-value]
 
 
 def open_store(path: Path, health: Health, mark_every_s: float = 0.0
@@ -208,9 +210,14 @@ def bind_world(loop: ServiceLoop) -> None:
 def reflect_parts(loop: ServiceLoop) -> None:
     """Parts still opening (camera, cobots, model) and LED trouble onto /health."""
     sync_health(loop.health, loop.services.extra.get("parts") or {})
+    refresh = getattr(loop.led, "refresh", None)
+    if refresh is not None:
+        refresh()  # an LED that opened since shows the current pattern
     problem = getattr(loop.led, "problem", "")
     if problem:
         loop.health.degraded("led", problem)
+    elif "led" in loop.health.parts and loop.health.parts["led"].status != "ok":
+        loop.health.ok("led", "status LED open")
 
 
 def loop_callbacks(loop: ServiceLoop, notifier: Notifier, worker: Worker, hooks: Any,

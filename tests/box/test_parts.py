@@ -34,3 +34,27 @@ def test_a_part_is_retried_with_doubling_waits_until_it_opens_and_health_follows
         "camera"].detail
     sync_health(health, {"camera": part})
     assert part.get() == "camera" and health.parts["camera"].status == "ok"
+
+
+def test_an_led_missing_at_start_is_opened_later_and_shows_the_current_pattern(tmp_path):
+    from appliance.service.led import create_led
+    from appliance.service.parts import LaterLed
+    from appliance.service.settings import SysfsLedSettings
+
+    settings = SysfsLedSettings(type="sysfs", name="framewright:status", root=tmp_path)
+    led = LaterLed(lambda: create_led(settings), "no such LED", initial_s=0.05)
+    led.show("fault")
+    assert led.pattern == "fault" and "retrying" in led.problem
+    d = tmp_path / "framewright:status"  # the overlay is loaded late
+    d.mkdir()
+    for name, value in (("brightness", "0"), ("max_brightness", "1"), ("trigger", "none"),
+                        ("delay_on", "500"), ("delay_off", "500")):
+        (d / name).write_text(value)
+    deadline = time.monotonic() + 10
+    while not led.part.ready:
+        assert time.monotonic() < deadline
+        time.sleep(0.01)
+    led.refresh()
+    assert (d / "delay_on").read_text().strip() == "100" and led.problem == ""
+    led.close()
+    assert (d / "delay_on").read_text().strip() == "0"
