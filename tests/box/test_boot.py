@@ -16,6 +16,10 @@ import pytest
 
 from tests.conftest import REPO
 
+# four service processes take 20-40 s: their own target (make test-box, run by .ci/run)
+pytestmark = pytest.mark.skipif(not os.environ.get("FRAMEWRIGHT_BOX_TESTS"),
+                                reason="real-process boot tests run in make test-box")
+
 HTTP_WITHIN_S = 10.0  # on an otherwise idle machine of the box's size (2 cores)
 
 
