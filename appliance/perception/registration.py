@@ -100,6 +100,7 @@ class Params:
     table_gap: float = 0.85  # share of an uncovered end at table height to trust the gap
     min_end_gap_in: float = 3.0
     conflict: float = 0.4  # two found boards overlapping this share of the smaller: one
+    min_end_gap_moved_in: float = 2.0  # the same for a board also seen an inch sideways
     run_on: float = 0.8  # share past the other end at its level, covered or out of view  # an uncovered end shorter than this is depth-edge loss
 
 
@@ -320,7 +321,8 @@ class Registration:
         shift = float(d[jd])
         along = 0.0
         if abs(theta) <= p.tol_angle_deg:
-            along = self._along(w, at, level, at_table, claimed, theta, shift)
+            gap = p.min_end_gap_in if abs(shift) < 1.0 else p.min_end_gap_moved_in
+            along = self._along(w, at, level, at_table, claimed, theta, shift, gap)
         t = math.radians(theta)
         a2 = math.cos(t) * w.axis + math.sin(t) * w.normal
         n2 = -math.sin(t) * w.axis + math.cos(t) * w.normal
@@ -328,9 +330,12 @@ class Registration:
         R = np.array([[math.cos(t), -math.sin(t)], [math.sin(t), math.cos(t)]])
         corners = w.center + (w.corners - w.center) @ R.T + offset
         off = (float(offset[0]), float(offset[1]))
-        far = abs(shift) > p.tol_offset_in or abs(theta) > p.tol_angle_deg
-        if far and best < design_cov + p.misplaced_gain:
-            far = False  # the design pose explains it about as well: not evidence of a move
+        # Moved sideways: only if its own footprint is left about as empty as a board moved
+        # by the tolerance leaves it (a board seen on its footprint is there, whatever lies
+        # beside it). Turned: only if the turned pose explains clearly more.
+        left = max(p.found, 1.0 - p.tol_offset_in / max(w.width, 1e-6)) + 0.05
+        far = (abs(shift) > p.tol_offset_in and design_cov <= left) or (
+            abs(theta) > p.tol_angle_deg and best >= design_cov + p.misplaced_gain)
         far = far or (along != 0.0 and math.hypot(*off) > p.tol_offset_in)  # an end seen empty
         status = "misplaced" if far else "on_footprint"
         if not far and math.hypot(*off) < 0.2 and math.radians(abs(theta)) * w.half < 0.2:
@@ -351,7 +356,7 @@ class Registration:
         return px[ok, 1] * self.raster.width + px[ok, 0]
 
     def _along(self, w: Window, at: np.ndarray, level: np.ndarray, at_table: np.ndarray,
-               claimed: np.ndarray, theta: float, shift: float) -> float:
+               claimed: np.ndarray, theta: float, shift: float, min_gap: float) -> float:
         """Shift along the member, measured on its unturned band: one end seen empty (the
         table) for at least ``min_end_gap_in`` and the other end running on (past the
         design end at its level, into another member, or out of view)."""
@@ -367,7 +372,7 @@ class Registration:
             g, s, gap, run = g_lo, g_lo, (0.5 - w.half, lo_obs - 1.0), (w.half, w.half + g_lo)
         else:
             g, s, gap, run = g_hi, -g_hi, (hi_obs + 1.0, w.half - 0.5), (-w.half - g_hi, -w.half)
-        if g < self.p.min_end_gap_in:
+        if g < min_gap:
             return 0.0  # ends lose up to an inch or two to depth edges: not a measurable shift
         empty = self._samples(w, gap[0], gap[1], theta, shift)
         if empty.size < 4 or at_table[empty].mean() < self.p.table_gap:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -100,6 +101,23 @@ def cmd_state(args: argparse.Namespace) -> int:
     return 0
 
 
+def _dataset(args: argparse.Namespace, design: Any, tmp: Path) -> Path:
+    """--dataset as given, or --recording + --labels written out as a dataset in ``tmp``."""
+    from appliance.errors import BadInputError
+
+    if args.recording is None:
+        if args.dataset is None:
+            raise BadInputError(None, "eval pss needs --dataset DIR or --recording FILE.db3 "
+                                      "--labels FILE.json")
+        return Path(args.dataset)
+    if args.labels is None or args.dataset is not None:
+        raise BadInputError(args.recording, "--recording goes with --labels (and no --dataset)")
+    from appliance.label.score import labelled_dataset
+
+    labelled_dataset(design, args.recording, args.labels, tmp, args.setting)
+    return tmp
+
+
 def cmd_eval_pss(args: argparse.Namespace) -> int:
     """Table III over a dataset folder."""
     from appliance.state.evaluate import evaluate, format_table
@@ -111,9 +129,11 @@ def cmd_eval_pss(args: argparse.Namespace) -> int:
     from appliance.workcell import load_workcell
 
     workcell = load_workcell(args.workcell or config.workcell)
-    result = evaluate(design, Path(args.dataset), names, config, max_frames=args.max_frames,
-                      progress=None if args.quiet else ProgressBar("frames"), pose=args.pose,
-                      workcell=workcell)
+    with tempfile.TemporaryDirectory(prefix="fw-labelled-") as tmp:
+        dataset = _dataset(args, design, Path(tmp))
+        result = evaluate(design, dataset, names, config, max_frames=args.max_frames,
+                          progress=None if args.quiet else ProgressBar("frames"), pose=args.pose,
+                          workcell=workcell)
     if args.json:
         print(json.dumps(result.as_dict()))
     else:
@@ -141,7 +161,13 @@ def register(sub: Any) -> None:
     evsub = ev.add_subparsers(dest="eval_command", metavar="EVAL")
     pss = evsub.add_parser("pss", help="state-synthesis accuracy table (paper Table III)")
     pss.add_argument("--design", required=True, help="components.json (or a DXF)")
-    pss.add_argument("--dataset", required=True, help="folder of frame folders with truth.json")
+    pss.add_argument("--dataset", default=None, help="folder of frame folders with truth.json")
+    pss.add_argument("--recording", type=Path, default=None,
+                     help="a site recording (FILE.db3) scored against --labels instead")
+    pss.add_argument("--labels", type=Path, default=None,
+                     help="labels from `framewright label` for --recording")
+    pss.add_argument("--setting", choices=["indoor", "outdoor"], default="indoor",
+                     help="the recording's setting (its column in the table)")
     pss.add_argument("--backends", default="geometric,llama_cpp,openai",
                      help="comma-separated back-end names (rows of the table)")
     pss.add_argument("--config", default=None, help="site.yaml (default: built-in settings)")

@@ -176,6 +176,8 @@ def evaluate(design: Design, dataset: Path, backends: list[str], config: AppConf
             setting = setting if setting in SETTINGS else "indoor"
             result.frames[setting] = result.frames.get(setting, 0) + 1
             truth_set = set(truth.get("installed", []))
+            unscored = set(truth.get("unscored", []))  # labelled unclear (or not labelled)
+            scored = [c for c in ids if c not in unscored] if unscored else ids
             try:
                 decision = frame_pose(frame, pose, solver, path)
             except PoseRefusedError as exc:
@@ -205,10 +207,10 @@ def evaluate(design: Design, dataset: Path, backends: list[str], config: AppConf
                         continue
                     if name == "geometric" and col == "M+F":
                         result.synth_ms.append((time.perf_counter() - t1) * 1000)
-                    cell.add(truth_set, set(state.installed), ids, path.name)
+                    cell.add(truth_set, set(state.installed) & set(scored), scored, path.name)
                     if setting == "indoor" and truth.get("clutter"):
                         result.cells[name][col]["indoor_cluttered"].add(
-                            truth_set, set(state.installed), ids, path.name)
+                            truth_set, set(state.installed) & set(scored), scored, path.name)
             if progress is not None:
                 progress(number, len(frames))
     finally:
