@@ -1,8 +1,9 @@
 """A wall drawn rotated, sideways, upside down or mirrored, brought into the design frame.
 
 The design frame has the studs vertical and the bottom plate at the bottom. Studs are the
-most common member direction; which end is the top is told by the top plates (doubled),
-the headers above mid-height and a raked gable.
+most common direction among members that span most of the wall (blocking rows are short);
+which end is the top is told by the top plates (doubled), the headers above mid-height
+and a raked gable.
 """
 
 from __future__ import annotations
@@ -63,8 +64,12 @@ def normalise(members: list[Member], mirrored: bool) -> tuple[np.ndarray, str, b
     tilt = dominant_tilt(members)
     lin = _rotation(-tilt)
     dirs = np.array([lin @ m.d for m in members])
-    vertical = int(np.sum(np.abs(dirs[:, 0]) < 0.035))
-    horizontal = int(np.sum(np.abs(dirs[:, 1]) < 0.035))
+    pts = np.concatenate([m.corners for m in members]) @ lin.T
+    extent = pts.max(axis=0) - pts.min(axis=0)
+    lengths = np.array([m.length for m in members])
+    # studs: many members spanning most of the wall's height (blocking rows are short)
+    vertical = int(np.sum((np.abs(dirs[:, 0]) < 0.035) & (lengths >= 0.5 * extent[1])))
+    horizontal = int(np.sum((np.abs(dirs[:, 1]) < 0.035) & (lengths >= 0.5 * extent[0])))
     turn = 0.0
     if horizontal > vertical:
         turn = 90.0
