@@ -91,7 +91,7 @@ class PoseStats:
         d = self.as_dict()
         cal = self.sources.get("markers", 0)
         out = [f"pose: every frame solved on its own (markers + table depth, no cache); "
-               f"calibrated {cal}/{frames} ({self.degraded} from too few markers for a "
+               f"calibrated {cal}/{frames} ({self.degraded} from too few markers for "
                f"the target bound: used, flagged), refused {self.refused}, flagged unreliable "
                f"{self.flagged}"
                + "".join(f", {k} {v}" for k, v in sorted(self.sources.items()) if k != "markers")]
