@@ -187,3 +187,20 @@ def test_polyline_with_arcs_is_refused_where_a_member_is_drawn_and_ignored_elsew
     with pytest.raises(BadInputError) as info:
         import_design(path)
     assert stud.dxf.handle in info.value.one_line() and "arc" in info.value.one_line()
+
+
+@pytest.mark.parametrize("rotation", [0.0, 90.0])
+def test_a_row_of_blocking_is_typed_and_does_not_turn_the_wall(tmp_path, rotation):
+    from appliance.design.walls import WallSpec
+    from tests.design.helpers import footprints_match
+
+    spec = WallSpec(length=96, height=97.125, spacing=16, blocking_y=48.0)  # 6 blocks, 7 studs
+    design = import_design(draw(tmp_path, spec, DrawingStyle(rotation_deg=rotation, **QUIET)),
+                           lumber="2x4")
+    assert footprints_match(design, spec)
+    blocks = [c for c in design.components if c.type == "blocking"]
+    assert [c.component_id for c in blocks] == [f"blocking_{i}" for i in range(1, 7)]
+    studs = {c.component_id: c for c in design.components if c.type == "stud"}
+    for b in blocks:
+        assert len(b.prerequisites) == 2 and set(b.prerequisites) <= set(studs)
+        assert b.geometry.z_range == [0.0, 3.5]
