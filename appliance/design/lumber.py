@@ -87,3 +87,11 @@ def nominal_for(width_in: float, wall: Lumber) -> str:
                 return f"2x{n}"
     return f"{wall.name.split('x')[0]}x{round(width_in * 25.4)}" if not wall.name.startswith(
         "2x") else f"{width_in:g} in"
+
+
+def name_of(thickness_in: float, depth_in: float) -> str:
+    """'2x6' for 1.5 x 5.5 in, else the metric size in millimetres ('45x145')."""
+    for n, depth in NOMINAL_DEPTHS.items():
+        if abs(thickness_in - 1.5) <= 0.02 and abs(depth_in - depth) <= 0.02:
+            return f"2x{n}"
+    return f"{round(thickness_in * 25.4)}x{round(depth_in * 25.4)}"

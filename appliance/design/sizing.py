@@ -8,8 +8,6 @@ every member's depth itself unless the command line or the site says otherwise.
 
 from __future__ import annotations
 
-import logging
-
 from appliance.design import lumber as lum
 from appliance.design.audit import Audit
 from appliance.design.formats import Source
@@ -49,7 +47,7 @@ def wall_size(source: Source, settings: DesignSettings, override: str | None,
         return found, "model"
     if source.solid:
         audit.add("LUMBER_WALL", f"wall lumber {found.name} ({found.depth_in:g} in deep) from "
-                  f"{said}, overriding the depths in the model", level=logging.WARNING)
+                  f"{said}, overriding the depths in the model")
         return found, where
     audit.add("LUMBER_WALL", f"wall lumber {found.name} ({found.depth_in:g} in deep) from {said}")
     return found, where
@@ -64,9 +62,11 @@ def size_members(named: list[Named], source: Source, wall: Lumber, where: str,
         ctype = typed.get(k, "")
         label = next((size for t in source.labels.get(k, [])
                       for size, _ in lum.mentions(t)), None)
-        if where == "model":
-            m.lumber, m.lumber_source = "model", "model"
-            continue  # depth_in and z_plies were set by the reader
+        if where == "model":  # depth_in and z_plies were set by the reader
+            across = sorted((m.width, m.depth_in or 0.0))  # a header shows its depth in elevation
+            m.lumber = lum.name_of(across[0], across[1])
+            m.lumber_source = "model"
+            continue
         m.depth_in, m.lumber, m.lumber_source = wall.depth_in, wall.name, where
         if ctype in PLY_TYPES or m.plies > 1:
             m.lumber_source = "plies"

@@ -17,7 +17,7 @@ from appliance.design import checks, plies
 from appliance.design.audit import Audit
 from appliance.design.formats import Source
 from appliance.design.geometry import ccw, same_polygon
-from appliance.design.lumber import NOMINAL_DEPTHS, Lumber
+from appliance.design.lumber import Lumber, name_of
 from appliance.design.members import Member
 from appliance.design.orient import normalise
 from appliance.design.settings import DesignSettings
@@ -107,10 +107,7 @@ def lumber_of(members: list[Member]) -> Lumber | None:
     if not sizes:
         return None
     (t, d), _ = max(sizes.items(), key=lambda kv: kv[1])
-    for nominal, depth in NOMINAL_DEPTHS.items():
-        if abs(t - 1.5) <= 0.02 and abs(d - depth) <= 0.02:
-            return Lumber(f"2x{nominal}", 1.5, depth)
-    return Lumber(f"{round(t * 25.4)}x{round(d * 25.4)}", t, d)
+    return Lumber(name_of(t, d), t, d)
 
 
 def parts_to_source(parts: list[Part], path: str, name: str, units_note: str,
