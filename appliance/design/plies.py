@@ -22,8 +22,8 @@ from appliance.design.segments import Line
 from appliance.design.settings import DesignSettings
 from appliance.errors import BadInputError
 
-_PLY_LABEL = re.compile(r"\(\s*(\d)\s*\)|\b(\d)\s*-?\s*PLY\b|\b(DBL|DOUBLE|TRIPLE|TPL|TRPL)\b",
-                        re.IGNORECASE)
+_PLY_LABEL = re.compile(r"\(\s*(\d)\s*\)|\b(\d)\s*-?\s*PLY\b|\b(DBL|DOUBLE|TRIPLE|TPL|TRPL)\b"
+                        r"|\b(\d)\s*-\s*(?=\d{1,3}(?:\.\d)?\s*[xX\u00d7])", re.IGNORECASE)
 _WORDS = {"DBL": 2, "DOUBLE": 2, "TRIPLE": 3, "TPL": 3, "TRPL": 3}
 KIND = {"v": "vertical member (a stud)", "a": "angled member (a brace)"}
 
@@ -33,7 +33,7 @@ def label_plies(text: str) -> int | None:
     hit = _PLY_LABEL.search(text)
     if not hit:
         return None
-    n = int(hit.group(1) or hit.group(2) or _WORDS[hit.group(3).upper()])
+    n = int(hit.group(1) or hit.group(2) or hit.group(4) or _WORDS[hit.group(3).upper()])
     return n if 1 <= n <= 4 else None
 
 
@@ -195,6 +195,30 @@ def line_plies(members: list[Member], lines: list[Line], audit: Audit) -> None:
                   f"lines on {where}: {n} plies", sorted(m.handles))
 
 
+def _band_stack(members: list[Member], k: int, tol: float = 0.05) -> int:
+    """How many thin horizontals lie side by side with member k over its whole length (a
+    doubled top plate drawn as two bands: its "DBL" label agrees with the drawing)."""
+    def box(i: int) -> np.ndarray:
+        return np.r_[members[i].corners.min(axis=0), members[i].corners.max(axis=0)]
+
+    band = {k}
+    grew = True
+    while grew:
+        grew = False
+        for j, m in enumerate(members):
+            if j in band or orientation(m) != "h":
+                continue
+            b = box(j)
+            for i in list(band):
+                a = box(i)
+                if (abs(a[0] - b[0]) <= 1.0 and abs(a[2] - b[2]) <= 1.0
+                        and (abs(a[3] - b[1]) <= tol or abs(b[3] - a[1]) <= tol)):
+                    band.add(j)
+                    grew = True
+                    break
+    return len(band)
+
+
 def apply_labels(members: list[Member], labels: dict[int, list[str]], audit: Audit) -> None:
     """Cross-check ply labels with the outlines; a single wide horizontal takes its label."""
     for k, texts in labels.items():
@@ -214,7 +238,7 @@ def apply_labels(members: list[Member], labels: dict[int, list[str]], audit: Aud
                     m.ply_handles = [set(m.handles) for _ in range(n)]
                     audit.add("PLY_LABEL", f"single outline {where} labelled {text.strip()!r}: "
                               f"{n} plies", sorted(m.handles))
-                else:
+                elif _band_stack(members, k) != n:
                     audit.add("PLY_LABEL_CONFLICT", f"label {text.strip()!r} {where} says {n} plies "
                               "but one outline of a member that shows its thickness is drawn: "
                               "1 ply kept", sorted(m.handles))

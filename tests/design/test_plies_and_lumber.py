@@ -204,3 +204,17 @@ def test_a_row_of_blocking_is_typed_and_does_not_turn_the_wall(tmp_path, rotatio
     for b in blocks:
         assert len(b.prerequisites) == 2 and set(b.prerequisites) <= set(studs)
         assert b.geometry.z_range == [0.0, 3.5]
+
+
+def test_dbl_label_on_a_plate_drawn_as_two_bands_agrees_and_2_2x10_is_two_plies(tmp_path):
+    path = draw(tmp_path, reference_wall(), DrawingStyle(**QUIET))
+    doc = ezdxf.readfile(path)
+    msp = doc.modelspace()
+    for e in list(msp.query("LWPOLYLINE[layer=='HEADER_PLY2']")):
+        msp.delete_entity(e)
+    msp.add_text("2-2x10 HDR", height=1.2).set_placement((130, 65.5))
+    msp.add_text("DBL TOP PL", height=1.2).set_placement((60, 96.4))
+    doc.saveas(path)
+    design = import_design(path)
+    assert_reference(design, 5.5)
+    assert "PLY_LABEL" in codes(design) and "PLY_LABEL_CONFLICT" not in codes(design)
