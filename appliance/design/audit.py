@@ -29,6 +29,7 @@ CODES = {
     "DETACHED": "rectangles not touching the frame ignored (title block, details)",
     "BLOCKING": "mid-height horizontals between studs typed as blocking",
     "DOUBLE_STUD": "studs side by side (double studs, corner assemblies)",
+    "FLAT_STUD": "a vertical as wide as the wall is deep: a corner stud laid flat",
     "WALL_PLANE": "how a 3-D model's wall plane was laid on the table",
     "ASSEMBLY": "parts grouped into one wall assembly",
     "UNTYPED": "members that fit no role",

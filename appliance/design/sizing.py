@@ -16,6 +16,7 @@ from appliance.design.naming import Named
 from appliance.design.settings import DesignSettings
 
 PLY_TYPES = {"header"}
+FLAT_TYPES = {"stud", "king_stud", "trimmer", "cripple"}
 
 
 def wall_size(source: Source, settings: DesignSettings, override: str | None,
@@ -68,6 +69,14 @@ def size_members(named: list[Named], source: Source, wall: Lumber, where: str,
             m.lumber_source = "model"
             continue
         m.depth_in, m.lumber, m.lumber_source = wall.depth_in, wall.name, where
+        if ctype in FLAT_TYPES and m.width > wall.thickness_in + 0.05 \
+                and abs(m.width - wall.depth_in) <= 0.05:
+            m.depth_in = wall.thickness_in  # a corner stud turned flat: its face shows
+            c = m.corners.mean(axis=0)
+            audit.add("FLAT_STUD", f"{ctype} near ({c[0]:.2f}, {c[1]:.2f}) is {m.width:g} in wide "
+                      f"in the elevation: laid flat, {wall.thickness_in:g} in thick from the "
+                      "table", sorted(m.handles))
+            continue
         if ctype in PLY_TYPES or m.plies > 1:
             m.lumber_source = "plies"
             m.lumber = lum.nominal_for(m.width, wall)

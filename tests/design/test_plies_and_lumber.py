@@ -218,3 +218,20 @@ def test_dbl_label_on_a_plate_drawn_as_two_bands_agrees_and_2_2x10_is_two_plies(
     design = import_design(path)
     assert_reference(design, 5.5)
     assert "PLY_LABEL" in codes(design) and "PLY_LABEL_CONFLICT" not in codes(design)
+
+
+def test_corner_assembly_with_a_flat_stud_beside_the_end_stud(tmp_path):
+    from appliance.design import walls
+    from appliance.design.authoring import write_drawing
+
+    members = [m for m in walls.build_wall(walls.WallSpec(length=96, height=97.125, spacing=16))
+               if not (m.role == "stud" and abs(min(p[0] for p in m.corners) - 15.25) < 1e-6)]
+    members.append(walls.WallMember(walls.rect(1.5, 1.5, 7.0, 94.125), "stud", "STUD"))
+    design = import_design(write_drawing(members, tmp_path / "corner.dxf", DrawingStyle(**QUIET)))
+    by_id = design.by_id()
+    assert by_id["stud_1"].geometry.bounding_box == [0.0, 1.5, 1.5, 94.125]
+    assert by_id["stud_2"].geometry.bounding_box == [1.5, 1.5, 7.0, 94.125]
+    assert by_id["stud_2"].geometry.z_range == [0.0, 1.5]  # laid flat
+    assert by_id["stud_1"].geometry.z_range == [0.0, 5.5]
+    assert {"FLAT_STUD", "DOUBLE_STUD"} <= set(codes(design))
+    assert "stud_2" in by_id["top_plate_layer_1"].prerequisites
