@@ -3,6 +3,7 @@ clear event, nothing in force changes, and what was seen is remembered across re
 
 from __future__ import annotations
 
+import json
 import shutil
 
 from appliance.service.led import VirtualLed
@@ -129,3 +130,27 @@ def test_stick_pulled_mid_read_is_an_event_and_tried_again(tmp_path):
     assert any("was it pulled" in m for m in _messages(loop))
     gone.write_bytes(office.sign(_design_bytes("W7"), "7"))
     assert len(_poll(watcher)) == 1
+
+
+def test_rollback_restores_the_previous_design_and_the_plan_follows_it(tmp_path):
+    loop, hooks, watcher, stick, office = _setup(tmp_path)
+    loop.cycle()
+    before = {a["component_id"] for a in loop.plan_json["assignments"]}
+    design = json.loads(_design_bytes("W9", drop_last=0))
+    design["components"] = [c for c in design["components"] if c["type"] != "bottom_plate"]
+    ids = {c["component_id"] for c in design["components"]}
+    for c in design["components"]:
+        for key in ("prerequisites", "connected_to"):
+            c["topology"][key] = [r for r in c["topology"][key] if r in ids]
+    staged = hooks.updates.receive(office.sign(json.dumps(design).encode(), "9"), "usb:w9")
+    hooks.updates.accept(staged.entry.id, "pin")
+    hooks.between()
+    loop.cycle()
+    planned = {a["component_id"] for a in loop.plan_json["assignments"]}
+    assert loop.services.design.frame_id == "W9" and planned and "bottom_plate" not in planned
+    hooks.updates.rollback("pin")
+    hooks.between()
+    loop.cycle()
+    assert loop.services.design.frame_id == provisional_design().frame_id
+    assert {a["component_id"] for a in loop.plan_json["assignments"]} == before
+    assert loop.store.design()[1]["frame_id"] == provisional_design().frame_id  # in force on restart

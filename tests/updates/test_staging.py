@@ -115,3 +115,16 @@ def test_rollback_restores_the_previous_design(tmp_path, office):
     assert box.in_force[-1].frame_id == provisional_design().frame_id
     assert back.accepted_by == "token (rollback)"
     assert box.updates.ledger.get(new.entry.id).status == "inactive"
+
+
+def test_import_limits_refuse_a_huge_or_slow_design(tmp_path, office):
+    from appliance.updates.settings import ImportLimits
+    from appliance.updates.worker import import_limited
+
+    limits = ImportLimits(max_entities=10)
+    with pytest.raises(BundleRefused, match="entities, at most 10"):
+        import_limited(_design_bytes(), ".json", "w.json", limits)
+    with pytest.raises(BundleRefused, match="longer than"):
+        import_limited(_design_bytes(), ".json", "w.json", ImportLimits(timeout_s=0.001))
+    with pytest.raises(BundleRefused, match="components, at most 5"):
+        import_limited(_design_bytes(), ".json", "w.json", ImportLimits(max_components=5))
