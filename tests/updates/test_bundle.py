@@ -4,20 +4,18 @@ from __future__ import annotations
 
 import json
 import stat
-import subprocess
-import sys
-from pathlib import Path
+from dataclasses import dataclass
 
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from appliance.cli import main
 from appliance.updates.bundle import Target, pack, verify
 from appliance.updates.errors import BundleRefused
 from appliance.updates.keys import TrustStore, revoke
 from tests.updates.conftest import SITE, make_office
 
-REPO = Path(__file__).resolve().parents[2]
 PAYLOAD = json.dumps({"frame_id": "W1", "components": [1, 2, 3]}).encode() * 4
 
 
@@ -103,12 +101,24 @@ def test_replayed_older_version_is_refused(office):
                   installed={"design": "4"}).manifest.version == "4.1"
 
 
-def _cli(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, "-m", "appliance.cli", "bundle", *args], cwd=REPO,
-                          capture_output=True, text=True, timeout=60)
+@dataclass
+class Ran:
+    returncode: int
+    stdout: str
+    stderr: str
 
 
-def test_cli_keygen_create_verify(tmp_path):
+@pytest.fixture
+def _cli(capsys):
+    """The CLI's main() in this process (the same code the console script runs)."""
+    def run(*args: str) -> Ran:
+        code = main(["bundle", *args])
+        out = capsys.readouterr()
+        return Ran(code, out.out, out.err)
+    return run
+
+
+def test_cli_keygen_create_verify(tmp_path, _cli):
     keys = tmp_path / "k"
     assert _cli("keygen", "--out", str(keys)).returncode == 0
     assert stat.S_IMODE((keys / "office.key").stat().st_mode) == 0o600

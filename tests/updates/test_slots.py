@@ -146,14 +146,15 @@ def test_release_past_its_deadline_is_rolled_back(box, tmp_path, office):
     assert "rolled back to 1.0" in events[0] and slots.state().trying is None
 
 
-def test_rollback_command_for_systemd_on_failure(box, tmp_path, office):
+def test_rollback_command_for_systemd_on_failure(box, tmp_path, office, capsys):
     slots, updates, _ = box
     updates.accept(updates.receive(package_bundle(office, build_deb(tmp_path, "2.3", BROKEN),
                                                   "2.3"), "usb:r").entry.id, "pin")
     updates.safe_point(idle=False)
     assert slots.current() == "2.3"
-    out = subprocess.run([sys.executable, "-m", "appliance.cli", "update", "rollback",
-                          "--prefix", str(slots.prefix), "--reason", "start limit hit"],
-                         cwd=REPO, capture_output=True, text=True)
-    assert out.returncode == 0 and "rolled back to 1.0" in out.stdout
+    from appliance.cli import main
+
+    assert main(["update", "rollback", "--prefix", str(slots.prefix), "--reason",
+                 "start limit hit"]) == 0
+    assert "rolled back to 1.0" in capsys.readouterr().out
     assert slots.current() == "1.0" and slots.state().last_rollback == "2.3: start limit hit"
