@@ -3,7 +3,6 @@ as BTLx (written by compas_timber) and as IFC (written with ifcopenshell)."""
 
 from __future__ import annotations
 
-import dataclasses
 import statistics
 import tempfile
 import time
@@ -38,12 +37,11 @@ def main() -> None:
         count = len(import_design(path).components)
         big = _time(lambda: import_design(path), 3)
         print(f"design_import_300_members_dxf: {big:.3f} s (target < 1 s, {count} components)")
-        square = dataclasses.replace(spec, braces=[])  # BTLx/IFC parts are boxes: no let-in braces
-        btlx = write_btlx(square, 5.5, Path(tmp) / "long-wall.btlx")
+        btlx = write_btlx(spec, 5.5, Path(tmp) / "long-wall.btlx")
         count = len(import_design(btlx).components)
         t = _time(lambda: import_design(btlx), 3)
         print(f"design_import_300_members_btlx: {t:.3f} s (target < 1 s, {count} components)")
-        ifc = write_ifc(square, 5.5, Path(tmp) / "long-wall.ifc")
+        ifc = write_ifc(spec, 5.5, Path(tmp) / "long-wall.ifc")
         count = len(import_design(ifc).components)
         t = _time(lambda: import_design(ifc), 3)
         print(f"design_import_300_members_ifc: {t:.3f} s (target < 3 s, {count} components)")

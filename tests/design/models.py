@@ -11,15 +11,36 @@ from pathlib import Path
 
 import numpy as np
 
-from appliance.design.walls import WallSpec, build_wall
+from appliance.design.walls import BRACE_WIDTH, WallSpec, build_wall
 
 IN_MM = 25.4
 
 
-def boxes(spec: WallSpec, depth: float) -> list[tuple[float, float, float, float, float, float]]:
-    """(x0, y0, x1, y1, z0, z1) per ply, inches: elevation footprint and z above the table."""
+BRACE_RUN_ON = 3.0  # a brace blank runs this far past the plate faces it is cut against
+
+
+def braces(spec: WallSpec, depth: float) -> list[tuple[np.ndarray, np.ndarray, float, float]]:
+    """(start, end) of each let-in brace's centreline run past the plates (inches), its
+    width across the elevation and its z range: a 1x4 flush with the top face."""
     out = []
     for m in build_wall(spec):
+        if m.role != "brace":
+            continue
+        pts = np.array(m.corners, dtype=float)
+        bottom = (pts[0] + pts[1]) / 2
+        top = (pts[2] + pts[3]) / 2
+        d = (top - bottom) / np.linalg.norm(top - bottom)
+        out.append((bottom - d * BRACE_RUN_ON, top + d * BRACE_RUN_ON, depth - 0.75, depth))
+    return out
+
+
+def boxes(spec: WallSpec, depth: float) -> list[tuple[float, float, float, float, float, float]]:
+    """(x0, y0, x1, y1, z0, z1) per ply, inches: elevation footprint and z above the table
+    (braces are left to :func:`braces`)."""
+    out = []
+    for m in build_wall(spec):
+        if m.role == "brace":
+            continue
         pts = np.array(m.corners, dtype=float)
         (x0, y0), (x1, y1) = pts.min(axis=0), pts.max(axis=0)
         for ply in range(m.plies):
@@ -49,6 +70,11 @@ def write_btlx(spec: WallSpec, depth: float, path: Path) -> Path:
             a, b = Point((x0 + x1) / 2 * IN_MM, wy, y0 * IN_MM), Point((x0 + x1) / 2 * IN_MM, wy, y1 * IN_MM)
             width = (x1 - x0) * IN_MM
         model.add_element(Beam.from_endpoints(a, b, width, (z1 - z0) * IN_MM, z_vector=Vector(0, 1, 0)))
+    for start, end, z0, z1 in braces(spec, depth):
+        wy = (depth - (z0 + z1) / 2) * IN_MM
+        a, b = (Point(p[0] * IN_MM, wy, p[1] * IN_MM) for p in (start, end))
+        model.add_element(Beam.from_endpoints(a, b, BRACE_WIDTH * IN_MM, (z1 - z0) * IN_MM,
+                                              z_vector=Vector(0, 1, 0)))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         path.write_text(BTLxWriter().model_to_xml(model), encoding="utf-8")
@@ -93,6 +119,20 @@ def write_ifc(spec: WallSpec, depth: float, path: Path, origin=(3.0, -2.0, 0.5))
         matrix = np.eye(4)
         matrix[:3, 0], matrix[:3, 1], matrix[:3, 2] = xaxis, np.cross(along, xaxis), along
         matrix[:3, 3] = start
+        run("geometry.edit_object_placement", f, product=el, matrix=matrix)
+        members.append(el)
+    for start, end, z0, z1 in braces(spec, depth):
+        el = run("root.create_entity", f, ifc_class="IfcMember", name="Brace")
+        profile = f.create_entity("IfcRectangleProfileDef", ProfileType="AREA",
+                                  XDim=(z1 - z0) * IN_MM, YDim=BRACE_WIDTH * IN_MM)
+        rep = run("geometry.add_profile_representation", f, context=body, profile=profile,
+                  depth=float(np.linalg.norm(end - start)) * 0.0254)
+        run("geometry.assign_representation", f, product=el, representation=rep)
+        d = (end - start) / np.linalg.norm(end - start)
+        along, xaxis = np.array([0.0, d[0], d[1]]), np.array([1.0, 0.0, 0.0])
+        matrix = np.eye(4)
+        matrix[:3, 0], matrix[:3, 1], matrix[:3, 2] = xaxis, np.cross(along, xaxis), along
+        matrix[:3, 3] = np.array([(z0 + z1) / 2, start[0], start[1]]) * 0.0254 + [ox, oy, oz]
         run("geometry.edit_object_placement", f, product=el, matrix=matrix)
         members.append(el)
     run("aggregate.assign_object", f, products=members, relating_object=wall)

@@ -3,8 +3,6 @@ same components as the equivalent DXF, member by member; bad files are one line,
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 import pytest
 
@@ -16,7 +14,7 @@ from tests.design.helpers import draw
 from tests.design.models import write_btlx, write_ifc
 
 WALLS = {
-    "reference_without_braces_2x6": (dataclasses.replace(reference_wall(), braces=[]), 5.5),
+    "reference_2x6": (reference_wall(), 5.5),
     "door_and_window_2x4_blocking": (WallSpec(length=168, height=97.125, spacing=16,
                                               blocking_y=48.0, double_ends=True, openings=[
                                                   Opening(36, 72, 0, 80, header_depth=9.25),
@@ -35,15 +33,19 @@ def wall(request, tmp_path_factory):
     return spec, depth, import_design(draw(tmp, spec), lumber=lumber), files
 
 
-def assert_same_components(got, want) -> None:
-    """Ids, types, footprints (0.01 in), z ranges, layers and prerequisites member by member."""
+def assert_same_components(got, want, brace_tol: float = 0.01) -> None:
+    """Ids, types, footprints (0.01 in), z ranges, layers and prerequisites member by member.
+
+    compas_timber writes BTLx direction vectors with 3 decimals: over a 10 ft let-in brace
+    that is up to 0.02 in at its far end (``brace_tol``)."""
     assert sorted(got.ids()) == sorted(want.ids())
     ref = want.by_id()
     for c in got.components:
         r = ref[c.component_id]
         assert c.type == r.type, c.component_id
+        tol = brace_tol if c.type == "diagonal_brace" else 0.01
         assert np.allclose(sorted(map(tuple, c.geometry.corners)),
-                           sorted(map(tuple, r.geometry.corners)), atol=0.01), c.component_id
+                           sorted(map(tuple, r.geometry.corners)), atol=tol), c.component_id
         assert np.allclose(c.geometry.z_range, r.geometry.z_range, atol=0.01), c.component_id
         assert (c.layer.group_id, c.layer.index) == (r.layer.group_id, r.layer.index)
         assert set(c.prerequisites) == set(r.prerequisites), c.component_id
@@ -53,7 +55,7 @@ def assert_same_components(got, want) -> None:
 def test_model_imports_to_the_same_components_as_the_dxf(wall, suffix):
     spec, depth, dxf, files = wall
     design = import_design(files[suffix])
-    assert_same_components(design, dxf)
+    assert_same_components(design, dxf, 0.02 if suffix == "btlx" else 0.01)
     assert design.construction_constants["lumber_source"] == "model"
     assert design.construction_constants["wall_depth_in"] == pytest.approx(depth, abs=0.01)
     codes = [e["code"] for e in design.construction_constants["import_audit"]]

@@ -15,8 +15,9 @@ import numpy as np
 
 from appliance.design import checks, plies
 from appliance.design.audit import Audit
+from appliance.design.classify import orientation
 from appliance.design.formats import Source
-from appliance.design.geometry import ccw, same_polygon
+from appliance.design.geometry import ccw, overlaps, same_polygon
 from appliance.design.lumber import Lumber, name_of
 from appliance.design.members import Member
 from appliance.design.orient import normalise
@@ -110,6 +111,46 @@ def lumber_of(members: list[Member]) -> Lumber | None:
     return Lumber(name_of(t, d), t, d)
 
 
+def _clip(poly: np.ndarray, y: float, keep_above: bool) -> np.ndarray:
+    """The part of a convex polygon above (or below) the horizontal line at y."""
+    out = []
+    n = len(poly)
+    for k in range(n):
+        p, q = poly[k], poly[(k + 1) % n]
+        p_in = p[1] >= y if keep_above else p[1] <= y
+        q_in = q[1] >= y if keep_above else q[1] <= y
+        if p_in:
+            out.append(p)
+        if p_in != q_in:
+            t = (y - p[1]) / (q[1] - p[1])
+            out.append(p + t * (q - p))
+    return np.array(out)
+
+
+def _cut_braces(members: list[Member], audit: Audit) -> None:
+    """A brace's blank runs past the plates it is cut against (the cuts are processings, not
+    parts): trim it at the faces of the horizontals it runs into, as a drawing shows it."""
+    horizontals = [m for m in members if orientation(m) == "h"]
+    cut = []
+    for m in members:
+        if orientation(m) != "a":
+            continue
+        poly, cy = m.corners, float(m.corners[:, 1].mean())
+        for h in horizontals:
+            if not overlaps(poly, h.corners, 0.01):
+                continue
+            lo, hi = float(h.corners[:, 1].min()), float(h.corners[:, 1].max())
+            poly = _clip(poly, hi, True) if (lo + hi) / 2 < cy else _clip(poly, lo, False)
+        if len(poly) == 4 and not np.allclose(poly, m.corners):
+            m.corners = ccw(poly)
+            along = poly @ m.d
+            m.span = (float(along.min()), float(along.max()))
+            cut.append(m)
+    if cut:
+        audit.add("WALL_PLANE", f"{len(cut)} brace blank(s) trimmed at the plates they end against",
+                  sorted(h for m in cut for h in m.handles))
+
+
 def parts_to_source(parts: list[Part], path: str, name: str, units_note: str,
                     settings: DesignSettings, audit: Audit) -> Source:
     """The members of a 3-D wall, laid on the table, in the design frame."""
@@ -177,6 +218,7 @@ def parts_to_source(parts: list[Part], path: str, name: str, units_note: str,
         lost = sorted(h for m in members if id(m) not in keep for h in m.handles)
         raise BadInputError(path, f"part {lost[0]}: outside the wall (touches no other member"
                                   f"{f'; {len(lost) - 1} more like it' if len(lost) > 1 else ''})")
+    _cut_braces(members, audit)
     checks.no_overlaps(members, path, tol)
     origin = np.concatenate([m.corners for m in members]).min(axis=0)
     for m in members:
