@@ -14,6 +14,9 @@ team:
     - {name: cobot_2, payload_kg: 11.0}
 # Two Universal Robots controller emulators (own processes, loopback) instead of the virtual cobots:
 # execution: {driver: ur, ur: {twins: true, speed_l: 1.5, speed_j: 2.0}}
+# Two CANopen (CiA 402) robots instead of virtual ones, answered by slave-node twins in their
+# own processes over a CAN bridge on 127.0.0.1 (no hardware); uncomment this one line:
+# execution: {driver: canopen, canopen: {twins: true}}
 # The fleet link (off by default; `framewright provision --fleet-broker HOST` turns it on):
 # fleet:
 #   enabled: true

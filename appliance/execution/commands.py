@@ -30,6 +30,12 @@ def register(sub: Any) -> None:
     cal.add_argument("--json", action="store_true")
     cal.set_defaults(func=_calibrate)
 
+    twins = cobot_sub.add_parser(
+        "twins", help="start (or --stop) the CAN bridge and CiA 402 twins of execution.canopen")
+    twins.add_argument("--config", type=Path, default=None, help="site YAML")
+    twins.add_argument("--stop", action="store_true", help="terminate them")
+    twins.set_defaults(func=_twins)
+
 
 def probe_robots(config: Any, timeout_s: float) -> list[dict[str, Any]]:
     """Connect, read and close every configured robot (errors become the robot's fault line)."""
@@ -103,4 +109,23 @@ def _calibrate(args: argparse.Namespace) -> int:
               f"yaw {math.degrees(pose[5]):.2f} deg")
         print("execution:\n  robots:\n"
               f"    {args.robot}: {{base: {pose}, calibrated: \"touch points, {len(base)} markers\"}}")
+    return 0
+
+
+def _twins(args: argparse.Namespace) -> int:
+    from appliance.config import load_config
+    from drivers.cobots.canopen.driver import node_id_of
+    from drivers.cobots.canopen.twins import ensure_twin, runtime_dir, stop_twins
+
+    config, _ = load_config(args.config)
+    settings = config.execution.canopen
+    if args.stop:
+        stop_twins(settings)
+        print(f"stopped the twins of {settings.host}:{settings.port}")
+        return 0
+    for robot in config.team.robots:
+        node_id = node_id_of(robot, settings)
+        ensure_twin(settings, node_id)
+        print(f"{robot.name}: twin node {node_id} on {settings.host}:{settings.port}")
+    print(f"logs and pid files: {runtime_dir(settings)}")
     return 0

@@ -118,13 +118,7 @@ class CanopenCobot(CobotDriver):
         seed: int = 0,
     ) -> CanopenCobot:
         """The CANopen driver for a configured robot (its can_node_id is required)."""
-        node_id = robot.can_node_id
-        if node_id is None:  # default: the number the robot's name ends with (cobot_2 -> 2)
-            digits = re.search(r"(\d+)$", robot.name)
-            node_id = int(digits.group(1)) if digits else None
-        if node_id is None or not 1 <= node_id <= 126 or node_id == settings.canopen.box_node_id:
-            raise ConfigError(None, f"team.robots.{robot.name}.can_node_id: set a node id 1..126 "
-                              "(other than the box's) for driver 'canopen'")
+        node_id = node_id_of(robot, settings.canopen)
         if settings.canopen.twins:
             from drivers.cobots.canopen.twins import ensure_twin
 
@@ -418,6 +412,18 @@ class CanopenCobot(CobotDriver):
         out = super().health()
         out.update(driver="canopen", node_id=self.node_id)
         return out
+
+
+def node_id_of(robot: RobotSettings, settings: CanopenSettings) -> int:
+    """The robot's node id: `can_node_id`, else the number its name ends with (cobot_2 -> 2)."""
+    node_id = robot.can_node_id
+    if node_id is None:
+        digits = re.search(r"(\d+)$", robot.name)
+        node_id = int(digits.group(1)) if digits else None
+    if node_id is None or not 1 <= node_id <= 126 or node_id == settings.box_node_id:
+        raise ConfigError(None, f"team.robots.{robot.name}.can_node_id: set a node id 1..126 "
+                          "(other than the box's) for driver 'canopen'")
+    return node_id
 
 
 def _typed(robot: str, entry: canopen.emcy.EmcyError) -> CobotError:
