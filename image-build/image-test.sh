@@ -20,16 +20,22 @@ MIRROR=${DEBIAN_MIRROR:-http://deb.debian.org/debian}
 MAX_EXPOSURE=2.5
 step() { echo "image-test: $*"; }
 cleanup() {
-  for m in proc sys dev; do mountpoint -q "$ROOT/$m" && umount -l "$ROOT/$m"; done
-  [ -n "${KEEP:-}" ] || rm -rf "$ROOT"
+  for m in proc dev; do if mountpoint -q "$ROOT/$m"; then umount -l "$ROOT/$m"; fi; done
+  if findmnt -rn -o TARGET | grep -q "^$(realpath -m "$ROOT")/"; then
+    echo "image-test: something is still mounted under $ROOT; not deleting it" >&2
+  elif [ -z "${KEEP:-}" ]; then
+    rm -rf "$ROOT"
+  fi
 }
 trap cleanup EXIT
-rm -rf "$ROOT"; mkdir -p "$ROOT"
+KEEP='' cleanup  # a root left by an earlier run
+[ ! -e "$ROOT" ] || { echo "image-test: cannot clear $ROOT" >&2; exit 1; }
+mkdir -p "$ROOT"
 start=$(date +%s)
 step "debootstrap bookworm ($MIRROR)"
 debootstrap --variant=minbase bookworm "$ROOT" "$MIRROR" > "$WORK/debootstrap.log" 2>&1 \
   || { tail -20 "$WORK/debootstrap.log"; exit 1; }
-mount -t proc proc "$ROOT/proc"; mount --rbind /sys "$ROOT/sys"; mount --rbind /dev "$ROOT/dev"
+mount -t proc proc "$ROOT/proc"; mount --bind /dev "$ROOT/dev"  # /dev/null, /dev/urandom
 cp /etc/resolv.conf "$ROOT/etc/resolv.conf"
 in_root() { chroot "$ROOT" env -i PATH=/usr/sbin:/usr/bin:/sbin:/bin HOME=/root LANG=C.UTF-8 "$@"; }
 deps=$(dpkg-deb -f "$DEB" Depends | tr ',' '\n' | sed -e 's/(.*)//' -e 's/ //g' | sort -u | tr '\n' ' ')

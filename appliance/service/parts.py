@@ -15,7 +15,16 @@ import time
 from collections.abc import Callable
 from typing import Any, Generic, TypeVar
 
-from appliance.errors import FramewrightError
+from appliance.errors import BadInputError, FramewrightError
+from appliance.execution.driver import (
+    CobotConnectionError,
+    CobotDriver,
+    MotionState,
+    MotionStatus,
+    RobotMode,
+    RobotStatus,
+    open_driver,
+)
 
 log = logging.getLogger(__name__)
 T = TypeVar("T")
@@ -208,3 +217,48 @@ class LaterLed:
         """Turn the LED off and stop trying."""
         self.part.stop()
         self.show("off")
+
+
+def open_cobot(robot: Any, settings: Any, clock: Any = None) -> Any:
+    """The robot's driver; one that cannot even be created (its library missing, its
+    device description unreadable) is a MissingCobot the service runs on without."""
+    try:
+        return open_driver(robot, settings, clock=clock)
+    except BadInputError:
+        raise  # a configuration mistake: the CLI says so and exits 2
+    except (ImportError, FramewrightError, OSError) as exc:
+        log.error("%s: driver cannot be opened: %s", robot.name, exc)
+        return MissingCobot(robot.name, f"driver cannot be opened: {exc}")
+
+
+class MissingCobot(CobotDriver):
+    """A robot whose driver could not be created: never connects, never moves."""
+
+    def __init__(self, name: str, reason: str) -> None:
+        self.name, self.reason = name, reason
+        self.error = CobotConnectionError(name, reason)
+
+    def connect(self, timeout_s: float = 2.0) -> None:
+        """Always fails with the reason."""
+        raise self.error
+
+    def close(self) -> None:
+        """Nothing to release."""
+
+    def start(self, motion: Any) -> int:
+        """Nothing can be started."""
+        raise self.error
+
+    def poll(self, handle: int) -> MotionStatus:
+        """No motion runs."""
+        return MotionStatus(MotionState.FAILED, self.reason, self.error)
+
+    def cancel(self, handle: int) -> None:
+        """Nothing runs."""
+
+    def halt(self) -> None:
+        """Nothing moves."""
+
+    def status(self) -> RobotStatus:
+        """Disconnected, with the reason."""
+        return RobotStatus(RobotMode.DISCONNECTED, self.error)

@@ -13,7 +13,7 @@ from typing import Any
 
 from appliance.design.model import Design
 from appliance.service.estimator import PipelineEstimator
-from appliance.service.parts import BackgroundCamera, connect_later, wait_all
+from appliance.service.parts import BackgroundCamera, connect_later, open_cobot, wait_all
 from appliance.service.ports import Services
 from appliance.service.preload import Preloading
 from appliance.service.simworld import ExecutionAdapter, SimWorld
@@ -44,7 +44,6 @@ def _chain(config: Any) -> Any:
 def build_services(config: Any, design: Design, base: Path) -> Services:
     """The stages for one design version, as the configuration names them."""
     from appliance.camera import open_camera
-    from appliance.execution.driver import open_driver
     from appliance.execution.executor import Executor
     from appliance.execution.liveness import Reconnector
     from appliance.execution.people import PeopleTracker
@@ -60,7 +59,7 @@ def build_services(config: Any, design: Design, base: Path) -> Services:
     clock = world.clock if world is not None else None
     drivers, parts = {}, {}
     for robot in config.team.robots:
-        driver = open_driver(robot, config.execution, clock=clock)
+        driver = open_cobot(robot, config.execution, clock=clock)
         parts[robot.name] = connect_later(robot.name, driver)  # a missing bus is retried
         drivers[robot.name] = driver
     wait_all(parts)  # connected robots are ready for the first cycle

@@ -58,3 +58,22 @@ def test_an_led_missing_at_start_is_opened_later_and_shows_the_current_pattern(t
     assert (d / "delay_on").read_text().strip() == "100" and led.problem == ""
     led.close()
     assert (d / "delay_on").read_text().strip() == "0"
+
+
+def test_a_robot_whose_driver_cannot_be_created_is_reported_not_fatal(monkeypatch):
+    from appliance.execution import driver as drivers
+    from appliance.execution.settings import ExecutionSettings
+    from appliance.planning.settings import TeamSettings
+    from appliance.service.parts import MissingCobot, connect_later, open_cobot
+
+    monkeypatch.setitem(drivers.DRIVERS, "ur", ("drivers.cobots.not_installed", "URCobot"))
+    robot = TeamSettings().robots[0]
+    cobot = open_cobot(robot, ExecutionSettings(driver="ur"))
+    assert isinstance(cobot, MissingCobot) and not cobot.status().available
+    part = connect_later(robot.name, cobot)
+    deadline = time.monotonic() + 5
+    while part.attempts < 1 or not part.error:
+        assert time.monotonic() < deadline
+        time.sleep(0.01)
+    assert not part.ready and "not_installed" in part.detail()
+    part.stop()
