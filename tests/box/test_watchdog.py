@@ -121,7 +121,7 @@ def test_a_hung_vlm_server_leaves_the_watchdog_pinged(tmp_path):
         time.sleep(2 * watchdog_s)
         end = time.monotonic()
         assert len(server.accepted) >= 3 and len(failures) >= 3  # hung, timed out, asked again
-        assert _max_gap(notify.pings_between(start, end), start, end) < watchdog_s * 0.75
+        assert _max_gap(notify.pings_between(start, end), start, end) < watchdog_s  # silent W: killed
     finally:
         stop.set()
         thread.join(timeout=10)
@@ -192,7 +192,7 @@ def test_a_slow_stick_is_read_in_the_worker_and_a_stuck_loop_is_not_pinged(tmp_p
         end = time.monotonic()
         assert worker.busy("usb")  # still reading the stick
         cycles = loop.cycle_no
-        assert _max_gap(notify.pings_between(start, end), start, end) < watchdog_s * 0.75
+        assert _max_gap(notify.pings_between(start, end), start, end) < watchdog_s  # silent W: killed
         stuck.open.clear()  # now the loop thread itself gets stuck in a stage
         assert stuck.entered.wait(5)
         stuck_at = time.monotonic()
