@@ -49,32 +49,33 @@ def boxes(spec: WallSpec, depth: float) -> list[tuple[float, float, float, float
     return out
 
 
-def write_btlx(spec: WallSpec, depth: float, path: Path) -> Path:
-    """The wall standing in the model's XZ plane, exported by compas_timber's BTLxWriter.
-
-    Seen from -Y (the camera side), x runs right and z up; the table face is y = depth.
-    """
+def write_btlx(spec: WallSpec, depth: float, path: Path, lying: bool = False) -> Path:
+    """The wall exported by compas_timber's BTLxWriter: standing in the model's XZ plane
+    (seen from -Y, x right and z up, the table face at y = depth) or, ``lying``, flat in the
+    XY plane on z = 0 as panel lines produce it."""
     from compas.geometry import Point, Vector
     from compas.tolerance import Tolerance
     from compas_timber.elements import Beam
     from compas_timber.fabrication import BTLxWriter
     from compas_timber.model import TimberModel
 
+    def at(x: float, y: float, z: float) -> Point:
+        return Point(x * IN_MM, y * IN_MM, z * IN_MM) if lying else \
+            Point(x * IN_MM, (depth - z) * IN_MM, y * IN_MM)
+
+    up = Vector(0, 0, 1) if lying else Vector(0, 1, 0)
     model = TimberModel(tolerance=Tolerance(unit="MM"))
     for x0, y0, x1, y1, z0, z1 in boxes(spec, depth):
-        wy = (depth - (z0 + z1) / 2) * IN_MM
+        zm = (z0 + z1) / 2
         if x1 - x0 >= y1 - y0:
-            a, b = Point(x0 * IN_MM, wy, (y0 + y1) / 2 * IN_MM), Point(x1 * IN_MM, wy, (y0 + y1) / 2 * IN_MM)
-            width = (y1 - y0) * IN_MM
+            a, b, width = at(x0, (y0 + y1) / 2, zm), at(x1, (y0 + y1) / 2, zm), y1 - y0
         else:
-            a, b = Point((x0 + x1) / 2 * IN_MM, wy, y0 * IN_MM), Point((x0 + x1) / 2 * IN_MM, wy, y1 * IN_MM)
-            width = (x1 - x0) * IN_MM
-        model.add_element(Beam.from_endpoints(a, b, width, (z1 - z0) * IN_MM, z_vector=Vector(0, 1, 0)))
+            a, b, width = at((x0 + x1) / 2, y0, zm), at((x0 + x1) / 2, y1, zm), x1 - x0
+        model.add_element(Beam.from_endpoints(a, b, width * IN_MM, (z1 - z0) * IN_MM, z_vector=up))
     for start, end, z0, z1 in braces(spec, depth):
-        wy = (depth - (z0 + z1) / 2) * IN_MM
-        a, b = (Point(p[0] * IN_MM, wy, p[1] * IN_MM) for p in (start, end))
-        model.add_element(Beam.from_endpoints(a, b, BRACE_WIDTH * IN_MM, (z1 - z0) * IN_MM,
-                                              z_vector=Vector(0, 1, 0)))
+        zm = (z0 + z1) / 2
+        model.add_element(Beam.from_endpoints(at(start[0], start[1], zm), at(end[0], end[1], zm),
+                                              BRACE_WIDTH * IN_MM, (z1 - z0) * IN_MM, z_vector=up))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         path.write_text(BTLxWriter().model_to_xml(model), encoding="utf-8")

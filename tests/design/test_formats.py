@@ -30,6 +30,8 @@ def wall(request, tmp_path_factory):
     lumber = {5.5: "2x6", 3.5: "2x4"}[depth]
     files = {"btlx": write_btlx(spec, depth, tmp / "wall.btlx"),
              "ifc": write_ifc(spec, depth, tmp / "wall.ifc")}
+    if spec.blocking_y is None:
+        files["lying.btlx"] = write_btlx(spec, depth, tmp / "lying.btlx", lying=True)
     return spec, depth, import_design(draw(tmp, spec), lumber=lumber), files
 
 
@@ -51,11 +53,13 @@ def assert_same_components(got, want, brace_tol: float = 0.01) -> None:
         assert set(c.prerequisites) == set(r.prerequisites), c.component_id
 
 
-@pytest.mark.parametrize("suffix", ["btlx", "ifc"])
+@pytest.mark.parametrize("suffix", ["btlx", "ifc", "lying.btlx"])
 def test_model_imports_to_the_same_components_as_the_dxf(wall, suffix):
     spec, depth, dxf, files = wall
+    if suffix not in files:
+        pytest.skip("written once")
     design = import_design(files[suffix])
-    assert_same_components(design, dxf, 0.02 if suffix == "btlx" else 0.01)
+    assert_same_components(design, dxf, 0.02 if suffix.endswith("btlx") else 0.01)
     assert design.construction_constants["lumber_source"] == "model"
     assert design.construction_constants["wall_depth_in"] == pytest.approx(depth, abs=0.01)
     codes = [e["code"] for e in design.construction_constants["import_audit"]]
