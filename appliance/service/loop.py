@@ -99,10 +99,11 @@ class ServiceLoop:
         level = {"info": logging.INFO, "attention": logging.WARNING,
                  "degraded": logging.WARNING, "fault": logging.ERROR}[severity]
         log.log(level, "%s: %s", kind, message)
-        record = {"kind": kind, "severity": severity, "message": message, "data": data or {}}
+        record: dict[str, Any] = {"kind": kind, "severity": severity, "message": message,
+                                  "data": data or {}}
         if durable:
             record = self.store.add_event(kind, severity, message, data)
-        self.hub.publish(kind, record, event_id=record.get("id") if durable else None)
+        self.hub.publish(kind, record, event_id=int(record["id"]) if durable else None)
 
     # -- crew interface (called from HTTP threads) ---------------------------------------
     def confirm(self, component_id: str, action: Literal["installed", "removed"],
