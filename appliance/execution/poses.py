@@ -30,7 +30,7 @@ class Pose:
     def from_list(cls, values: list[float] | tuple[float, ...], frame: str = "design") -> Pose:
         """A pose from [x, y, z, roll, pitch, yaw] (missing trailing values are 0)."""
         v = [float(a) for a in values] + [0.0] * (6 - len(values))
-        return cls(*v[:6], frame=frame)
+        return cls(v[0], v[1], v[2], v[3], v[4], v[5], frame)
 
     @classmethod
     def from_matrix(cls, m: np.ndarray, frame: str = "design") -> Pose:

@@ -44,7 +44,7 @@ def snapshot(executor: Executor) -> dict[str, Any]:
     robots = []
     for robot, queue in executor.queues.items():
         tasks = []
-        current = None
+        current: dict[str, Any] | None = None
         state = "idle"
         for branch in queue.children:
             actions = [{"name": a.name, "status": a.status.name} for a in branch.children]

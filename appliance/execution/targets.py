@@ -66,7 +66,7 @@ def stock_from_workcell(workcell: object) -> tuple[Stock, ...]:
     if not stock:
         return DEFAULT_STOCK
     return tuple(
-        (s.name, Pose(*s.center, yaw=math.radians(s.yaw_deg)),
+        (s.name, Pose(s.center[0], s.center[1], s.center[2], yaw=math.radians(s.yaw_deg)),
          frozenset(s.types) if s.types else None, s.drop)
         for s in stock
     )

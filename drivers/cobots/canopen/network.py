@@ -95,7 +95,7 @@ def acquire(settings: CanopenSettings, user: str, timeout_s: float) -> SharedNet
             _NETWORKS[_key(settings)] = shared
         if shared.heartbeat is None:
             shared.heartbeat = shared.network.send_periodic(
-                0x700 + settings.box_node_id, [NMT_OPERATIONAL], settings.heartbeat_ms / 1000)
+                0x700 + settings.box_node_id, bytes([NMT_OPERATIONAL]), settings.heartbeat_ms / 1000)
         shared.users.add(user)
         return shared
 

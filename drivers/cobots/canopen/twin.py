@@ -144,7 +144,7 @@ class ArmTwin:
         for index, subindex, data in entries:
             self.node.set_data(index, subindex, data)
 
-    def _on_nmt(self, can_id: int, data: bytes, timestamp: float) -> None:
+    def _on_nmt(self, can_id: int, data: bytearray, timestamp: float) -> None:
         if self.silent or len(data) < 2 or data[1] not in (0, self.node.id):
             return
         if data[0] == 0x01:  # start: apply the PDO mapping the master configured
@@ -159,14 +159,17 @@ class ArmTwin:
                 if self.state in (OE, QSA):
                     self.state = SOD
 
-    def _on_box_heartbeat(self, can_id: int, data: bytes, timestamp: float) -> None:
+    def _on_box_heartbeat(self, can_id: int, data: bytearray, timestamp: float) -> None:
         if not self.silent:
             self.box_seen = time.monotonic()
 
-    def _on_sync(self, can_id: int, data: bytes, timestamp: float) -> None:
+    def _on_sync(self, can_id: int, data: bytearray, timestamp: float) -> None:
         pdo = self.node.tpdo[1]
         if not self.silent and pdo.enabled and pdo.trans_type is not None and 1 <= pdo.trans_type <= 240:
             self._send_status(force=True)
+
+    def _unsigned(self, index: int, subindex: int = 0) -> int:
+        return int.from_bytes(self.node.get_data(index, subindex), "little")
 
     def _nmt_operational(self) -> bool:
         return self.node.nmt.state == "OPERATIONAL"
@@ -231,7 +234,7 @@ class ArmTwin:
         retreat = struct.unpack("<H", data.get(0x2104, {}).get(0, b"\0\0"))[0] / 1000
         grip = data.get(0x2102, {}).get(0, b"\0")[0]
         ident = data.get(0x2103, {}).get(0, b"\0")[0]
-        reach = self.node.sdo[0x2120].raw / 1000
+        reach = self._unsigned(0x2120) / 1000
         self.accepted = ident
         self.flags = (self.flags | SETPOINT_ACK) & ~TARGET_REACHED
         if reach and math.dist(target[:3], (0.0, 0.0, 0.0)) > reach:
@@ -271,7 +274,7 @@ class ArmTwin:
             self._send_status()
 
     def _supervise(self) -> None:
-        consumer = self.node.sdo[0x1016][1].raw
+        consumer = self._unsigned(0x1016, 1)
         limit_ms = consumer & 0xFFFF
         if limit_ms and (consumer >> 16) & 0x7F == self.box_node_id and self.box_seen is not None:
             if self.silent or time.monotonic() - self.box_seen > limit_ms / 1000:
