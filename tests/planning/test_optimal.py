@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import random
-import subprocess
 import sys
 from itertools import permutations, product
 
@@ -111,12 +110,12 @@ def test_cli_optimal_prints_json_and_rejects_a_bad_team(tmp_path, capsys) -> Non
 
     path = tmp_path / "components.json"
     save_design(make_design([14.0, 2.0, 3.0], {1: [0], 2: [0]}), path)
-    cmd = [sys.executable, "-m", "appliance.cli", "plan", "optimal", "--design", str(path), "--json"]
-    out = subprocess.run(cmd + ["--team", "homogeneous"], capture_output=True, text=True, check=True)
-    doc = json.loads(out.stdout)
+    cmd = ["plan", "optimal", "--design", str(path), "--json"]
+    assert main([*cmd, "--team", "homogeneous"]) == 0
+    doc = json.loads(capsys.readouterr().out)
     # the plate needs both robots (3 cycles), the studs then go in parallel: 3 + 1 + 3 + 1
     assert doc["optimal"] and doc["cycles"] == 8 and doc["tasks"][0]["robots"] == ["cobot_1", "cobot_2"]
-    assert main(cmd[3:] + ["--team", str(tmp_path / "none.yaml")]) == 2
+    assert main([*cmd, "--team", str(tmp_path / "none.yaml")]) == 2
     err = capsys.readouterr().err
     assert len(err.splitlines()) == 1 and "none.yaml" in err
 

@@ -149,15 +149,16 @@ def test_minimal_change_never_moves_work_in_motion_and_full_replanning_pays_for_
     assert all(0 < c <= worst for c in costs)
 
 
-def test_cli_human_mix_changes_the_random_policy_and_is_checked(tmp_path) -> None:  # type: ignore[no-untyped-def]
+def test_cli_human_mix_changes_the_random_policy_and_is_checked(tmp_path, capsys) -> None:  # type: ignore[no-untyped-def]
     from appliance.cli import main
 
     path = tmp_path / "components.json"
     save_design(DESIGN, path)
     cmd = ["plan", "simulate", "--scenario", "S2", "--runs", "1", "--no-optimal", "--design", str(path)]
     assert main([*cmd, "--human-mix", "1.5"]) == 2
-    out = subprocess.run([sys.executable, "-m", "appliance.cli", *cmd, "--human-mix", "0.25"],
-                         capture_output=True, text=True, check=True).stdout
+    capsys.readouterr()
+    assert main([*cmd, "--human-mix", "0.25"]) == 0
+    out = capsys.readouterr().out
     assert "25% installs" in out and "action model:" in out
 
 
