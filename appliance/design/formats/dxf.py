@@ -101,8 +101,10 @@ def _transform(drawing: Drawing, lin: np.ndarray) -> None:
     drawing.starts = apply(drawing.starts)
     drawing.ends = apply(drawing.ends)
     drawing.text_points = apply(drawing.text_points)
-    for item in (*drawing.outlines, *drawing.open_polylines, *drawing.arcs):
-        item.points = item.points @ lin.T
+    for outline in (*drawing.outlines, *drawing.arcs):
+        outline.points = outline.points @ lin.T
+    for open_line in drawing.open_polylines:
+        open_line.points = open_line.points @ lin.T
 
 
 def _ignored(drawing: Drawing, audit: Audit) -> None:

@@ -94,7 +94,7 @@ def read_ifc(path: Path, settings: DesignSettings, audit: Audit) -> Source:
         if e.Representation is None:
             raise BadInputError(path, f"part {pid} ({e.is_a()} {e.Name or ''}): no body geometry")
         try:
-            shape = ifcopenshell.geom.create_shape(geo, e)
+            shape: Any = ifcopenshell.geom.create_shape(geo, e)
         except RuntimeError as exc:
             raise BadInputError(path, f"part {pid} ({e.is_a()}): its geometry cannot be built "
                                       f"({' '.join(str(exc).split())[:80]})") from None

@@ -196,9 +196,9 @@ def parts_to_source(parts: list[Part], path: str, name: str, units_note: str,
         hit.plies += 1
     for m in members:
         if m.plies > 1:
-            assert m.z_plies is not None
-            order = sorted(range(m.plies), key=lambda i: m.z_plies[i][0])
-            m.z_plies = [m.z_plies[i] for i in order]
+            zs = m.z_plies or []
+            order = sorted(range(m.plies), key=lambda i: zs[i][0])
+            m.z_plies = [zs[i] for i in order]
             m.ply_handles = [m.ply_handles[i] for i in order]
             audit.add("PLY_OUTLINES", f"{m.plies} parts with one footprint: plies stacked in z",
                       sorted(m.handles))
