@@ -38,7 +38,7 @@ def _design(path: Path) -> Any:
     """The design a configuration names (DXF through the importer, or components.json)."""
     from appliance.design.model import load_design
 
-    if path.suffix.lower() == ".dxf":
+    if path.suffix.lower() in (".dxf", ".btlx", ".ifc"):
         from appliance.design.importer import import_design
 
         return import_design(path)

@@ -69,7 +69,7 @@ def load_any_design(path: Path) -> Any:
 
     if not path.exists():
         raise BadInputError(path, "no such file")
-    if path.suffix.lower() == ".dxf":
+    if path.suffix.lower() in (".dxf", ".btlx", ".ifc"):
         try:
             from appliance.design.importer import import_design
         except ModuleNotFoundError as exc:

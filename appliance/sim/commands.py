@@ -63,7 +63,7 @@ def load_any_design(path: Path) -> Any:
     """A components.json, or a DXF through the importer."""
     from appliance.design.model import load_design
 
-    if path.suffix.lower() == ".dxf":
+    if path.suffix.lower() in (".dxf", ".btlx", ".ifc"):
         try:
             from appliance.design.importer import import_design
         except ImportError:
