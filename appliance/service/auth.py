@@ -11,6 +11,7 @@ import time
 from collections import defaultdict, deque
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from appliance.errors import BadInputError
 
@@ -90,6 +91,7 @@ class Authenticator:
         self._lockouts: dict[str, int] = defaultdict(int)  # lock-outs so far, per key
         self._sessions: dict[str, tuple[float, str]] = {}  # key -> (expiry, label)
         self._session_no = 0
+        self.keeper: Any = None  # appliance.service.sessions.SessionKeeper: survive restarts
         self._lock = threading.Lock()
         self.lockout_log: list[tuple[str, float]] = []  # (who was locked out, for how long)
 
@@ -158,11 +160,9 @@ class Authenticator:
                 self._succeeded(client)
                 return AuthResult(True, who="pin")
             return self._fail(client, "wrong PIN")
-        with self._lock:
-            found = next(((key, exp) for key, exp in self._sessions.items()
-                          if hmac.compare_digest(key.encode(), (session or "").encode())), None)
-        if found is not None and found[1][0] > time.monotonic():
-            return AuthResult(True, who=found[1][1])
+        label = self.session_label(session or "")
+        if label is not None:
+            return AuthResult(True, who=label)
         return self._fail(client, "unknown or expired session")
 
     def session_label(self, session: str) -> str | None:
@@ -170,6 +170,12 @@ class Authenticator:
         with self._lock:
             found = next((v for k, v in self._sessions.items()
                           if hmac.compare_digest(k.encode(), session.encode())), None)
+        if found is None and self.keeper is not None and session:
+            kept = self.keeper.find(session)  # logged in before the service restarted
+            if kept is not None:
+                found = (time.monotonic() + kept[0] - time.time(), kept[1])
+                with self._lock:
+                    self._sessions[session] = found
         return found[1] if found is not None and found[0] > time.monotonic() else None
 
     def new_session(self, client: str = "") -> str:
@@ -181,4 +187,6 @@ class Authenticator:
             label = f"pin session {self._session_no}" + (f" ({client})" if client else "")
             self._sessions = {k: v for k, v in self._sessions.items() if v[0] > now}
             self._sessions[key] = (now + SESSION_TTL_S, label)
+        if self.keeper is not None:
+            self.keeper.save(key, label, time.time() + SESSION_TTL_S)
         return key

@@ -287,6 +287,9 @@ def run_service(config: Any, base: Path, build: BuildServices, *, max_cycles: in
     loop.resume()
     reflect_parts(loop)
     auth = make_authenticator(settings.auth, say)
+    from appliance.service.sessions import SessionKeeper
+
+    auth.keeper = SessionKeeper(store.path)  # a phone stays logged in across restarts
     from appliance.fleet.service import start_cell_link
     from appliance.service.tls import tls_for
     from appliance.updates.service import attach

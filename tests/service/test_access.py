@@ -142,3 +142,19 @@ def test_sse_ids_come_from_the_store_and_keep_growing_across_restarts(tmp_path):
     again = hub.publish("x", (row := store.add_event("x", "info", "after")), event_id=row["id"])
     assert again["id"] > max(first)
     assert hub.publish("cycle", {"cycle": 1})["id"] is None  # not stored: no SSE id
+
+
+def test_pin_session_survives_a_restart_but_only_its_digest_is_stored(tmp_path):
+    import sqlite3
+
+    from appliance.service.sessions import SessionKeeper
+
+    before = Authenticator(None, PIN)
+    before.keeper = SessionKeeper(tmp_path / "fw.db")
+    session = before.new_session("10.0.0.5")
+    after = Authenticator(None, PIN)  # the service restarted
+    after.keeper = SessionKeeper(tmp_path / "fw.db")
+    assert after.check("10.0.0.5", session=session).who == "pin session 1 (10.0.0.5)"
+    assert not after.check("10.0.0.5", session=session[:-1] + "x").ok
+    stored = sqlite3.connect(tmp_path / "fw.db").execute("SELECT * FROM crew_sessions").fetchall()
+    assert session not in str(stored)

@@ -23,6 +23,7 @@ from appliance.service.auth import Authenticator
 from appliance.service.led import VirtualLed
 from appliance.service.loop import ServiceLoop
 from appliance.service.runner import start_http
+from appliance.service.sessions import SessionKeeper
 from appliance.service.tls import tls_for
 from appliance.state.store import Store
 from appliance.updates.service import attach
@@ -57,7 +58,7 @@ class Box:
                    wall_name="Wall two")
         (stick / "wall-two.fwb").write_bytes(office.sign(json.dumps(new).encode(), "2",
                                                          site=SITE, name="wall-two.json"))
-        self.config = make_config(tmp_path, loop_hz=10, http={"tls": "on"},
+        self.config = make_config(tmp_path, loop_hz=5, http={"tls": "on"},
                                   usb={"enabled": True, "mount_dir": str(stick), "poll_s": 0.05},
                                   updates={"keys_dir": str(office.keys_dir)})
         self.config.site_name = SITE
@@ -80,7 +81,9 @@ class Box:
         self.hooks = attach(self.config, self.tmp,
                             lambda c, d, b: build_test_services(c, d), self.loop)
         tls = tls_for(self.config.service.http, LAN, self.tmp)
-        app = create_app(self.config, AppServices(self.loop, Authenticator(None, PIN),
+        auth = Authenticator(None, PIN)
+        auth.keeper = self.keeper = SessionKeeper(self.config.service.store)
+        app = create_app(self.config, AppServices(self.loop, auth,
                                                   updates=self.hooks.updates,
                                                   tls_fingerprint=tls.fingerprint))
         self.http = start_http(app, LAN, self.port, tls)
@@ -97,6 +100,7 @@ class Box:
         self.http.stop()
         self.loop.shutdown()
         self.hooks.updates.ledger.close()
+        self.keeper.close()
 
 
 @pytest.fixture
@@ -172,18 +176,21 @@ def test_phone_logs_in_accepts_a_design_confirms_an_install_and_recovers_after_r
     until_text("#title", "Wall two")  # switched in at the loop's next safe point
     until_text("#update-list li.active", "accepted by pin session 1")
     assert box.loop.services.design.frame_id == "W2"
-    click("li[data-component='bottom_plate'] button.install")
-    until_text("#confirm-msg", "Stored: bottom_plate installed")
-    css("li.installed[data-component='bottom_plate']")  # the next cycle's state, over SSE
-    assert "bottom_plate" in box.loop.installed
+    click("li[data-component='top_plate_layer_2'] button.install")  # built last by robots
+    until_text("#confirm-msg", "Stored: top_plate_layer_2 installed")
+    css("li.installed[data-component='top_plate_layer_2']")  # the next cycle's state, over SSE
+    assert "top_plate_layer_2" in box.loop.installed
 
     box.stop()
     until_text("#health", "reconnecting")
     box.start()
     until_not_text("#health", ("reconnecting", "offline", "connecting"))
     until_text("#title", "Wall two")  # the accepted design is still the one in force
-    css("li.installed[data-component='bottom_plate']")
+    css("li.installed[data-component='top_plate_layer_2']")
     until_text("#events", "resumed at cycle")  # what happened while away, from the store
+    until_text("#who", "logged in")  # the phone's session survived the restart
+    click("li[data-component='top_plate_layer_1'] button.install")  # no new login needed
+    until_text("#confirm-msg", "Stored: top_plate_layer_1 installed")
     shot = browser.get_screenshot_as_png()
     assert shot[:4] == b"\x89PNG"
     out = os.environ.get("FRAMEWRIGHT_SCREENSHOT_DIR")
