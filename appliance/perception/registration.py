@@ -28,7 +28,7 @@ from appliance.perception.refinement import shape_of
 from appliance.perception.surface import Surface
 
 BIN_IN = 0.25
-STRIDE = 2
+STRIDE = 2  # the windows are sampled at one cell in STRIDE**2
 
 
 @dataclass(frozen=True)
@@ -97,6 +97,7 @@ class Params:
     tol_angle_deg: float = 3.5
     misplaced_gain: float = 0.15  # the off pose must explain this much more than the design
     min_candidate: float = 0.5  # unclaimed share a candidate band needs
+    seen_floor: float = 0.9  # a band's coverage is over at least this share of its cells
     table_gap: float = 0.85  # share of an uncovered end at table height to trust the gap
     min_end_gap_in: float = 3.0
     conflict: float = 0.4  # two found boards overlapping this share of the smaller: one
@@ -190,10 +191,10 @@ class Registration:
             if ob[0] > bb[2] + lon or ob[2] < bb[0] - lon or ob[1] > bb[3] + lon or ob[3] < bb[1] - lon:
                 continue
             claimed |= _fill(r, np.asarray(o.geometry.corners, float), roi)
-        rows = np.arange(roi[0], roi[1], STRIDE)
-        cols = np.arange(roi[2], roi[3], STRIDE)
-        rr, cc = np.meshgrid(rows, cols, indexing="ij")
-        keep = ~claimed[rr - roi[0], cc - roi[2]]
+        # One cell in STRIDE**2, on diagonals: every row and every column is sampled, so a
+        # shift across an axis-aligned member is resolved to one cell, not STRIDE cells.
+        rr, cc = np.meshgrid(np.arange(roi[0], roi[1]), np.arange(roi[2], roi[3]), indexing="ij")
+        keep = ((rr - cc) % (STRIDE * STRIDE) == 0) & ~claimed[rr - roi[0], cc - roi[2]]
         rr, cc = rr[keep], cc[keep]
         xs = r.x0 + (cc + 0.5) / r.px_per_inch
         ys = r.y1 - (rr + 0.5) / r.px_per_inch
@@ -229,7 +230,10 @@ class Registration:
         tot = self._bands(w.all_hist[rows], nb)
         expected = max(2 * (w.half - self.p.end_margin_in), 1.0) * w.width * (
             self.raster.px_per_inch / STRIDE) ** 2
-        return np.where(tot >= self.p.min_candidate * expected, hit / np.maximum(tot, 1.0), 0.0)
+        # Over other members' footprints a band is not seen: those cells count as missing
+        # beyond a small share (else a band half on a neighbour hides its own frayed edge).
+        seen = np.maximum(tot, self.p.seen_floor * expected)
+        return np.where(tot >= self.p.min_candidate * expected, hit / np.maximum(seen, 1.0), 0.0)
 
     def _pick(self, w: Window, cov: np.ndarray, rows: np.ndarray, d: np.ndarray,
               near_best: float) -> tuple[int, int]:
