@@ -228,6 +228,18 @@ class URCobot(CobotDriver):
         """Vendor, model, firmware, serial, address."""
         return dict(self.identity) or {"vendor": "Universal Robots", "host": self.host}
 
+    def health(self) -> dict[str, Any]:
+        """Health plus driver, controller address and what the controller reports."""
+        out = super().health()
+        with self.lock:
+            snap = self.shared.snap
+        out.update(driver="ur", host=self.host)
+        if snap is not None:
+            out.update(robot_mode=p.ROBOT_MODES.get(snap.robot_mode, snap.robot_mode),
+                       safety=p.SAFETY_MODES.get(snap.safety_mode, snap.safety_mode),
+                       program=p.RUNTIME_STATES.get(snap.runtime_state, snap.runtime_state))
+        return out
+
     # -- the worker ---------------------------------------------------------------------
     def _steps(self, motion: Motion) -> list[tuple[str, Any]]:
         target = motion.target

@@ -100,6 +100,8 @@ def test_protective_stop_unlocks_only_after_the_controllers_delay(rig: URRig) ->
     rig.emu("protective_stop")
     assert rig.wait_for(lambda: rig.driver.poll(handle).state is MotionState.FAILED, 1.0)
     assert rig.wait_for(lambda: not rig.peer_moving(), 1.0)
+    health = rig.driver.health()
+    assert health["driver"] == "ur" and health["safety"] == "PROTECTIVE_STOP" and not health["ok"]
     with pytest.raises(CobotProtectiveStopError, match="refuses to unlock"):
         rig.driver.reset()  # UR refuses within its delay (5 s on a real arm, 1 s here)
     assert rig.wait_for(lambda: _reset_ok(rig), 3.0)
