@@ -60,7 +60,8 @@ def spawn_emulator(*args: str, attempts: int = 5, own_cpu: bool = False) -> Emul
     for _ in range(attempts):
         host = f"127.{random.randint(20, 250)}.{random.randint(1, 250)}.{random.randint(2, 250)}"
         proc = subprocess.Popen(
-            [sys.executable, "-m", "drivers.cobots.ur.emulator", "--host", host, *args],
+            [sys.executable, "-m", "drivers.cobots.ur.emulator", "--host", host,
+             "--exit-with-parent", "2", *args],
             cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
             preexec_fn=_every_cpu if own_cpu else None,
         )
