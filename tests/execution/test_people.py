@@ -81,6 +81,8 @@ def test_perception_sees_a_crew_member_leaning_over_the_frame_and_nobody_on_an_e
     from appliance.workcell import load_workcell
 
     design, workcell = provisional_design(), load_workcell()
+    workcell.camera = workcell.camera.model_copy(  # half resolution: the same 4 px/in raster
+        update={"width": 640, "height": 360, "fx": 320.0, "fy": 320.0, "cx": 320.0, "cy": 180.0})
     ids = design.ids()
     empty = perceive(render_frame(design, ids, SceneSpec(setting="indoor", seed=1), workcell), design)
     crew = perceive(render_frame(design, ids, SceneSpec(setting="indoor", people=2, seed=1),
