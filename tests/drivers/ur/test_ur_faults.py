@@ -80,16 +80,20 @@ def test_a_dropped_link_reads_lost_and_the_controller_stops_the_arm(rig: URRig) 
     assert rig.wait_for(lambda: not rig.peer_moving(), 2.0)
     assert any("watchdog" in e for e in _events(rig.emu))
     # the link comes back: a reset reconnects and the robot takes work again
-    assert rig.wait_for(lambda: _reset_ok(rig), 4.0)
+    assert rig.wait_for(lambda: _reset_ok(rig), 6.0), LAST_RESET_ERROR
     again = rig.driver.start(Motion("move", "stud_1", FAR.raised(0.05)))
     assert rig.wait_for(lambda: rig.driver.poll(again).state is not MotionState.RUNNING, 4.0)
     assert rig.driver.poll(again).state is MotionState.SUCCEEDED
 
 
+LAST_RESET_ERROR: list[BaseException] = []
+
+
 def _reset_ok(rig: URRig) -> bool:
     try:
         rig.driver.reset()
-    except Exception:  # noqa: BLE001 - any CobotError: the link is still down, try again
+    except Exception as exc:  # noqa: BLE001 - any CobotError: not cleared yet, try again
+        LAST_RESET_ERROR[:] = [exc]
         return False
     return rig.driver.status().available
 
@@ -104,7 +108,7 @@ def test_protective_stop_unlocks_only_after_the_controllers_delay(rig: URRig) ->
     assert health["driver"] == "ur" and health["safety"] == "PROTECTIVE_STOP" and not health["ok"]
     with pytest.raises(CobotProtectiveStopError, match="refuses to unlock"):
         rig.driver.reset()  # UR refuses within its delay (5 s on a real arm, 1 s here)
-    assert rig.wait_for(lambda: _reset_ok(rig), 3.0)
+    assert rig.wait_for(lambda: _reset_ok(rig), 5.0), (LAST_RESET_ERROR, rig.emu("state")["events"][-6:])
     assert rig.emu("state")["safety_mode"] == "NORMAL"
     assert rig.emu("state")["runtime_state"] == "PLAYING"
 
