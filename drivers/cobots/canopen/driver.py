@@ -190,8 +190,9 @@ class CanopenCobot(CobotDriver):
         node.sdo[0x6060].raw = 1  # profile position
         self._map_pdos(node)
         node.setup_402_state_machine(read_pdos=False)
-        if self.settings.sync_period_ms:
-            self.shared.network.sync.start(self.settings.sync_period_ms / 1000)  # type: ignore[union-attr]
+        sync = self.shared.network.sync  # type: ignore[union-attr]
+        if self.settings.sync_period_ms and getattr(sync, "_task", None) is None:  # one producer
+            sync.start(self.settings.sync_period_ms / 1000)
         node.nmt.state = "OPERATIONAL"
         node.nmt.wait_for_heartbeat(timeout_s)
         node.tpdo_values[0x6041] = node.sdo[0x6041].raw
