@@ -135,6 +135,10 @@ class Updates:
             entry = self.ledger.add("design", m.version, origin, verified.sha256, "pending",
                                     frame_id=design.frame_id, design=design.model_dump(mode="json"),
                                     note=m.note or None)
+        if m.file("config") is not None:
+            self.event("update", "attention", f"{name}: the site configuration in it is not "
+                       "applied by this box (only the design is staged); change site.yaml with "
+                       "`framewright provision`", {"entry": entry.id})
         self.attention(ATTENTION_REFUSED, None)
         self.attention(ATTENTION_PENDING, f"design version {m.version} ({design.frame_id}) from "
                        f"{origin} waits for the crew to accept it")

@@ -128,3 +128,14 @@ def test_import_limits_refuse_a_huge_or_slow_design(tmp_path, office):
         import_limited(_design_bytes(), ".json", "w.json", ImportLimits(timeout_s=0.001))
     with pytest.raises(BundleRefused, match="components, at most 5"):
         import_limited(_design_bytes(), ".json", "w.json", ImportLimits(max_components=5))
+
+
+def test_site_configuration_in_a_design_bundle_is_not_applied_and_says_so(tmp_path, office):
+    from appliance.updates.bundle import Target, pack
+    from appliance.updates.keys import load_private
+
+    box = Box(tmp_path, office)
+    bundle = pack(load_private(office.key_path), "design", "5", Target(site=SITE),
+                  [("w.json", "design", _design_bytes()), ("site.yaml", "config", b"a: 1\n")])
+    assert box.updates.receive(bundle, "usb:w").entry.status == "pending"
+    assert any("site configuration in it is not applied" in e[2] for e in box.events)
