@@ -87,6 +87,10 @@ def test_wrong_pins_from_many_clients_lock_every_pin_login_then_it_works_again(l
     global_waits = [w for who, w in auth.lockout_log if who == "*"]
     assert global_waits and checked <= auth.global_failures * len(global_waits)
     assert all(r.problem.startswith("too many") for r in results[checked + 5:])
+    n = 0
+    while auth.locked("*") == 0 and n < 10_000:  # the last global lock-out may have run out
+        auth.check(f"10.1.{n % 250}.{n // 250}", pin="000001")
+        n += 1
     with _client(http, "127.0.0.9") as c:  # a phone that never guessed: PIN logins are locked
         assert _login(c, PIN) == 429
         ok = c.get("/v1/status", headers={"Authorization": f"Bearer {TOKEN}"})
