@@ -35,7 +35,7 @@ def dataset_dir(design) -> Path:  # noqa: ANN001
 
     root = Path(os.environ.get("FRAMEWRIGHT_PERCEPTION_BENCH_DIR")
                 or Path(tempfile.gettempdir()) / "framewright-perception-bench")
-    out = root / f"{design.frame_id}-{INDOOR}-{OUTDOOR}-{SEED}".replace(" ", "_")
+    out = root / f"{design.frame_id}-{INDOOR}-{OUTDOOR}-{SEED}-site".replace(" ", "_")  # site view
     if not (out / "index.json").exists():
         make_dataset(design, out, indoor=INDOOR, outdoor=OUTDOOR, seed=SEED)
     return out
