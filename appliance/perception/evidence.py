@@ -96,9 +96,8 @@ def lumber_model(lab: np.ndarray, sample: np.ndarray) -> tuple[np.ndarray, np.nd
 def lumber_pixels(lab: np.ndarray, model: tuple[np.ndarray, np.ndarray] | None) -> np.ndarray:
     """Flat bool: pixels whose colour looks like lumber (the frame's own boards if known)."""
     flat = lab.reshape(-1, 3)
-    prior = lumber_like(flat)
     if model is None:
-        return prior
+        return lumber_like(flat)
     med, spread = model
     z = np.abs(flat[:, 1:] - med) / spread
     return (z.max(axis=1) <= 3.5) & (flat[:, 0] > 20)

@@ -98,6 +98,7 @@ class Params:
     misplaced_gain: float = 0.15  # the off pose must explain this much more than the design
     min_candidate: float = 0.5  # unclaimed share a candidate band needs
     seen_floor: float = 0.9  # a band's coverage is over at least this share of its cells
+    on_design: float = 0.9  # design-pose coverage above which no other pose is searched
     table_gap: float = 0.85  # share of an uncovered end at table height to trust the gap
     min_end_gap_in: float = 3.0
     conflict: float = 0.4  # two found boards overlapping this share of the smaller: one
@@ -157,6 +158,7 @@ class Registration:
         boxes = {c.component_id: tuple(round(v, 1) for v in c.geometry.bounding_box) for c in comps}
         self.windows = [self._window(c, comps, boxes) for c in comps]
         self.design_corners = {w.component_id: w.corners for w in self.windows}
+        self.by_id = {w.component_id: w for w in self.windows}
         self.crossing = _crossing(comps)
         full = (0, raster.height, 0, raster.width)
         covered = np.zeros((raster.height, raster.width), bool)
@@ -304,15 +306,21 @@ class Registration:
         none = Placement(w.component_id, "not_found", 0.0, 0.0, (0.0, 0.0), 0.0, w.corners)
         if inside[w.cells[::16]].mean() < 0.5:
             return Placement(w.component_id, "not_in_view", 0.0, 0.0, (0.0, 0.0), 0.0, w.corners)
-        if at.sum() < 4:
-            return none
+        expected = max(2 * (w.half - p.end_margin_in), 1.0) * w.width * (
+            self.raster.px_per_inch / STRIDE) ** 2
+        if at.sum() < p.found * p.seen_floor * expected:
+            return none  # too few level cells in the whole window for any band to be found
         nb = max(int(round(w.width / BIN_IN)), 1)
         d = -w.vmax + (np.arange(w.nbins - nb + 1) + nb / 2) * BIN_IN  # band centres
+        j0 = int(np.argmin(np.abs(d)))
+        zero = np.array([int(np.argmin(np.abs(w.angles)))])
+        cov0 = self._coverage(w, at, zero, nb)
+        design_cov = float(cov0[0, max(j0 - 1, 0):j0 + 2].max())
+        if design_cov >= p.on_design:  # lies on its footprint: no turn or shift can be misplaced
+            along = self._along(w, at, level, at_table, claimed, 0.0, 0.0, p.min_end_gap_in)
+            return self._placed(w, design_cov, design_cov, 0.0, 0.0, along)
         coarse = np.arange(0, len(w.angles), w.stride)
         cov_c = self._coverage(w, at, coarse, nb)
-        a0 = int(np.argmin(np.abs(w.angles[coarse])))
-        j0 = int(np.argmin(np.abs(d)))
-        design_cov = float(cov_c[a0, max(j0 - 1, 0):j0 + 2].max())
         ic, _ = self._pick(w, cov_c, coarse, d, p.near_best)
         centre = int(coarse[ic])
         fine = np.arange(max(centre - w.stride + 1, 0), min(centre + w.stride, len(w.angles)))
@@ -327,6 +335,12 @@ class Registration:
         if abs(theta) <= p.tol_angle_deg:
             gap = p.min_end_gap_in if abs(shift) < 1.0 else p.min_end_gap_moved_in
             along = self._along(w, at, level, at_table, claimed, theta, shift, gap)
+        return self._placed(w, best, design_cov, theta, shift, along)
+
+    def _placed(self, w: Window, best: float, design_cov: float, theta: float, shift: float,
+                along: float) -> Placement:
+        """The member as found: turned ``theta``, shifted ``shift`` across and ``along``."""
+        p = self.p
         t = math.radians(theta)
         a2 = math.cos(t) * w.axis + math.sin(t) * w.normal
         n2 = -math.sin(t) * w.axis + math.cos(t) * w.normal
@@ -405,14 +419,21 @@ def placed_pixels(reg: Registration, cid: str, corners: np.ndarray, erode_px: in
     """Flat raster indices of a placed footprint minus other members' footprints."""
     import cv2
 
-    w = next(x for x in reg.windows if x.component_id == cid)
-    m = _fill(reg.raster, corners, w.roi).astype(np.uint8)
+    w = reg.by_id[cid]
+    px = reg.raster.to_px(corners)
+    r0 = max(int(np.floor(px[:, 1].min())) - 1, w.roi[0])
+    r1 = min(int(np.ceil(px[:, 1].max())) + 2, w.roi[1])
+    c0 = max(int(np.floor(px[:, 0].min())) - 1, w.roi[2])
+    c1 = min(int(np.ceil(px[:, 0].max())) + 2, w.roi[3])
+    if r1 <= r0 or c1 <= c0:
+        return np.zeros(0, np.int64)
+    m = _fill(reg.raster, corners, (r0, r1, c0, c1)).astype(np.uint8)
     if erode_px > 0:
         e = cv2.erode(m, np.ones((2 * erode_px + 1, 2 * erode_px + 1), np.uint8))
         if e.sum() >= 0.3 * m.sum():
             m = e
-    sel = m.astype(bool) & ~w.claimed
+    sel = m.astype(bool) & ~w.claimed[r0 - w.roi[0]:r1 - w.roi[0], c0 - w.roi[2]:c1 - w.roi[2]]
     if sel.sum() < 0.2 * m.sum():
         sel = m.astype(bool)
     rr, cc = np.nonzero(sel)
-    return (rr + w.roi[0]) * reg.raster.width + cc + w.roi[2]
+    return (rr + r0) * reg.raster.width + cc + c0
