@@ -5,8 +5,9 @@
 # downloaded from PyPI and checked against the hashes of the committed lock file
 # (image-build/lock/<arch>-py<XY>.txt, `make lock`), sdists (llama-cpp-python,
 # systemd-python) checked the same way and built here. requirements.lock in the package pins
-# the exact wheel files by sha256; the postinst makes /opt/framewright/venv from them with no
-# index (no network). Environment: PY (python that builds; its version is the box's),
+# the exact wheel files by sha256; the postinst makes the first release,
+# /opt/framewright/releases/<version>/venv, from them with no index (no network) and points
+# /opt/framewright/current at it (the layout software updates switch, appliance/updates/slots.py). Environment: PY (python that builds; its version is the box's),
 # ARCH (Debian architecture, default this machine's), CMAKE_ARGS (llama.cpp flags),
 # EXTRA_WHEELS (a folder of wheels built here that PyPI lacks, added to the wheelhouse).
 set -euo pipefail
@@ -57,7 +58,7 @@ install -d "$ROOT/DEBIAN" "$ROOT/opt/framewright" "$ROOT/usr/bin" "$ROOT/etc/fra
 cp -r "$WORK/wheels" "$ROOT/opt/framewright/wheels"
 install -m 644 "$WORK/requirements.lock" README.md "$ROOT/opt/framewright/"
 echo "$VERSION" > "$ROOT/opt/framewright/VERSION"
-ln -s /opt/framewright/venv/bin/framewright "$ROOT/usr/bin/framewright"
+ln -s /opt/framewright/current/venv/bin/framewright "$ROOT/usr/bin/framewright"
 install -D -m 644 -t "$ROOT/lib/systemd/system" $B/systemd/*.service
 install -D -m 644 -t "$ROOT/lib/udev/rules.d" $B/udev/99-framewright.rules
 install -D -m 644 $B/sysusers.d/framewright.conf "$ROOT/usr/lib/sysusers.d/framewright.conf"

@@ -5,6 +5,7 @@
 # 2. the package's Debian dependencies from that mirror (apt), then the package itself with
 #    dpkg in a network namespace of its own (unshare -n): the postinst builds the venv from
 #    the bundled wheels, so PyPI cannot be reached even by accident;
+# 3a. current -> releases/<version>; --version through /usr/bin/framewright and ExecStart=;
 # 3. in the root: framewright --version, run --validate-config on /etc/framewright/site.yaml,
 #    a short simulated run, provision; systemd-analyze verify on every unit;
 # 4. systemd-analyze security --offline=true exposure of the main unit (fails above 2.5).
@@ -48,9 +49,20 @@ step "dpkg -i $(basename "$DEB") with no network"
 unshare -n chroot "$ROOT" env -i PATH=/usr/sbin:/usr/bin:/sbin:/bin HOME=/root LANG=C.UTF-8 \
   dpkg -i /tmp/framewright.deb
 step "checks in the root"
-got=$(in_root framewright --version)
-[ "$got" = "framewright $VERSION" ] || { echo "version: got '$got', want $VERSION"; exit 1; }
-echo "  $got"
+# the release in force: current -> releases/<version>, run through /usr/bin and ExecStart=
+[ "$(in_root readlink /opt/framewright/current)" = "releases/$VERSION" ] \
+  || { echo "current: $(in_root readlink /opt/framewright/current), want releases/$VERSION"; exit 1; }
+in_root test -f "/opt/framewright/releases/$VERSION/venv/.complete"
+exec_start=$(sed -n 's/^ExecStart=\([^ ]*\).*/\1/p' "$ROOT/lib/systemd/system/framewright.service")
+[ "$exec_start" = /opt/framewright/current/venv/bin/framewright ] \
+  || { echo "ExecStart= runs $exec_start, not the current release"; exit 1; }
+[ "$(in_root readlink /usr/bin/framewright)" = "$exec_start" ]
+for cmd in /usr/bin/framewright "$exec_start" framewright; do
+  got=$(in_root "$cmd" --version)
+  [ "$got" = "framewright $VERSION" ] || { echo "$cmd --version: got '$got', want $VERSION"; exit 1; }
+done
+echo "  $got (/usr/bin/framewright and ExecStart= through current -> releases/$VERSION)"
+in_root /opt/framewright/venv/bin/framewright update status --prefix /opt/framewright | sed 's/^/  /'
 in_root framewright run --config /etc/framewright/site.yaml --validate-config
 in_root test -s /etc/framewright/credentials/crew-pin -a -s /etc/framewright/credentials/site-token
 [ "$(in_root stat -c %a /etc/framewright/credentials/crew-pin)" = 600 ]

@@ -61,6 +61,11 @@ def register_update(sub: argparse._SubParsersAction) -> None:  # type: ignore[ty
         a.add_argument("--good-after", type=int, default=20)
         a.add_argument("--reason", default="asked for on the command line")
         a.set_defaults(func=func)
+    a = usub.add_parser("adopt", help="the postinst: make the packaged release current unless "
+                        "a newer good release is current")
+    a.add_argument("version")
+    a.add_argument("--prefix", type=Path, default=Path("/opt/framewright"))
+    a.set_defaults(func=_adopt, max_boots=3, deadline_s=300.0, good_after=20)
 
 
 def _slots(args: argparse.Namespace) -> Slots:
@@ -94,6 +99,11 @@ def _rollback(args: argparse.Namespace) -> int:
     slots = _slots(args)
     target = slots.rollback(args.reason)
     print(f"rolled back to {target}" if target else "nothing to roll back to")
+    return 0
+
+
+def _adopt(args: argparse.Namespace) -> int:
+    print(f"current release: {_slots(args).adopt_package(args.version)}")
     return 0
 
 

@@ -2,7 +2,10 @@
 automatic way back, as RAUC and Mender do for whole images.
 
 Layout under the prefix (default /opt/framewright): ``releases/<version>/`` (the .deb's
-``opt/framewright/`` tree), ``current`` -> ``releases/<version>``, and ``slots.json``: the
+``opt/framewright/`` tree plus ``venv/``, built from that tree's own wheels and
+requirements.lock with no index; a release without a requirements.lock, as the tests' tiny
+packages, gets no venv), ``current`` -> ``releases/<version>`` (the unit's ExecStart= runs
+``current/venv/bin/framewright``), and ``slots.json``: the
 release being tried, its boot counter and deadline, the last good one. A release on trial
 must reach READY and N healthy cycles before its deadline; `boot()` (ExecStartPre=) counts
 each start and rolls back when the counter runs out or the deadline has passed, and the
@@ -15,6 +18,7 @@ import json
 import os
 import shutil
 import subprocess
+import sys
 import tempfile
 import time
 from dataclasses import asdict, dataclass
@@ -25,6 +29,8 @@ from appliance.updates.errors import BundleRefused, SlotError
 
 PACKAGE = "framewright"
 DEB_ROOT = Path("opt/framewright")
+LOCK = "requirements.lock"
+COMPLETE = "venv/.complete"
 
 
 @dataclass
@@ -64,6 +70,7 @@ class Slots:
     def _save(self, state: SlotState) -> None:
         self.prefix.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(dir=self.prefix, prefix=".slots-")
+        os.fchmod(fd, 0o644)  # written by root (ExecStartPre=, postinst), read by the service
         with os.fdopen(fd, "w", encoding="utf-8") as f:
             json.dump(asdict(state), f)
             f.flush()
@@ -82,7 +89,12 @@ class Slots:
         if not self.releases.is_dir():
             return []
         return sorted((p.name for p in self.releases.iterdir() if p.is_dir()
-                       and not p.name.startswith(".")), key=version_key)
+                       and not p.name.startswith(".") and self._complete(p)), key=version_key)
+
+    @staticmethod
+    def _complete(release: Path) -> bool:
+        """A release is runnable: its venv was built to the end (or it ships no lock)."""
+        return (release / COMPLETE).is_file() or not (release / LOCK).exists()
 
     # -- install and switch ----------------------------------------------------------------
     def install(self, verified: Verified, name: str = "bundle") -> str:
@@ -108,20 +120,47 @@ class Slots:
             tree = work / "tree"
             self._run(["dpkg-deb", "-x", str(deb), str(tree)], name)
             root = tree / DEB_ROOT if (tree / DEB_ROOT).is_dir() else tree
-            os.replace(root, self.releases / version)
+            final = self.releases / version
+            shutil.rmtree(final, ignore_errors=True)  # a venv build cut short earlier
+            os.replace(root, final)
         finally:
             shutil.rmtree(work, ignore_errors=True)
+        try:
+            self._venv(final, name)
+        except BaseException:
+            shutil.rmtree(final, ignore_errors=True)  # no half release is left
+            raise
         return version
 
+    def _venv(self, release: Path, name: str) -> None:
+        """releases/<version>/venv from that release's own wheels, no index, hashes required.
+
+        Built in place (a venv's scripts name its absolute path); `versions()` counts the
+        release only once venv/.complete is written."""
+        if not (release / LOCK).exists():
+            return
+        venv = release / "venv"
+        self._run([sys.executable, "-m", "venv", str(venv)], name, "cannot make a venv", 600)
+        self._run([str(venv / "bin/python"), "-m", "pip", "install", "--quiet", "--no-index",
+                   "--no-cache-dir", "--disable-pip-version-check", "--find-links",
+                   str(release / "wheels"), "--require-hashes", "-r", str(release / LOCK)],
+                  name, "its wheels do not install", 1800)
+        (release / COMPLETE).touch()
+
     @staticmethod
-    def _run(args: list[str], name: str) -> str:
+    def _run(args: list[str], name: str, problem: str = "not a .deb",
+             timeout: float = 300) -> str:
+        env = {**os.environ, "PIP_CONFIG_FILE": os.devnull}
         try:
-            out = subprocess.run(args, capture_output=True, text=True, timeout=300, check=True)
+            out = subprocess.run(args, capture_output=True, text=True, timeout=timeout,
+                                 check=True, env=env)
         except FileNotFoundError:
-            raise SlotError("dpkg-deb is not installed") from None
+            raise SlotError(f"{args[0]} is not installed") from None
+        except subprocess.TimeoutExpired:
+            raise BundleRefused(name, "malformed", f"{problem}: timed out") from None
         except subprocess.CalledProcessError as exc:
-            raise BundleRefused(name, "malformed", f"not a .deb: {exc.stderr.strip()[:200]}"
-                                ) from None
+            lines = (exc.stderr or exc.stdout).strip().splitlines() or ["(no output)"]
+            raise BundleRefused(name, "malformed", f"{problem}: {lines[-1][:200]}") from None
         return out.stdout
 
     def _deb_fields(self, deb: Path, name: str) -> dict[str, str]:
@@ -130,7 +169,7 @@ class Slots:
 
     def _point(self, version: str) -> None:
         """Switch `current` atomically (a new link renamed over the old one)."""
-        if not (self.releases / version).is_dir():
+        if not (self.releases / version).is_dir() or version not in self.versions():
             raise SlotError(f"release {version} is not installed under {self.releases}")
         tmp = self.prefix / f".current-{os.getpid()}"
         if tmp.is_symlink():
@@ -142,6 +181,16 @@ class Slots:
         """Make an installed release the good one in force (first install, tests)."""
         self._point(version)
         self._save(SlotState(good=version))
+
+    def adopt_package(self, version: str) -> str:
+        """After dpkg installed release VERSION: make it current, unless a newer release that
+        is good (or on trial) is current, so a reinstall does not undo a software update."""
+        running, state = self.current(), self.state()
+        if running and running in self.versions() and running in (state.good, state.trying) \
+                and version_key(running) > version_key(version):
+            return running
+        self.adopt(version)
+        return version
 
     def switch(self, version: str) -> SlotState:
         """Put a release on trial: `current` points at it, the good one is kept to return to."""

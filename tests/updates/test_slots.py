@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 
 from appliance.updates.bundle import Target, pack
-from appliance.updates.errors import BundleRefused
+from appliance.updates.errors import BundleRefused, SlotError
 from appliance.updates.keys import load_private
 from appliance.updates.ledger import Ledger
 from appliance.updates.settings import UpdateSettings
@@ -37,8 +37,9 @@ print("READY", slots.current())
 BROKEN = "import sys\nprint('cannot start: missing module', file=sys.stderr)\nsys.exit(1)\n"
 
 
-def build_deb(root: Path, version: str, service: str, package: str = "framewright") -> Path:
-    """A tiny real Debian package: opt/framewright/bin/service.py and a VERSION file."""
+def build_deb(root: Path, version: str, service: str, package: str = "framewright",
+              files: dict[str, bytes] | None = None) -> Path:
+    """A tiny real Debian package: opt/framewright/bin/service.py, a VERSION file and FILES."""
     tree = root / f"deb-{version}"
     (tree / "DEBIAN").mkdir(parents=True)
     (tree / "DEBIAN/control").write_text(
@@ -48,6 +49,9 @@ def build_deb(root: Path, version: str, service: str, package: str = "framewrigh
     (app / "bin").mkdir(parents=True)
     (app / "bin/service.py").write_text(service)
     (app / "VERSION").write_text(version)
+    for name, data in (files or {}).items():
+        (app / name).parent.mkdir(parents=True, exist_ok=True)
+        (app / name).write_bytes(data)
     out = root / f"framewright_{version}_all.deb"
     subprocess.run(["dpkg-deb", "--build", "--root-owner-group", str(tree), str(out)],
                    check=True, capture_output=True)
@@ -158,3 +162,78 @@ def test_rollback_command_for_systemd_on_failure(box, tmp_path, office, capsys):
                  "start limit hit"]) == 0
     assert "rolled back to 1.0" in capsys.readouterr().out
     assert slots.current() == "1.0" and slots.state().last_rollback == "2.3: start limit hit"
+
+
+def tiny_wheel(version: str) -> tuple[str, bytes]:
+    """A real wheel of a one-module package `fwtiny` (name, bytes), as pip builds them."""
+    import base64
+    import hashlib
+    import io
+    import zipfile
+
+    info = f"fwtiny-{version}.dist-info"
+    files = {"fwtiny.py": f"VERSION = {version!r}\n",
+             f"{info}/METADATA": f"Metadata-Version: 2.1\nName: fwtiny\nVersion: {version}\n",
+             f"{info}/WHEEL": "Wheel-Version: 1.0\nGenerator: test\nRoot-Is-Purelib: true\n"
+                              "Tag: py3-none-any\n"}
+    record = []
+    for name, text in files.items():
+        digest = base64.urlsafe_b64encode(hashlib.sha256(text.encode()).digest()).rstrip(b"=")
+        record.append(f"{name},sha256={digest.decode()},{len(text.encode())}")
+    files[f"{info}/RECORD"] = "\n".join(record + [f"{info}/RECORD,,"]) + "\n"
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w") as z:
+        for name, text in files.items():
+            z.writestr(name, text)
+    return f"fwtiny-{version}-py3-none-any.whl", buf.getvalue()
+
+
+def release_files(version: str, tamper: bool = False) -> dict[str, bytes]:
+    """wheels/ and a requirements.lock pinning them by sha256, as build-deb.sh ships them."""
+    import hashlib
+
+    name, data = tiny_wheel(version)
+    digest = hashlib.sha256(data + (b"x" if tamper else b"")).hexdigest()
+    return {f"wheels/{name}": data,
+            "requirements.lock": f"fwtiny=={version} --hash=sha256:{digest}\n".encode()}
+
+
+def _install(slots: Slots, office, tmp_path: Path, version: str, **files) -> str:
+    from appliance.updates.bundle import verify
+    from appliance.updates.keys import TrustStore
+
+    deb = build_deb(tmp_path / version, version, GOOD, files=release_files(version, **files))
+    return slots.install(verify(package_bundle(office, deb, version),
+                                TrustStore.load(office.keys_dir)))
+
+
+def test_a_release_gets_its_own_venv_from_its_own_wheels_and_a_bad_one_leaves_nothing(
+        tmp_path, office):
+    slots = Slots(tmp_path / "opt")
+    assert _install(slots, office, tmp_path, "1.4") == "1.4"
+    python = slots.releases / "1.4/venv/bin/python"
+    out = subprocess.run([str(python), "-c", "import fwtiny; print(fwtiny.VERSION)"],
+                         capture_output=True, text=True, cwd=tmp_path, check=True)
+    assert out.stdout.strip() == "1.4" and (slots.releases / "1.4/venv/.complete").is_file()
+    with pytest.raises(BundleRefused, match="its wheels do not install"):
+        _install(slots, office, tmp_path, "1.5", tamper=True)  # the lock's hash does not match
+    assert slots.versions() == ["1.4"] and sorted(p.name for p in slots.releases.iterdir()) == [
+        "1.4"]
+    (slots.releases / "1.6").mkdir()  # a venv build cut short: not a release, never current
+    (slots.releases / "1.6/requirements.lock").write_text("")
+    assert slots.versions() == ["1.4"]
+    with pytest.raises(SlotError, match="not installed"):
+        slots.switch("1.6")
+
+
+def test_the_package_postinst_keeps_a_newer_good_update_current(tmp_path):
+    slots = Slots(tmp_path / "opt")
+    for version in ("1.0", "2.0"):
+        (slots.releases / version).mkdir(parents=True)
+    assert slots.adopt_package("1.0") == "1.0" and slots.current() == "1.0"
+    assert slots.state_file.stat().st_mode & 0o777 == 0o644  # root writes, the service reads
+    slots.switch("2.0")
+    slots._save(type(slots.state())(good="2.0"))  # 2.0 became good after its healthy cycles
+    assert slots.adopt_package("1.0") == "2.0" and slots.current() == "2.0"  # dpkg reinstall
+    (slots.releases / "3.0").mkdir()
+    assert slots.adopt_package("3.0") == "3.0" and slots.state().good == "3.0"  # an upgrade
