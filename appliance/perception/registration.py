@@ -427,7 +427,7 @@ def placed_pixels(reg: Registration, cid: str, corners: np.ndarray, erode_px: in
     c1 = min(int(np.ceil(px[:, 0].max())) + 2, w.roi[3])
     if r1 <= r0 or c1 <= c0:
         return np.zeros(0, np.int64)
-    m = _fill(reg.raster, corners, (r0, r1, c0, c1)).astype(np.uint8)
+    m: np.ndarray = _fill(reg.raster, corners, (r0, r1, c0, c1)).astype(np.uint8)
     if erode_px > 0:
         e = cv2.erode(m, np.ones((2 * erode_px + 1, 2 * erode_px + 1), np.uint8))
         if e.sum() >= 0.3 * m.sum():

@@ -49,7 +49,7 @@ class PlanSource(Protocol):
     """The planner: the next plan from the installed set and the event flag."""
 
     def update(self, installed: set[str], event: Any, *, occupancy: Any = (),
-               unavailable: Any = ()) -> Any: ...
+               unavailable: Any = (), held: Any = ()) -> Any: ...
 
 
 class Execution(Protocol):

@@ -166,7 +166,8 @@ def start_http(app: Any, host: str, port: int, tls: Any = None) -> HttpServer:
     with `tls`, an appliance.service.tls.Tls)."""
     import uvicorn
 
-    extra = {"ssl_certfile": str(tls.cert), "ssl_keyfile": str(tls.key)} if tls else {}
+    extra: dict[str, Any] = ({"ssl_certfile": str(tls.cert), "ssl_keyfile": str(tls.key)}
+                             if tls else {})
     config = uvicorn.Config(app, host=host, port=port, log_level="warning", access_log=False,
                             timeout_graceful_shutdown=2, lifespan="off", **extra)
     server = uvicorn.Server(config)

@@ -57,7 +57,8 @@ def build_services(config: Any, design: Design, base: Path) -> Services:
     sim = config.camera.type == "sim"
     world = SimWorld(design, config.service.sim_crew) if sim else None
     clock = world.clock if world is not None else None
-    drivers, parts = {}, {}
+    drivers: dict[str, Any] = {}
+    parts: dict[str, Any] = {}
     for robot in config.team.robots:
         driver = open_cobot(robot, config.execution, clock=clock)
         parts[robot.name] = connect_later(robot.name, driver)  # a missing bus is retried

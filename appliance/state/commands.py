@@ -78,7 +78,7 @@ def cmd_state(args: argparse.Namespace) -> int:
 
     lumber = check_lumber(design, perception.evidence)
     if lumber is not None and lumber.mismatch:
-        state.attention = [lumber.as_dict()]  # an extra key of state.json (contracts.md)
+        state.attention = [lumber.as_dict()]  # type: ignore[attr-defined]  # an extra key
         print(f"attention: {lumber.message}", file=sys.stderr)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
