@@ -50,7 +50,9 @@ def score_frame(design: Design, perception: Perception, truth: dict, on_member: 
     """Score one frame; the details name the missed members and the unmatched rectangles."""
     installed = set(truth["installed"])
     visible = truth.get("visible", {})
-    polys = {c.component_id: np.asarray(c.geometry.corners, float) for c in design.components}
+    placed = truth.get("placement") or {}  # where the simulator really laid each member
+    polys = {c.component_id: np.asarray((placed.get(c.component_id) or {}).get(
+        "corners", c.geometry.corners), float) for c in design.components}
     rects = [(r.id, np.asarray(r.corners, float)) for r in perception.rectangles]
     pairs = []
     for cid in installed:
