@@ -9,19 +9,15 @@ chromedriver) marks a frame by hand; labels from the frames' truth are scored by
 from __future__ import annotations
 
 import json
-import shutil
-from pathlib import Path
 
 import pytest
 
 from appliance.cli import main
 from appliance.design.model import save_design
 from appliance.label.session import Labels, LabelSession, write_labels
+from tests.browser import HAVE_BROWSER, chrome
 from tests.fixtures.reference_frame import STUDS, provisional_design
 
-CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
-CHROMEDRIVER = shutil.which("chromedriver") or "/usr/bin/chromedriver"
-HAVE_BROWSER = Path(CHROMIUM).exists() and Path(CHROMEDRIVER).exists()
 DESIGN = provisional_design()
 PARTIAL = {"bottom_plate", *STUDS[:5]}
 
@@ -100,8 +96,6 @@ def test_bad_labels_file_is_one_line_and_exit_2(recorded, tmp_path, capsys, cont
 
 @pytest.mark.skipif(not HAVE_BROWSER, reason="Debian chromium and chromium-driver are not installed")
 def test_label_page_in_headless_chromium(recorded, tmp_path):
-    from selenium import webdriver
-    from selenium.webdriver.chrome.service import Service
     from selenium.webdriver.common.by import By
     from selenium.webdriver.support.ui import WebDriverWait
 
@@ -112,14 +106,7 @@ def test_label_page_in_headless_chromium(recorded, tmp_path):
     labels_path = tmp_path / "labels.json"
     session = LabelSession.load(DESIGN, recording, labels_path)
     server = start_http(create_label_app(session), "127.0.0.1", 0)
-    options = webdriver.ChromeOptions()
-    options.binary_location = CHROMIUM
-    for arg in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage",
-                "--no-first-run", "--disable-background-networking", "--disable-sync",
-                "--disable-component-update", f"--user-data-dir={tmp_path / 'profile'}",
-                "--window-size=1280,900"):
-        options.add_argument(arg)
-    driver = webdriver.Chrome(service=Service(CHROMEDRIVER), options=options)
+    driver = chrome(tmp_path / "profile", size=(1280, 900))
     first, second = sorted(truth)
     try:
         wait = WebDriverWait(driver, 20, poll_frequency=0.05)

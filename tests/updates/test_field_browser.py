@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
 import socket
 import subprocess
 import sys
@@ -16,12 +15,11 @@ from pathlib import Path
 import httpx
 import pytest
 
+from tests.browser import CHROMEDRIVER, CHROMIUM, chrome
 from tests.conftest import REPO
 from tests.fixtures.reference_frame import provisional_design
 from tests.updates.conftest import make_office
 
-CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
-CHROMEDRIVER = shutil.which("chromedriver") or "/usr/bin/chromedriver"
 pytestmark = [
     pytest.mark.skipif(not (Path(CHROMIUM).exists() and Path(CHROMEDRIVER).exists()),
                        reason="Debian chromium and chromium-driver are not installed"),
@@ -106,19 +104,8 @@ def box(tmp_path):
 
 @pytest.fixture
 def browser(tmp_path):
-    from selenium import webdriver
-    from selenium.webdriver.chrome.service import Service
-
-    options = webdriver.ChromeOptions()
-    options.binary_location = CHROMIUM
-    for arg in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage",
-                "--no-first-run", "--disable-background-networking", "--disable-sync",
-                "--disable-component-update", f"--user-data-dir={tmp_path / 'profile'}",
-                "--window-size=412,915"):  # a phone
-        options.add_argument(arg)
-    options.accept_insecure_certs = True  # the crew's phone trusts the box's certificate once
-    driver = webdriver.Chrome(service=Service(CHROMEDRIVER), options=options)
-    driver.set_window_size(412, 915)
+    # a phone, which trusts the box's certificate once
+    driver = chrome(tmp_path / "profile", insecure_certs=True)
     yield driver
     driver.quit()
 
