@@ -21,22 +21,11 @@ MQTT_OVERHEAD = 8
 
 
 def _real_documents() -> tuple[dict[str, Any], dict[str, Any], dict[str, Any]]:
-    from appliance.config import load_config
     from appliance.fleet.service import loop_source
-    from appliance.service.led import VirtualLed
-    from appliance.service.loop import ServiceLoop
-    from appliance.service.runner import bind_world, design_in_force
-    from appliance.service.wiring import build_services
-    from appliance.state.store import Store
+    from tests.bench.bench_service import make_loop
 
-    config, base = load_config()
     with tempfile.TemporaryDirectory() as tmp:
-        config.service.usb.enabled = False
-        store = Store(Path(tmp) / "bench.db")
-        version, design = design_in_force(store, config)
-        loop = ServiceLoop(config.service, store, build_services(config, design, base), version,
-                           VirtualLed())
-        bind_world(loop)
+        loop = make_loop(tmp)
         for _ in range(12):
             loop.cycle()
         source = loop_source(loop)

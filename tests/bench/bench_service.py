@@ -10,6 +10,7 @@ import statistics
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 
 def _rss_mb() -> float:
@@ -21,8 +22,9 @@ def _rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
-def main(cycles: int = 20) -> None:
-    """Print the service's figures."""
+def make_loop(folder: str) -> Any:
+    """The real stages of the default site.yaml in-process, as `framewright run` builds them,
+    with the store in ``folder``."""
     from appliance.config import load_config
     from appliance.service.led import VirtualLed
     from appliance.service.loop import ServiceLoop
@@ -31,13 +33,19 @@ def main(cycles: int = 20) -> None:
     from appliance.state.store import Store
 
     config, base = load_config()
+    config.service.usb.enabled = False
+    store = Store(Path(folder) / "bench.db")
+    version, design = design_in_force(store, config)
+    loop = ServiceLoop(config.service, store, build_services(config, design, base), version,
+                       VirtualLed())
+    bind_world(loop)
+    return loop
+
+
+def main(cycles: int = 20) -> None:
+    """Print the service's figures."""
     with tempfile.TemporaryDirectory() as tmp:
-        config.service.usb.enabled = False
-        store = Store(Path(tmp) / "bench.db")
-        version, design = design_in_force(store, config)
-        loop = ServiceLoop(config.service, store, build_services(config, design, base), version,
-                           VirtualLed())
-        bind_world(loop)
+        loop = make_loop(tmp)
         loop.cycle()  # warm-up: first frame, first agent run, first plan
         times, own = [], []
         for _ in range(cycles):
