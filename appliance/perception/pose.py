@@ -212,9 +212,13 @@ class PoseSolver:
 
 
 def default_cache_dir() -> Path:
-    """Where one-shot commands keep calibrations per camera ($XDG_CACHE_HOME/framewright)."""
+    """Where one-shot commands keep calibrations per camera: $FRAMEWRIGHT_CACHE_DIR, else
+    $XDG_CACHE_HOME/framewright, else ~/.cache/framewright."""
     import os
 
+    own = os.environ.get("FRAMEWRIGHT_CACHE_DIR")
+    if own:
+        return Path(own) / "calibration"
     base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
     return Path(base) / "framewright" / "calibration"
 

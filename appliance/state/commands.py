@@ -154,7 +154,7 @@ def register(sub: Any) -> None:
     p.add_argument("--workcell", type=Path, default=None,
                    help="the site's marker layout (workcell.yaml; default: the configuration's)")
     p.add_argument("--calibration-cache", default=None, metavar="DIR|none",
-                   help="per-camera calibration cache (default ~/.cache/framewright/calibration)")
+                   help="per-camera calibration cache (default $FRAMEWRIGHT_CACHE_DIR/calibration, else ~/.cache/framewright/calibration)")
     p.set_defaults(func=cmd_state)
 
     ev = sub.add_parser("eval", help="evaluations over datasets")
