@@ -21,6 +21,7 @@ from appliance.service.health import Health
 from appliance.service.hub import EventHub
 from appliance.service.jsonable import to_jsonable
 from appliance.service.led import StatusLed
+from appliance.service.memory import trim as trim_memory
 from appliance.service.notify import Notifier
 from appliance.service.overlay import ConfirmationOverlay
 from appliance.service.ports import Estimate, Services
@@ -310,6 +311,7 @@ class ServiceLoop:
         if self.health.ok("store"):
             self.event("recovered", "info", "store writable again", {"part": "store"})
         self.led.show(self.health.led_pattern())
+        trim_memory()
         self._timed("cycle", t_cycle)
         summary = {"cycle": self.cycle_no, "installed": len(installed),
                    "total": len(self.services.design.ids()), "frontier": self.frontier,
