@@ -54,6 +54,7 @@ def score_frame(design: Design, perception: Perception, truth: dict, on_member: 
     polys = {c.component_id: np.asarray((placed.get(c.component_id) or {}).get(
         "corners", c.geometry.corners), float) for c in design.components}
     rects = [(r.id, np.asarray(r.corners, float)) for r in perception.rectangles]
+    wanted = {cid for cid in installed if float(visible.get(cid, 1.0)) >= min_visible}
     pairs = []
     for cid in installed:
         area_m = polygon_area(polys[cid])
@@ -61,16 +62,18 @@ def score_frame(design: Design, perception: Perception, truth: dict, on_member: 
         for rid, r in rects:
             inter = intersection(r, polys[cid])[0]
             if inter >= on_member * polygon_area(r) and inter >= covers * vis * area_m and inter > 0:
-                pairs.append((inter, cid, rid))
+                pairs.append((cid in wanted, inter, cid, rid))
+    # A hidden layer under a visible one (a header's lower ply) shares its rectangle: the
+    # visible member takes it first, whatever the overlaps.
     pairs.sort(reverse=True)
     used_m: dict[str, str] = {}
     used_r: set[str] = set()
-    for _, cid, rid in pairs:
+    for _, _, cid, rid in pairs:
         if cid in used_m or rid in used_r:
             continue
         used_m[cid] = rid
         used_r.add(rid)
-    want = [cid for cid in installed if float(visible.get(cid, 1.0)) >= min_visible]
+    want = sorted(wanted)
     hit = sum(cid in used_m for cid in want)
     details = {"missed": sorted(c for c in want if c not in used_m),
                "false": [rid for rid, _ in rects if rid not in used_r]}

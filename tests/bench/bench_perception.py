@@ -10,6 +10,7 @@ rectangles to the visible footprints of installed members). Times are CPU time
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import statistics
@@ -29,14 +30,25 @@ def _design():
     return import_design("configs/designs/reference-frame.dxf")
 
 
+def _simulator_version() -> str:
+    """A digest of the simulator's source: a cached dataset from other code is not reused."""
+    import appliance.sim
+
+    digest = hashlib.sha1()
+    for path in sorted(Path(appliance.sim.__file__).parent.rglob("*.py")):
+        digest.update(path.read_bytes())
+    return digest.hexdigest()[:10]
+
+
 def dataset_dir(design) -> Path:  # noqa: ANN001
-    """The cached bench dataset (rendered on first use)."""
+    """The cached bench dataset (rendered on first use, reused while the simulator is unchanged)."""
     from appliance.sim.dataset import make_dataset
 
     root = Path(os.environ.get("FRAMEWRIGHT_PERCEPTION_BENCH_DIR")
                 or Path(tempfile.gettempdir()) / "framewright-perception-bench")
-    out = root / f"{design.frame_id}-{INDOOR}-{OUTDOOR}-{SEED}-site".replace(" ", "_")  # site view
-    if not (out / "index.json").exists():
+    name = f"{design.frame_id}-{INDOOR}-{OUTDOOR}-{SEED}-site-{_simulator_version()}"
+    out = root / name.replace(" ", "_")
+    if not (out / "dataset.json").exists():  # make_dataset writes it last: a complete set
         make_dataset(design, out, indoor=INDOOR, outdoor=OUTDOOR, seed=SEED)
     return out
 

@@ -86,3 +86,18 @@ def test_a_second_rectangle_on_one_member_is_a_false_positive(design):
                    rectangles=[Rectangle(id="P0", **rect), Rectangle(id="P1", **rect)])
     score, _ = score_frame(design, p, {"installed": ["stud_2"], "visible": {"stud_2": 1.0}})
     assert (score.hit, score.want, score.good, score.total) == (1, 1, 1, 2)
+
+
+def test_a_visible_layer_takes_the_rectangle_of_its_stack_before_a_hidden_one(design):
+    """Both header plies are installed; the rectangle on the stack is the visible top ply's."""
+    top = next(c for c in design.components if c.component_id == "window_1_header_layer_2")
+    corners = [list(map(float, p)) for p in top.geometry.corners]
+    p = Perception(design="x", profile="indoor", rectangles=[Rectangle(
+        id="P0", corners=corners, center=[130.0, 65.5], size=[57.0, 9.25], orientation_deg=0.0)])
+    truth = {"installed": ["window_1_header_layer_1", "window_1_header_layer_2"],
+             "visible": {"window_1_header_layer_1": 0.01, "window_1_header_layer_2": 0.98},
+             # the lower ply lies a little more squarely on the rectangle (larger overlap)
+             "placement": {"window_1_header_layer_2": {"corners": (np.asarray(
+                 top.geometry.corners) + [0.2, 0.1]).tolist()}}}
+    score, details = score_frame(design, p, truth)
+    assert (score.hit, score.want, score.good, score.total) == (1, 1, 1, 1), details
