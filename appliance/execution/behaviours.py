@@ -41,6 +41,7 @@ class TaskContext:
     targets: dict[str, RobotTargets] = field(default_factory=dict)
     barriers: dict[str, Barrier] = field(default_factory=lambda: {b: Barrier() for b in BARRIERS})
     holding: set[str] = field(default_factory=set)  # robots with the member in the gripper
+    grasping: set[str] = field(default_factory=set)  # robots whose grasp began and has not ended
     placed: set[str] = field(default_factory=set)  # robots whose end of it is at the place pose
     failure: tuple[str, str, str] | None = None  # robot, action, reason
     error: CobotError | None = None  # the typed cause of the failure, when the driver gave one
@@ -75,6 +76,7 @@ class TaskContext:
         """Forget progress (the task is retried from its first action)."""
         self.barriers = {b: Barrier() for b in BARRIERS}
         self.holding.clear()
+        self.grasping.clear()
         self.placed.clear()
         self.failure = None
         self.error = None
@@ -110,6 +112,8 @@ class CobotAction(py_trees.behaviour.Behaviour):
         """Start the motion (returns at once); a refusal fails the action on its first update."""
         self.task.mark_started()
         self.refused = None
+        if self.motion.grip == "close":  # the gripper may close on the member from now on
+            self.task.grasping.add(self.robot)
         try:
             self.handle = self.driver.start(self.motion)
         except CobotError as exc:
@@ -141,6 +145,7 @@ class CobotAction(py_trees.behaviour.Behaviour):
         grip, kind = self.motion.grip, self.motion.kind
         if grip == "close":
             self.task.holding.add(self.robot)
+            self.task.grasping.discard(self.robot)
         elif grip == "open":
             self.task.holding.discard(self.robot)
         if kind in ("install", "co_install"):

@@ -168,13 +168,19 @@ class Executor:
         if recover:
             self._recover(task)
 
-    def _recover(self, task: _Task) -> None:
-        """Every robot left holding this member puts it back (or lets go where placed) first."""
-        for robot in sorted(task.ctx.holding):
+    def _recover(self, task: _Task, grasping: bool = True) -> None:
+        """Every robot left holding this member puts it back (or lets go where placed) first.
+
+        grasping: also robots whose grasp was cut short (a cancel; after a failed grasp the
+        retry's Move lifts the robot clear, and a later cancel still recovers it).
+        """
+        stuck = task.ctx.grasping if grasping else set()
+        for robot in sorted(task.ctx.holding | stuck):
             recovery = build_recovery(robot, self.drivers[robot], task.ctx)
             self.queues[robot].enqueue(recovery, recovery.ctx, -1)
             self.recoveries.append((robot, task.ctx.component_id))
         task.ctx.holding.clear()
+        stuck.clear()
 
     def tick(self) -> TickReport:
         """Tick every robot's tree once, open barriers, and report finished tasks."""
@@ -199,7 +205,7 @@ class Executor:
             elif task.ctx.failure is not None and not task.ctx.reported:
                 if Status.RUNNING not in statuses:
                     task.ctx.reported = True
-                    self._recover(task)
+                    self._recover(task, grasping=False)
                     robot, action, reason = task.ctx.failure
                     robots = tuple(sorted(task.ctx.coalition))
                     report.failures.append(RobotFailure(cid, robots, f"{robot} {action}: {reason}"))

@@ -64,13 +64,20 @@ def build_branch(
 
 
 def build_recovery(robot: str, driver: CobotDriver, task: TaskContext) -> Recovery:
-    """Hold (the cancel already stopped it), put the member back or let go where placed, retreat."""
+    """Hold (the cancel already stopped it), then put the member back if it carries it, or let
+    go where it is (placed, or a grasp cut short at the stock), then retreat (ActionModel.recovery)."""
     ctx = TaskContext(task.component_id, frozenset({robot}),
                       {robot: task.targets[robot]} if robot in task.targets else {})
     ctx.holding.add(robot)
-    first = ("Let go", "release") if robot in task.placed else ("Put back", "put_back")
-    children: list[py_trees.behaviour.Behaviour] = [
-        CobotAction(first[0], robot, driver, motion_for(robot, first[1], ctx), ctx),
-        CobotAction("Retreat", robot, driver, motion_for(robot, "retreat", ctx), ctx),
-    ]
-    return Recovery(robot, driver, ctx, children)
+    if robot in task.placed:
+        first = CobotAction("Let go", robot, driver, motion_for(robot, "release", ctx), ctx)
+    elif robot in task.holding:
+        first = CobotAction("Put back", robot, driver, motion_for(robot, "put_back", ctx), ctx)
+    else:  # grasping at the stock: open there and rise
+        t = ctx.targets.get(robot)
+        motion = (Motion("release", task.component_id, t.pick, 0.0, "open", t.approach_m,
+                         design_target=t.design_pick) if t is not None
+                  else Motion("release", task.component_id))
+        first = CobotAction("Let go", robot, driver, motion, ctx)
+    retreat = CobotAction("Retreat", robot, driver, motion_for(robot, "retreat", ctx), ctx)
+    return Recovery(robot, driver, ctx, [first, retreat])

@@ -8,12 +8,18 @@ rounded up; a zero-length Release ends in the cycle it starts), the next motion 
 the cycle the previous one ends, and a member is seen installed one cycle after it is
 installed (perception lag), so a dependent task can start then.
 
-Cancelling or reassigning a task loses everything done on it: the new coalition starts from
-Move. A robot that holds the member (its Pick or Co-Pick has finished, its Install or
-Release has not) first recovers, before it takes new work: Put-Back (carry the member to
-the stock and let go), or Release where it already lies placed, then Retreat (to the home
-pose). A robot still on its way (Move) just stops. The executor's recovery subtrees
-(appliance.execution.trees.build_recovery) run exactly these motions.
+Cancelling or reassigning a task loses everything done on it, in every phase: the new
+coalition starts from Move. What the interrupted robot does before it takes new work
+depends on where it was:
+- travelling to the stock (Move): it just stops; the travel is lost;
+- grasping at the stock (Pick or Co-Pick running): the gripper may already be closed on the
+  member, so it lets go where it is (Release at the pick pose), then Retreats (home pose);
+- holding the member (carrying it, waiting at the lift barrier, placing it): Put-Back
+  (carry it back to the stock and let go), then Retreat;
+- its end already placed in a coalition (waiting for the partners, or releasing): Release
+  where it lies, then Retreat.
+The executor's recovery subtrees (appliance.execution.trees.build_recovery) run exactly these
+motions; tests/planning/test_actions.py holds the two together.
 """
 
 from __future__ import annotations
@@ -84,29 +90,46 @@ class ActionModel:
         return bool(done & GRASPS) and not done & LETS_GO
 
     @staticmethod
-    def recovery(holding: bool, placed: bool = False) -> tuple[str, ...]:
-        """The motions a robot runs after its task is cancelled, before it takes new work."""
-        if not holding:
-            return ()
-        return ("release" if placed else "put_back", "retreat")
+    def recovery(holding: bool, placed: bool = False, grasping: bool = False) -> tuple[str, ...]:
+        """The motions a robot runs after its task is cancelled, before it takes new work.
 
-    def recovery_cycles(self, holding: bool, placed: bool = False) -> int:
+        holding: it has the member in the gripper; placed: its end is already at the place
+        pose; grasping: its Pick (Co-Pick) was running (the gripper may have closed on it).
+        """
+        if holding:
+            return ("release" if placed else "put_back", "retreat")
+        return ("release", "retreat") if grasping else ()
+
+    @classmethod
+    def interrupted(cls, finished: Iterable[str], running: str | None) -> tuple[str, ...]:
+        """The recovery of a robot stopped in `running` after it finished `finished`."""
+        done = set(finished)
+        placed = "co_install" in done
+        return cls.recovery(cls.holding(done), placed, running in GRASPS)
+
+    def recovery_cycles(self, holding: bool, placed: bool = False, grasping: bool = False) -> int:
         """Cycles the recovery occupies the robot."""
-        return sum(self.cycles(k) for k in self.recovery(holding, placed))
+        return self.motions_cycles(self.recovery(holding, placed, grasping))
 
-    def cancel_cost(self, spent: int, holding: bool, placed: bool = False) -> int:
+    def motions_cycles(self, kinds: Iterable[str]) -> int:
+        """Cycles a run of motions occupies the robot."""
+        return sum(self.cycles(k) for k in kinds)
+
+    def cancel_cost(self, spent: int, holding: bool, placed: bool = False, grasping: bool = False) -> int:
         """Robot-cycles one robot loses when its task is cancelled: work spent plus recovery."""
-        return spent + self.recovery_cycles(holding, placed)
+        return spent + self.recovery_cycles(holding, placed, grasping)
 
     def summary(self) -> str:
         """One line stating the model (printed with the planning tables)."""
         single = self.task_cycles(False)
         coop = self.task_cycles(True)
         back = self.recovery_cycles(True)
+        let_go = self.recovery_cycles(False, grasping=True)
         worst = single - self.cycles("install") + back
         return (
             f"action model: a task takes {single} cycles alone, {coop} together (+ waits at the "
             f"sync point); a member is seen {self.lag} cycle after it is installed; a cancelled "
-            f"or reassigned task loses its progress, and a robot holding the member spends "
+            f"or reassigned task loses its progress in every phase, a robot interrupted while "
+            f"grasping spends {let_go} cycles on Let-go + Retreat, one holding the member "
             f"{back} cycles on Put-Back + Retreat (up to {worst} robot-cycles lost per robot)"
         )

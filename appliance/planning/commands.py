@@ -87,7 +87,7 @@ def _simulate(args: argparse.Namespace) -> int:
     from appliance.errors import BadInputError
     from appliance.planning.actions import ActionModel
     from appliance.sim.humans import HumanSettings
-    from appliance.sim.metrics import format_table
+    from appliance.sim.metrics import format_moves, format_table
     from appliance.sim.scenarios import SCENARIOS, SimulationSettings, run_scenario
 
     if not 1 <= args.runs <= 100_000:
@@ -127,6 +127,8 @@ def _simulate(args: argparse.Namespace) -> int:
     print(format_table(rows), end="")
     print("Moved busy: tasks per run given to another coalition while robots worked on them; "
           "Cost each: robot-cycles each one lost (work done + recovery)")
+    for line in filter(None, map(format_moves, rows)):
+        print(line)
     print(model.summary())
     for line in people:
         print(f"people, {line}")

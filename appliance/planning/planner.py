@@ -155,8 +155,10 @@ class Planner:
         self._blocked, self._available = blocked, available
         frontier = self.frontier.snapshot()
         replan = event is not None
+        # full replanning re-solves from scratch on every change: nothing kept, no progress known
+        fresh = self.method == "full_replanning"
         kept: dict[str, Coalition] = {}
-        if not (replan and self.method == "full_replanning"):
+        if not fresh:
             cap = self.capability
             for cid, coalition in prev.assignments.items():
                 if cid not in frontier:
@@ -166,8 +168,8 @@ class Planner:
                     cid not in blocked and cap.feasible(cid, coalition, available)
                 ):
                     kept[cid] = coalition
-        if replan and self.method == "full_replanning":
-            working = None  # from scratch: no knowledge of what the robots are doing
+        if fresh:
+            working = None
         assignments, infeasible = self._assign(frontier, kept, blocked, available, working or {})
         order = {cid: self.rank[cid] for cid in assignments}
         empty: Coalition = frozenset()

@@ -51,6 +51,7 @@ class ScenarioRow:
     optimum_cycles: int | None  # `plan optimal` for the team (None: not computed)
     reassigned_in_motion: Stat  # per run: tasks moved to another coalition while being worked on
     reassignment_cost: Stat  # robot-cycles lost by each such reassignment (all runs pooled)
+    reassignment_recovery: Stat  # of those, robot-cycles of Let-go / Put-Back + Retreat
     cancelled_in_motion: Stat  # per run: tasks dropped (member put in or support taken) while worked on
     cancellation_cost: Stat  # robot-cycles lost by each such cancellation
 
@@ -92,6 +93,7 @@ def summarise(
         optimum_cycles=optimum,
         reassigned_in_motion=Stat.of([len(r.lost("reassigned")) for r in results]),
         reassignment_cost=Stat.of([c for r in results for c in r.lost("reassigned")]),
+        reassignment_recovery=Stat.of([c for r in results for c in r.recovering("reassigned")]),
         cancelled_in_motion=Stat.of([len(r.lost("cancelled")) for r in results]),
         cancellation_cost=Stat.of([c for r in results for c in r.lost("cancelled")]),
     )
@@ -115,6 +117,16 @@ def format_row(row: ScenarioRow) -> str:
         f"{row.edit_distance.fmt(3):>15}{row.workload_deviation.fmt(2):>14}"
         f"{row.cumulative_deviation.fmt(2):>12}{row.reassigned_in_motion.mean:>11.2f}{cost:>11}"
     )
+
+
+def format_moves(row: ScenarioRow) -> str:
+    """One line on what taking tasks from working robots cost in this scenario ('' if none)."""
+    moved, cost, back = row.reassigned_in_motion, row.reassignment_cost, row.reassignment_recovery
+    if not moved.mean:
+        return ""
+    return (f"{row.scenario}: {moved.mean:.1f} tasks per run taken from robots working on them, "
+            f"{cost.mean:.2f} robot-cycles lost each ({cost.mean - back.mean:.2f} work done, "
+            f"{back.mean:.2f} Let-go/Put-Back + Retreat), {moved.mean * cost.mean:.1f} per run")
 
 
 def format_table(rows: Sequence[ScenarioRow]) -> str:

@@ -11,6 +11,7 @@ import time
 from dataclasses import dataclass, field
 
 from appliance.design.model import Design
+from appliance.execution.behaviours import CobotAction
 from appliance.execution.executor import Executor
 from appliance.execution.virtual import VirtualCobot
 from appliance.planning.actions import ActionDurations, ActionModel
@@ -35,12 +36,16 @@ class EpisodeResult:
     robot_failures: int = 0
     trace: list[dict[str, str | None]] = field(default_factory=list)  # per cycle: robot -> task
     replan_cycles: list[int] = field(default_factory=list)
-    # every task taken from robots already working on it: (why, robot-cycles lost)
-    disruptions: list[tuple[str, int]] = field(default_factory=list)
+    # every task taken from robots already working on it: (why, robot-cycles lost, of them recovery)
+    disruptions: list[tuple[str, int, int]] = field(default_factory=list)
 
     def lost(self, why: str) -> list[int]:
         """Robot-cycles lost by each disruption of one kind ('reassigned' or 'cancelled')."""
-        return [cost for kind, cost in self.disruptions if kind == why]
+        return [cost for kind, cost, _ in self.disruptions if kind == why]
+
+    def recovering(self, why: str) -> list[int]:
+        """Of those, the robot-cycles spent on Let-go / Put-Back and Retreat."""
+        return [rec for kind, _, rec in self.disruptions if kind == why]
 
     @property
     def mean_edit_distance(self) -> float:
@@ -124,16 +129,15 @@ def run_episode(
         result.deviations.append(workload_deviation(plan, robots))
         recovering = len(executor.recoveries)
         update = executor.update(plan)
-        holders = {r for r, _ in executor.recoveries[recovering:]}
+        recovery = _recovery_motions(executor, executor.recoveries[recovering:])
         for cid in update.cancelled:
             why = "reassigned" if cid in plan.assignments else "cancelled"
-            cost = sum(
-                model.cancel_cost(t - first, robot in holders)
-                for robot, (task, first) in since.items()
-                if task == cid
-            )
+            on = [(robot, first) for robot, (task, first) in since.items() if task == cid]
+            # the work spent on it plus the recovery the executor built
+            back = sum(model.motions_cycles(recovery.get((robot, cid), ())) for robot, _ in on)
+            cost = back + sum(t - first for _, first in on)
             if cost:
-                result.disruptions.append((why, cost))
+                result.disruptions.append((why, cost, back))
         report = executor.tick()
         cycle[0] += 1.0
         expected = {c.component_id for c in report.completed}
@@ -164,6 +168,16 @@ def run_episode(
         t += 1
     result.cycles = t
     return result
+
+
+def _recovery_motions(executor: Executor, built: list[tuple[str, str]]) -> dict[tuple[str, str], tuple[str, ...]]:
+    """(robot, member) -> the motion kinds of the recovery subtree just built for it."""
+    out: dict[tuple[str, str], tuple[str, ...]] = {}
+    for robot, cid in built:
+        for rec in executor.queues[robot].recoveries:
+            if rec.ctx.component_id == cid:
+                out[(robot, cid)] = tuple(c.motion.kind for c in rec.children if isinstance(c, CobotAction))
+    return out
 
 
 def _std(values: list[int]) -> float:

@@ -92,7 +92,9 @@ def test_cancelled_task_stops_its_running_action_on_the_cobot() -> None:
     cancels = [m.kind for w, m in drivers["cobot_1"].history if w == "cancel"]
     assert cancels == ["pick"]
     assert drivers["cobot_1"].health()["running"] == 0
-    assert executor.queues["cobot_1"].children == []
+    # the grasp was cut short at the stock: all that is left is letting go there and retreating
+    (recovery,) = executor.queues["cobot_1"].children
+    assert [c.motion.kind for c in recovery.children] == ["release", "retreat"]
 
 
 def test_failed_action_is_reported_and_retried_after_the_plan_update() -> None:

@@ -117,3 +117,41 @@ def test_only_coalition_members_that_grasped_the_member_recover() -> None:
     executor.update(_plan({}))
     assert executor.recoveries == [("cobot_1", "bottom_plate")]
     assert executor.queues["cobot_1"].recovering() and not executor.queues["cobot_2"].recovering()
+
+
+def test_every_phase_of_an_interrupted_task_has_its_recovery() -> None:
+    stop = ActionModel.interrupted
+    assert stop([], "move") == ()  # on its way to the stock: it just stops
+    assert stop(["move"], "pick") == ("release", "retreat")  # grasp cut short: let go at the stock
+    assert stop(["move"], "co_pick") == ("release", "retreat")
+    assert stop(["move", "pick"], "install") == ("put_back", "retreat")  # carrying or placing it
+    assert stop(["move", "co_pick"], None) == ("put_back", "retreat")  # waiting at the lift barrier
+    assert stop(["move", "co_pick", "co_install"], None) == ("release", "retreat")  # its end placed
+    model = ActionModel(ActionDurations(release=0.5, retreat=2, put_back=3))
+    assert model.cancel_cost(1, holding=False, grasping=True) == 1 + 1 + 2
+    assert "3 cycles on Let-go + Retreat" in model.summary()
+
+
+def test_robot_interrupted_while_grasping_lets_go_at_the_stock_and_retreats() -> None:
+    from appliance.execution.targets import Targets, robot_bases
+    from appliance.planning.settings import load_team
+
+    clock = Clock()
+    design = provisional_design()
+    drivers = {r: VirtualCobot(r, ActionDurations(pick=2), clock=clock) for r in ("cobot_1", "cobot_2")}
+    targets = Targets(design, robot_bases(load_team("homogeneous"), ExecutionSettings(), design))
+    executor = Executor(drivers, design, targets, clock)
+    executor.update(_plan({"stud_1": {"cobot_1"}}))
+    for _ in range(2):  # Move done, Pick running
+        executor.tick()
+        clock.now += 1
+    executor.update(_plan({"stud_1": {"cobot_2"}}))  # reassigned mid-grasp
+    assert executor.recoveries == [("cobot_1", "stud_1")]
+    for _ in range(3):
+        executor.tick()
+        clock.now += 1
+    starts = [m for w, m in drivers["cobot_1"].history if w == "start"]
+    assert [m.kind for m in starts] == ["move", "pick", *ActionModel.interrupted(["move"], "pick")]
+    let_go = starts[2]
+    assert let_go.target == starts[1].target and let_go.grip == "open"  # at the pick pose
+    assert not executor.queues["cobot_1"].recovering() and drivers["cobot_1"].holding is None

@@ -188,3 +188,19 @@ def test_the_strong_robot_is_kept_for_what_only_it_can_lift_on_equal_starts() ->
     planner = Planner(make_design([14.0, 2.0]), make_team([15.0, 6.0]))
     plan = planner.update(set())
     assert plan.assignments == {"c0": {"cobot_1"}, "c1": {"cobot_2"}}
+
+
+def test_full_replanning_re_solves_from_scratch_on_every_change_without_memory() -> None:
+    design = make_design([2.0] * 6)  # six independent studs, two equal robots
+    kept = 0
+    for seed in range(60):
+        planner = Planner(design, make_team([11.0, 11.0]), method="full_replanning", seed=seed)
+        before = planner.update(set())
+        plan = planner.update({"c0"})  # a robot finished c0: no human event, still re-solved
+        assert not plan.replanned
+        kept += sum(plan.assignments[c] == before.assignments[c] for c in plan.assignments)
+    # no hidden stickiness: each remaining task keeps its robot about half of the time
+    assert 0.35 < kept / (60 * 5) < 0.65
+    minimal = Planner(design, make_team([11.0, 11.0]))
+    before = minimal.update(set())
+    assert all(minimal.update({"c0"}).assignments[c] == before.assignments[c] for c in before.frontier - {"c0"})
