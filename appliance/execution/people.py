@@ -2,10 +2,11 @@
 
 Perception's height surface over the table (design raster) is well above every member top
 where a person leans over or reaches in (arms, hands, a tool held up). Each such blob big
-enough to be a hand becomes a box in design inches (`Perception.people`). Members the box
-touches are occupied; the member a robot is working on right now is skipped (that is the
-robot's own arm). Each occupied footprint becomes a `Region` for
-`Planner.update(occupancy=...)`, whose `blocked()` check keeps the team's clearance around it.
+enough to be a hand becomes a box in design inches (`Perception.people`). Each box becomes a
+`Region` for `Planner.update(occupancy=...)`, whose `blocked()` check keeps each robot whose
+workspace for a task (arm from base over the stock to the place, the member's footprint;
+`execution.workspace`) comes within the team's clearance of it out of that task. A box over
+the member a robot is working on right now is skipped (that is the robot's own arm).
 """
 
 from __future__ import annotations
@@ -41,13 +42,6 @@ def people_boxes(surface_m: Any, raster: Any, tops_m: Sequence[float], region: A
     return boxes
 
 
-def occupied_components(boxes_by_id: Mapping[str, Sequence[float]],
-                        people: Iterable[Sequence[float]]) -> list[str]:
-    """Members whose bounding box a person's box touches."""
-    regions = [Region(*map(float, b)) for b in people]
-    return sorted(c for c, box in boxes_by_id.items() if any(r.overlaps(box) for r in regions))
-
-
 def _iou(a: Sequence[float], b: Sequence[float]) -> float:
     ix = max(0.0, min(a[2], b[2]) - max(a[0], b[0]))
     iy = max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
@@ -68,7 +62,7 @@ class PeopleTracker:
         self.baseline_frames = baseline_frames
         self.background: list[Sequence[float]] = []
         self.frames = 0
-        self.seen: dict[str, int] = {}
+        self.seen: dict[Region, int] = {}  # a person's region -> the cycle it was last seen
         self.cycle = 0
         self.regions: list[Region] = []
         self.people: list[Sequence[float]] = []
@@ -85,9 +79,10 @@ class PeopleTracker:
             if self.frames <= self.baseline_frames:  # what is there from the start is the scene
                 self.background += [b for b in boxes if all(_iou(b, k) < 0.5 for k in self.background)]
             self.people = [b for b in boxes if all(_iou(b, k) < 0.5 for k in self.background)]
-            for cid in occupied_components(self.boxes, self.people):
-                self.seen[cid] = self.cycle
-        self.seen = {c: t for c, t in self.seen.items() if self.cycle - t <= self.hold}
-        own = {c for c in robots_at if c}
-        self.regions = [Region(*map(float, self.boxes[c])) for c in sorted(self.seen) if c not in own]
+            for box in self.people:
+                self.seen[Region(*box)] = self.cycle
+        self.seen = {r: t for r, t in self.seen.items() if self.cycle - t <= self.hold}
+        own = [self.boxes[c] for c in robots_at if c and c in self.boxes]
+        self.regions = [r for r in sorted(self.seen, key=lambda r: (r.x0, r.y0, r.x1, r.y1))
+                        if not any(r.overlaps(box) for box in own)]
         return self.regions

@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Sequence
-from dataclasses import dataclass
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
 from itertools import combinations
+from typing import Protocol
 
 from appliance.design.model import Component, Design
 from appliance.planning.settings import RobotSettings, TeamSettings
@@ -30,6 +31,76 @@ class Region:
             or box[3] < self.y0 - margin
             or box[1] > self.y1 + margin
         )
+
+
+class Workspace(Protocol):
+    """Each robot's own reach and swept region, from its base pose (appliance.execution.workspace)."""
+
+    def near(self, robot: str, cid: str) -> bool:
+        """Whether the robot reaches some part of the member at all (a necessary check)."""
+
+    def reaches(self, cid: str, coalition: Sequence[str]) -> bool:
+        """Whether every member of the coalition reaches its own pick and place poses."""
+
+    def sweep(self, robot: str, cid: str) -> Sequence[Sequence[Sequence[float]]]:
+        """Convex regions (design inches) the robot sweeps for the task: arm, member footprint."""
+
+
+@dataclass(frozen=True)
+class Blocked:
+    """Which robot a person keeps from which task: (robot, component) -> the regions in the way."""
+
+    hits: Mapping[tuple[str, str], tuple[Region, ...]] = field(default_factory=dict)
+    _by_task: dict[str, frozenset[str]] = field(default_factory=dict, compare=False, repr=False)
+
+    def __post_init__(self) -> None:
+        by_task: dict[str, set[str]] = {}
+        for robot, cid in self.hits:
+            by_task.setdefault(cid, set()).add(robot)
+        self._by_task.update({c: frozenset(r) for c, r in by_task.items()})
+
+    def __contains__(self, cid: object) -> bool:
+        """Whether a person keeps some robot from this task."""
+        return cid in self._by_task
+
+    def __bool__(self) -> bool:
+        return bool(self.hits)
+
+    def robots(self, cid: str) -> frozenset[str]:
+        """The robots a person keeps from this task."""
+        return self._by_task.get(cid, frozenset())
+
+    def waits(self, tasks: Iterable[str]) -> list[tuple[str, Region, tuple[str, ...]]]:
+        """(robot, region, the tasks of `tasks` it keeps the robot from), by robot and region."""
+        wanted = set(tasks)
+        grouped: dict[tuple[str, Region], list[str]] = {}
+        for (robot, cid), regions in self.hits.items():
+            if cid in wanted:
+                for region in regions:
+                    grouped.setdefault((robot, region), []).append(cid)
+        return [(r, reg, tuple(sorted(c))) for (r, reg), c in sorted(
+            grouped.items(), key=lambda kv: (kv[0][0], kv[0][1].x0, kv[0][1].y0))]
+
+
+NOBODY = Blocked()
+
+
+def touches(polygon: Sequence[Sequence[float]], region: Region, margin: float = 0.0) -> bool:
+    """Whether a convex polygon (design inches) touches the region grown by margin."""
+    x0, y0, x1, y1 = region.x0 - margin, region.y0 - margin, region.x1 + margin, region.y1 + margin
+    xs, ys = [p[0] for p in polygon], [p[1] for p in polygon]
+    if max(xs) < x0 or min(xs) > x1 or max(ys) < y0 or min(ys) > y1:
+        return False
+    box = ((x0, y0), (x1, y0), (x1, y1), (x0, y1))
+    n = len(polygon)
+    for i in range(n):  # separating axes: the polygon's edge normals (the box's are x and y)
+        (ax, ay), (bx, by) = polygon[i], polygon[(i + 1) % n]
+        nx, ny = ay - by, bx - ax
+        poly = [nx * p[0] + ny * p[1] for p in polygon]
+        rect = [nx * p[0] + ny * p[1] for p in box]
+        if max(rect) < min(poly) or min(rect) > max(poly):
+            return False
+    return True
 
 
 def _segment_distance(px: float, py: float, a: Sequence[float], b: Sequence[float]) -> float:
@@ -72,8 +143,9 @@ def reaches(robot: RobotSettings, component: Component) -> bool:
 class Capability:
     """Static feasibility per component, and the smallest feasible coalitions on demand."""
 
-    def __init__(self, design: Design, team: TeamSettings) -> None:
+    def __init__(self, design: Design, team: TeamSettings, workspace: Workspace | None = None) -> None:
         self.team = team
+        self.workspace = workspace  # None: the team's station_in / reach_in, people per member
         self.robots = [r.name for r in team.robots]
         self.payload = {r.name: r.payload_kg for r in team.robots}
         self.mass = {c.component_id: c.mass for c in design.components}
@@ -88,11 +160,15 @@ class Capability:
             for robot in team.robots:
                 if comp.type not in robot.end_effector.handles:
                     continue
-                (ok if reaches(robot, comp) else far).append(robot.name)
+                near = (reaches(robot, comp) if workspace is None
+                        else workspace.near(robot.name, comp.component_id))
+                (ok if near else far).append(robot.name)
             self.eligible[comp.component_id] = tuple(ok)
             self.out_of_reach[comp.component_id] = tuple(far)
         self.eligible_set = {cid: frozenset(r) for cid, r in self.eligible.items()}
-        self._cache: dict[tuple[tuple[str, ...], float], tuple[Coalition, ...]] = {}
+        self._cache: dict[tuple[object, ...], tuple[Coalition, ...]] = {}
+        self._reach: dict[tuple[str, Coalition], bool] = {}
+        self._sweeps: dict[tuple[str, str], Sequence[Sequence[Sequence[float]]]] = {}
 
     def zone_regions(self, zones: Iterable[str | Region]) -> list[Region]:
         """Person occupancy as regions; zone names resolve through the team's zones."""
@@ -106,19 +182,45 @@ class Capability:
                 raise KeyError(f"unknown zone {zone!r}; known: {sorted(self.team.zones)}")
         return out
 
-    def blocked(self, occupancy: Sequence[Region]) -> frozenset[str]:
-        """Components with a person in their zone (within the team's clearance)."""
+    def blocked(self, occupancy: Sequence[Region]) -> Blocked:
+        """Who a person (within the team's clearance) keeps from what: per robot workspace."""
         if not occupancy:
-            return frozenset()
+            return NOBODY
         margin = self.team.person_clearance_in
-        return frozenset(
-            cid for cid, box in self.bbox.items() if any(r.overlaps(box, margin) for r in occupancy)
-        )
+        hits: dict[tuple[str, str], tuple[Region, ...]] = {}
+        for cid, box in self.bbox.items():
+            if self.workspace is None:
+                near = tuple(r for r in occupancy if r.overlaps(box, margin))
+                hits.update({(robot, cid): near for robot in self.robots if near})
+                continue
+            for robot in self.eligible[cid]:
+                sweep = self._sweep(robot, cid)
+                near = tuple(r for r in occupancy if any(touches(p, r, margin) for p in sweep))
+                if near:
+                    hits[(robot, cid)] = near
+        return Blocked(hits)
+
+    def _sweep(self, robot: str, cid: str) -> Sequence[Sequence[Sequence[float]]]:
+        key = (robot, cid)
+        if key not in self._sweeps:
+            assert self.workspace is not None
+            self._sweeps[key] = self.workspace.sweep(robot, cid)
+        return self._sweeps[key]
+
+    def _reaches(self, cid: str, coalition: Coalition) -> bool:
+        """Whether every member reaches its own poses (always, without a workspace)."""
+        if self.workspace is None:
+            return True
+        key = (cid, coalition)
+        hit = self._reach.get(key)
+        if hit is None:
+            hit = self._reach[key] = self.workspace.reaches(cid, sorted(coalition))
+        return hit
 
     def smallest_coalitions(self, cid: str, available: frozenset[str]) -> tuple[Coalition, ...]:
         """All feasible coalitions of the smallest feasible size (payload sum >= mass)."""
         members = tuple(r for r in self.eligible[cid] if r in available)
-        key = (members, self.mass[cid])
+        key: tuple[object, ...] = (members, self.mass[cid]) if self.workspace is None else (cid, members)
         hit = self._cache.get(key)
         if hit is not None:
             return hit
@@ -132,9 +234,10 @@ class Capability:
                 result = tuple(
                     frozenset(c)
                     for c in combinations(members, size)
-                    if sum(self.payload[r] for r in c) >= mass
+                    if sum(self.payload[r] for r in c) >= mass and self._reaches(cid, frozenset(c))
                 )
-                break
+                if result or self.workspace is None:
+                    break
         self._cache[key] = result
         return result
 
@@ -143,11 +246,14 @@ class Capability:
         if not coalition or not coalition <= available or not coalition <= self.eligible_set[cid]:
             return False
         payload = self.payload
-        return sum([payload[r] for r in coalition]) >= self.mass[cid]
+        return sum([payload[r] for r in coalition]) >= self.mass[cid] and self._reaches(cid, coalition)
 
-    def why_infeasible(self, cid: str, available: frozenset[str], blocked: frozenset[str]) -> str:
+    def why_infeasible(self, cid: str, available: frozenset[str],
+                       blocked: Blocked | frozenset[str]) -> str:
         """Why no coalition can install the component now (one plain sentence)."""
-        if cid in blocked:
+        kept_out = blocked.robots(cid) if isinstance(blocked, Blocked) else (
+            available if cid in blocked else frozenset())
+        if kept_out & available:
             return "person in zone"
         able = [r for r in self.robots if self.type[cid] in _handles(self.team, r)]
         if not able:
@@ -158,6 +264,8 @@ class Capability:
                 return "out of reach of every available robot"
             return "no robot available"
         cap = sum(self.payload[r] for r in members)
+        if cap >= self.mass[cid]:  # strong enough together, but no group reaches its poses
+            return "out of reach of every available robot"
         return (
             f"no robot strong enough: {self.mass[cid]:.2f} kg > {cap:.2f} kg payload "
             f"of the robots that can reach it"

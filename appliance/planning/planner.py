@@ -10,7 +10,7 @@ from typing import Any, Literal
 from appliance.design.model import Design
 from appliance.planning.actions import ActionModel
 from appliance.planning.assign import chain_priority, place_new
-from appliance.planning.capability import Capability, Coalition, Region
+from appliance.planning.capability import NOBODY, Blocked, Capability, Coalition, Region, Workspace
 from appliance.planning.frontier import Frontier, prerequisites_of
 from appliance.planning.settings import TeamSettings
 from appliance.state.events import DetectEvent
@@ -30,6 +30,8 @@ class Plan:
     infeasible: Mapping[str, str] = field(default_factory=dict)
     replanned: bool = False
     edit_distance: int = 0
+    #: (robot, person's region, frontier tasks it keeps the robot from): the robot waits or works elsewhere
+    waiting: tuple[tuple[str, Region, tuple[str, ...]], ...] = ()
 
     def workload(self, robots: Iterable[str]) -> dict[str, int]:
         """n_j^t: how many tasks of this plan each robot takes part in."""
@@ -57,6 +59,8 @@ class Plan:
                 for c in tasks
             ],
             "infeasible": [{"component_id": c, "reason": r} for c, r in sorted(self.infeasible.items())],
+            "waiting": [{"robot": r, "region": [g.x0, g.y0, g.x1, g.y1], "components": list(c),
+                         "idle": not self.tasks_of(r)} for r, g, c in self.waiting],
         }
 
 
@@ -91,13 +95,14 @@ class Planner:
         method: str = "minimal_change",
         model: ActionModel | None = None,
         seed: int = 0,
+        workspace: Workspace | None = None,
     ) -> None:
         if method not in METHODS:
             raise ValueError(f"unknown planning method {method!r}; use one of {METHODS}")
         self.method = method
         self.team = team
         self.robots = tuple(r.name for r in team.robots)
-        self.capability = Capability(design, team)
+        self.capability = Capability(design, team, workspace)
         self.model = model or ActionModel()
         prereq = prerequisites_of(design)
         self.frontier = Frontier(prereq)
@@ -120,7 +125,7 @@ class Planner:
         self.rank = {cid: i for i, cid in enumerate(ranked)}
         self.plan: Plan = EMPTY_PLAN
         self.t = -1
-        self._blocked: frozenset[str] = frozenset()
+        self._blocked: Blocked = NOBODY
         self._available = frozenset(self.robots)
 
     def update(
@@ -165,7 +170,7 @@ class Planner:
                     continue
                 # Capabilities are static: with the same people and robots, P_{t-1} stays feasible.
                 if same_feasibility or (
-                    cid not in blocked and cap.feasible(cid, coalition, available)
+                    not coalition & blocked.robots(cid) and cap.feasible(cid, coalition, available)
                 ):
                     kept[cid] = coalition
         if fresh:
@@ -178,7 +183,8 @@ class Planner:
             for cid in frontier & prev.frontier
             if assignments.get(cid, empty) != prev.assignments.get(cid, empty)
         )
-        plan = Plan(self.t, assignments, order, frontier, infeasible, replan, changed)
+        plan = Plan(self.t, assignments, order, frontier, infeasible, replan, changed,
+                    tuple(blocked.waits(frontier)))
         self.plan = plan
         return plan
 
@@ -186,7 +192,7 @@ class Planner:
         self,
         frontier: frozenset[str],
         kept: dict[str, Coalition],
-        blocked: frozenset[str],
+        blocked: Blocked,
         available: frozenset[str],
         working: Mapping[str, tuple[str, float]],
     ) -> tuple[dict[str, Coalition], dict[str, str]]:
@@ -198,7 +204,7 @@ class Planner:
         for cid in frontier:
             if cid in kept:
                 continue
-            options = () if cid in blocked else cap.smallest_coalitions(cid, available)
+            options = cap.smallest_coalitions(cid, available - blocked.robots(cid))
             if options:
                 choices[cid] = options
             else:

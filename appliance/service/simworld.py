@@ -31,10 +31,12 @@ class ExecutionAdapter:
         self.completed: dict[str, int] = {}  # component -> executor tick it was reported done
         self.failures: list[Any] = []
         self.ticks = 0
+        self.waiting: list[Any] = []
 
     def update(self, plan: Any) -> None:
         """BT_Update from the new plan."""
         self.executor.update(plan)
+        self.waiting = list(getattr(plan, "waiting", ()))  # robots a person keeps from tasks
 
     def tick(self) -> None:
         """Tick every tree; finished members are physically on the table in simulation."""
@@ -76,7 +78,9 @@ class ExecutionAdapter:
                             "action": _action(self.executor, name) if busy.get(name) else "idle",
                             "fault": None if health.get("ok", True) else
                             str(health.get("error") or "not answering"),
-                            "driver": health.get("driver")}
+                            "driver": health.get("driver"),
+                            "waiting": [{"region": [g.x0, g.y0, g.x1, g.y1], "components": list(c)}
+                                        for r, g, c in self.waiting if r == name]}
         people = [[r.x0, r.y0, r.x1, r.y1] for r in getattr(self.people, "regions", [])]
         return {"robots": robots, "tick": self.executor.tick_count, "people": people}
 

@@ -48,6 +48,7 @@ def build_services(config: Any, design: Design, base: Path) -> Services:
     from appliance.execution.liveness import Reconnector
     from appliance.execution.people import PeopleTracker
     from appliance.execution.targets import build_targets
+    from appliance.execution.workspace import Workspace
     from appliance.planning.frontier import frontier_from_scratch, prerequisites_of
     from appliance.planning.planner import Planner
     from appliance.state.events import DetectEvent, detect_event
@@ -88,7 +89,7 @@ def build_services(config: Any, design: Design, base: Path) -> Services:
 
     keeper = CalibrationKeeper(workcell, design, config.perception.calibration)
     estimator.pose = keeper  # every frame's pose solved on the box
-    planner = Planner(design, config.team)
+    planner = Planner(design, config.team, workspace=Workspace(targets))  # each robot's own reach
     prerequisites = prerequisites_of(design)
     all_ids = set(design.ids())
 

@@ -69,7 +69,7 @@ def test_what_stands_still_from_the_start_is_scene_not_a_person() -> None:
     tracker.update([bucket])
     assert tracker.update([bucket]) == []  # the bucket was there from the start
     arm = [-1.0, 10.0, 3.0, 20.0]
-    assert [r.x0 for r in tracker.update([bucket, arm])] == [0.0]  # the arm blocks stud_1
+    assert tracker.update([bucket, arm]) == [Region(*arm)]  # a person arrived: their own box
     assert tracker.update([bucket]) == []  # gone (hold 0)
     assert tracker.update(None) == [] and tracker.update([arm], robots_at=["stud_1"]) == []
 

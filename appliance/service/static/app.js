@@ -42,7 +42,10 @@ function renderRobots() {
     const what = typeof r === "object" && r !== null ?
       [r.action || r.state || (r.busy ? "working" : "idle"), r.component || r.task || ""]
         .filter(Boolean).join(" ") : String(r);
-    return text(li, `${name}: ${what}` + (r && r.fault ? ` (fault: ${r.fault})` : ""));
+    const waits = (r && r.waiting) || [];
+    const people = waits.length ? ` (a person is in its way: ${waits.map((w) => w.components.join(", "))
+      .join("; ")})` : "";
+    return text(li, `${name}: ${what}` + (r && r.fault ? ` (fault: ${r.fault})` : "") + people);
   });
   if (!items.length) items.push(text(document.createElement("li"), "no robot data yet"));
   list.replaceChildren(...items);
