@@ -12,11 +12,12 @@ import py_trees
 from py_trees.common import Status
 
 from appliance.design.model import Design
-from appliance.execution.behaviours import RobotQueue, TaskContext
+from appliance.execution.behaviours import CobotAction, RobotQueue, TaskContext
 from appliance.execution.driver import CobotDriver, open_driver
 from appliance.execution.settings import ExecutionSettings, LivenessSettings
 from appliance.execution.targets import Targets, build_targets
 from appliance.execution.trees import build_branch, build_recovery
+from appliance.planning.actions import ActionModel
 from appliance.planning.planner import Plan
 from appliance.planning.settings import TeamSettings
 from appliance.state.events import RobotFailure
@@ -218,6 +219,22 @@ class Executor:
             child = queue.current_child
             running = child is not None and child.status is Status.RUNNING
             out[robot] = _component_of(self, robot, child) if running else None
+        return out
+
+    def working(self, model: ActionModel) -> dict[str, tuple[str, float]]:
+        """Robot -> (task it is on, cycles it still needs by the action model), for Planner.update.
+
+        Counts the running motion whole and every motion after it (barrier waits count 0).
+        """
+        out: dict[str, tuple[str, float]] = {}
+        for robot, cid in self.busy().items():
+            task = self.tasks.get(cid) if cid is not None else None
+            branch = task.branches.get(robot) if task is not None else None
+            if cid is None or branch is None:
+                continue
+            left = [c for c in branch.children if c.status is not Status.SUCCESS]
+            out[robot] = (cid, float(model.motions_cycles(
+                c.motion.kind for c in left if isinstance(c, CobotAction))))
         return out
 
     def unavailable(self) -> list[str]:

@@ -228,12 +228,15 @@ class ServiceLoop:
         self._timed("event", t0)
         t0 = time.perf_counter()
         feasibility = getattr(services.executor, "feasibility", None)
+        working = getattr(services.executor, "working", None)  # robot -> (task, cycles left)
+        hint = working(services.planner.model) if working is not None else None
         if feasibility is not None:  # people seen over the frame, robots out of service
             people, unavailable = feasibility(self.people)
             plan = services.planner.update(installed, event, occupancy=people,
-                                           unavailable=unavailable, held=self.misplaced)
+                                           unavailable=unavailable, held=self.misplaced,
+                                           working=hint)
         else:
-            plan = services.planner.update(installed, event, held=self.misplaced)
+            plan = services.planner.update(installed, event, held=self.misplaced, working=hint)
         self._timed("plan", t0)
         plan_json = to_jsonable(plan)
         changed = plan_key(plan_json) != plan_key(self.plan_json) or self.plan is None

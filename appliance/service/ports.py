@@ -48,8 +48,10 @@ class StateEstimator(Protocol):
 class PlanSource(Protocol):
     """The planner: the next plan from the installed set and the event flag."""
 
+    model: Any  # appliance.planning.actions.ActionModel (units of the `working=` hint)
+
     def update(self, installed: set[str], event: Any, *, occupancy: Any = (),
-               unavailable: Any = (), held: Any = ()) -> Any: ...
+               unavailable: Any = (), held: Any = (), working: Any = None) -> Any: ...
 
 
 class Execution(Protocol):

@@ -55,6 +55,10 @@ class ExecutionAdapter:
             regions = self.people.update(people, self.executor.busy().values())
         return regions, self.executor.unavailable()
 
+    def working(self, model: Any) -> dict[str, tuple[str, float]]:
+        """Robot -> (task, cycles it still needs): the planner's `working=` hint."""
+        return self.executor.working(model)
+
     def take_reports(self, installed: set[str], grace: int) -> tuple[set[str], list[Any]]:
         """Robot installs to treat as expected now, and failures since the last call.
 

@@ -155,3 +155,15 @@ def test_robot_interrupted_while_grasping_lets_go_at_the_stock_and_retreats() ->
     let_go = starts[2]
     assert let_go.target == starts[1].target and let_go.grip == "open"  # at the pick pose
     assert not executor.queues["cobot_1"].recovering() and drivers["cobot_1"].holding is None
+
+
+def test_executor_tells_the_planner_how_many_cycles_each_robot_still_needs() -> None:
+    executor, drivers, clock = _executor()
+    model = ActionModel()
+    executor.update(_plan({"stud_1": {"cobot_1"}, "bottom_plate": {"cobot_2"}}))
+    assert executor.working(model) == {}
+    executor.tick()  # Move running on both
+    clock.now += 1
+    assert executor.working(model) == {"cobot_1": ("stud_1", 3.0), "cobot_2": ("bottom_plate", 3.0)}
+    executor.tick()  # Move done, Pick running
+    assert executor.working(model)["cobot_1"] == ("stud_1", 2.0)

@@ -141,3 +141,21 @@ def test_confirmed_removal_takes_the_member_out_and_replans(tmp_path):
     assert "bottom_plate" not in loop.installed
     assert loop.frontier == ["bottom_plate"]  # nothing else is admissible without it
     assert loop.counters["replans"] == replans + 1
+
+
+def test_the_loop_passes_the_robots_progress_to_the_planner(tmp_path):
+    loop, _ = _loop(tmp_path)
+    planner = loop.services.planner
+    seen = []
+    update = planner.update
+
+    def spy(*args, **kwargs):
+        seen.append(kwargs.get("working"))
+        return update(*args, **kwargs)
+
+    planner.update = spy
+    for _ in range(4):
+        loop.cycle()
+    busy = [w for w in seen if w]
+    assert busy and all(set(w) <= set(planner.robots) and all(left > 0 for _, left in w.values())
+                        for w in busy)
