@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 DepthFilter = Literal["decimation", "spatial", "temporal", "hole_filling"]
 
@@ -28,6 +28,22 @@ class RetrySettings(_Cam):
     max_delay_s: float = Field(10.0, ge=0.0, le=600.0, description="Longest wait between attempts")
 
 
+class SimVisit(_Cam):
+    """A crew member who comes to the simulated table at one frame and leaves at a later one."""
+
+    arrive: int = Field(..., ge=0, le=10**9, description="first frame (0-based) they are in; "
+                        "after the first frames, which perception learns as the scene")
+    leave: int = Field(..., ge=1, le=10**9, description="first frame they are gone again")
+    at_in: tuple[float, float] = Field(..., description="where their hands reach, design inches")
+    side: Literal["south", "north"] = Field("south", description="table edge they stand at")
+
+    @model_validator(mode="after")
+    def _leaves_after_arriving(self) -> SimVisit:
+        if self.leave <= self.arrive:
+            raise ValueError(f"leave ({self.leave}) must come after arrive ({self.arrive})")
+        return self
+
+
 class SimCamera(_Cam):
     """The synthetic workcell renders what has been built so far."""
 
@@ -36,6 +52,9 @@ class SimCamera(_Cam):
     clutter: bool = False
     people: bool = False
     seed: int = Field(0, ge=0)
+    visits: list[SimVisit] = Field(
+        default_factory=list, max_length=100,
+        description="a timeline of crew members coming to the table and leaving (by frame)")
 
 
 class FolderCamera(_Cam):

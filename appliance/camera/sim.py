@@ -33,13 +33,14 @@ class SimulatedCamera(Camera):
         self.workcell = workcell
         self._render: Callable[..., Frame] | None = None
         self._scene: Any = None
+        self._visitor: Any = None
         self._count = 0
 
     def _open(self, timeout_s: float) -> None:
         if self.design is None:
             raise CameraUnavailableError("the simulated camera needs a design", source=self.name)
         from appliance.sim.render import render_frame
-        from appliance.sim.scene import SceneSpec
+        from appliance.sim.scene import SceneSpec, Visitor
 
         s = self.settings
         # One fixed scene (table, light, camera pose) for the whole stream, as on a real site.
@@ -52,15 +53,19 @@ class SimulatedCamera(Camera):
 
             self.workcell = load_workcell()
         self._render = render_frame
+        self._visitor = Visitor
         self._count = 0
 
     def _read(self, timeout_s: float) -> Frame:
         assert self._render is not None
         installed = sorted(set(self.installed_source()))
-        frame = self._render(self.design, installed, self._scene, self.workcell)
+        here = [self._visitor(at_in=v.at_in, side=v.side) for v in self.settings.visits
+                if v.arrive <= self._count < v.leave][:4]  # the timeline's crew at this frame
+        scene = self._scene.model_copy(update={"visitors": here}) if here else self._scene
+        frame = self._render(self.design, installed, scene, self.workcell)
         frame.index = self._count
         frame.timestamp = time.time()
-        frame.meta.update(frame_number=self._count, installed=installed)
+        frame.meta.update(frame_number=self._count, installed=installed, visitors=len(here))
         self._count += 1
         return frame
 

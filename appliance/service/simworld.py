@@ -52,7 +52,7 @@ class ExecutionAdapter:
         """People regions (perceived occupancy, robots' own targets left out) and robots out of service."""
         regions = []
         if self.people is not None:
-            regions = self.people.update(people, self.executor.busy().values())
+            regions = self.people.update(people, self.executor.busy())
         return regions, self.executor.unavailable()
 
     def working(self, model: Any) -> dict[str, tuple[str, float]]:

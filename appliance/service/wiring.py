@@ -66,8 +66,10 @@ def build_services(config: Any, design: Design, base: Path) -> Services:
         drivers[robot.name] = driver
     wait_all(parts)  # connected robots are ready for the first cycle
     targets = build_targets(design, config.team, config.execution, workcell)
+    workspace = Workspace(targets)  # each robot's own reach and swept regions
     people = PeopleTracker({c.component_id: c.geometry.bounding_box for c in design.components},
-                           config.execution.people.hold_cycles, config.execution.people.enabled)
+                           config.execution.people.hold_cycles, config.execution.people.enabled,
+                           sweep=workspace.sweep)
     executor = ExecutionAdapter(
         Executor(drivers, design, targets, liveness=config.execution.liveness), drivers, world, people)
     if any(config.execution.driver_of(r.name) != "virtual" for r in config.team.robots):
@@ -89,7 +91,7 @@ def build_services(config: Any, design: Design, base: Path) -> Services:
 
     keeper = CalibrationKeeper(workcell, design, config.perception.calibration)
     estimator.pose = keeper  # every frame's pose solved on the box
-    planner = Planner(design, config.team, workspace=Workspace(targets))  # each robot's own reach
+    planner = Planner(design, config.team, workspace=workspace)
     prerequisites = prerequisites_of(design)
     all_ids = set(design.ids())
 

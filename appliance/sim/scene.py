@@ -73,12 +73,24 @@ class MarkerCover(_Strict):
     kind: Literal["rag", "board", "glove"] = "rag"
 
 
+class Visitor(_Strict):
+    """A crew member at a given place: beyond one long edge of the table, hands reaching in."""
+
+    at_in: tuple[float, float] = Field(..., description="Where their hands reach, design inches")
+    side: Literal["south", "north"] = Field(
+        "south", description="Table edge they stand at (south = the low-y edge)")
+    hands_m: float = Field(0.22, ge=0.1, le=0.8, description="Hands above the table top, m")
+
+
 class SceneSpec(_Strict):
     """One synthetic scene: the render is a pure function of the design, installed set and this."""
 
     setting: Literal["indoor", "outdoor"] = "indoor"
     clutter: bool = Field(False, description="Tools, offcuts, lumber stack, cables, cobots")
     people: int = Field(0, ge=0, le=4, description="Crew members in view")
+    visitors: list[Visitor] = Field(
+        default_factory=list, max_length=4,
+        description="Crew members at given places (a timeline's or a test's), besides `people`")
     light: LightSpec = Field(default_factory=LightSpec)
     camera: CameraSpec = Field(default_factory=CameraSpec)
     table: Literal["plywood", "steel", "tarp"] | None = Field(

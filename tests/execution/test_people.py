@@ -105,3 +105,24 @@ def test_people_boxes_come_from_the_height_surface_well_above_the_tops() -> None
     surface[30:31, 10:11] = 0.5  # one noisy pixel
     boxes = people_boxes(surface, raster, [0.038])
     assert boxes == [[20.0, 40.0, 25.0, 45.0]]  # rows 10-20 are y 45-40 (raster y runs down)
+
+
+def test_a_box_wholly_in_a_working_robots_sweep_is_its_own_arm_a_box_reaching_out_is_a_person() -> None:
+    sweep = {("cobot_1", "stud_1"): [[(0.0, -30.0), (40.0, -30.0), (40.0, 90.0), (0.0, 90.0)]]}
+    tracker = PeopleTracker({"stud_1": [0.0, 0.0, 2.0, 90.0]}, hold_cycles=0, baseline_frames=0,
+                            sweep=lambda robot, cid: sweep.get((robot, cid), []))
+    arm = [5.0, -20.0, 20.0, 40.0]
+    person = [30.0, -20.0, 60.0, 30.0]
+    assert tracker.update([arm, person], robots_at={"cobot_1": "stud_1", "cobot_2": None}) == [
+        Region(*person)]
+    assert tracker.update([arm], robots_at={"cobot_1": None}) == [Region(*arm)]  # idle: a person
+
+
+def test_a_visit_must_leave_after_it_arrives() -> None:
+    import pytest
+    from pydantic import ValidationError
+
+    from appliance.camera.settings import SimVisit
+
+    with pytest.raises(ValidationError, match="leave"):
+        SimVisit(arrive=5, leave=5, at_in=(10.0, 10.0))

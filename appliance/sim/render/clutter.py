@@ -7,7 +7,7 @@ import numpy as np
 
 from appliance.design.model import Component, Design
 from appliance.sim.render.objects import INCH, Z, box, ellipsoid, frame_axes, prism, wood_params
-from appliance.sim.render.people import people  # noqa: F401  (re-exported for frame.py)
+from appliance.sim.render.people import people, visitors  # noqa: F401  (re-exported for frame.py)
 from appliance.sim.render.raster import Prim
 from appliance.workcell import Workcell
 

@@ -84,6 +84,7 @@ def render_frame(design: Design, installed: Iterable[str], scene: SceneSpec,
         prims += clutter.cobots(workcell, crng)
     people = clutter.people(scene.people, design, workcell, np.random.default_rng([scene.seed, 4]))
     prims += people
+    prims += clutter.visitors(scene.visitors, workcell, np.random.default_rng([scene.seed, 9]))
 
     layer = static.static_layer(view, env)  # floor, table, markers: cached per scene
     raster = layer.raster.copy()

@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 from appliance.design.model import Design
 from appliance.sim.render.objects import INCH, ellipsoid, frame_axes
 from appliance.sim.render.raster import Prim
+from appliance.sim.scene import Visitor
 from appliance.workcell import Workcell
 
 SHIRTS = [(0.85, 0.9, 0.15), (0.95, 0.45, 0.08), (0.15, 0.2, 0.35), (0.45, 0.45, 0.47),
@@ -96,4 +99,20 @@ def people(count: int, design: Design, workcell: Workcell, rng: np.random.Genera
             bx = rng.uniform(x0, x1)
             facing = (0.0 if rng.random() < 0.5 else np.pi) + rng.normal(0, 0.2)
             prims += person(np.array([bx, by]), facing, rng.uniform(0.0, 0.15), [], rng, floor)
+    return prims
+
+
+def visitors(specs: Sequence[Visitor], workcell: Workcell, rng: np.random.Generator) -> list[Prim]:
+    """Crew members at given places: standing beyond a long edge, leaning in, hands at `at_in`."""
+    t = workcell.table
+    y0, y1 = t.y_range
+    prims: list[Prim] = []
+    for v in specs:
+        hx, hy = v.at_in[0] * INCH, v.at_in[1] * INCH
+        south = v.side == "south"
+        base = np.array([hx, y0 - 0.2 if south else y1 + 0.2])
+        facing = np.pi / 2 if south else -np.pi / 2
+        spread = np.array([0.15, 0.0])
+        reach = [np.array([*(np.array([hx, hy]) + s * spread), v.hands_m]) for s in (-1.0, 1.0)]
+        prims += person(base, facing, 0.95, reach, rng, -t.height_m)
     return prims
