@@ -32,8 +32,9 @@ CYCLES = LEAVE + HOLD + 5
 @dataclass
 class Cycle:
     people: list[list[float]]
-    waiting: dict[str, dict[str, Any]]
+    waiting: dict[str, list[dict[str, Any]]]  # robot -> the plan's "waiting" entries for it
     starts: dict[str, list[str]] = field(default_factory=dict)  # robot -> tasks it began
+    status: dict[str, Any] = field(default_factory=dict)  # the status page's robot list
 
 
 @pytest.fixture(scope="module")
@@ -62,9 +63,11 @@ def run(tmp_path_factory) -> list[Cycle]:  # type: ignore[no-untyped-def]
             plan = loop.plan_json or {}
             record.append(Cycle(
                 people=list(loop.people or []),
-                waiting={w["robot"]: w for w in plan.get("waiting", [])},
+                waiting={r: [w for w in plan.get("waiting", []) if w["robot"] == r] for r in drivers
+                         if any(w["robot"] == r for w in plan.get("waiting", []))},
                 starts={n: [m.component_id for what, m in d.history[before[n]:]
-                            if what == "start" and m.kind == "move"] for n, d in drivers.items()}))
+                            if what == "start" and m.kind == "move"] for n, d in drivers.items()},
+                status=loop.status()["robots"]["robots"]))
     finally:
         loop.shutdown()
     return record
@@ -90,13 +93,15 @@ def test_the_person_keeps_only_the_robot_whose_workspace_they_are_in_from_its_ta
         assert run[n - 1].waiting == {}, f"cycle {n}: before they came nobody waits"
     for n in range(first, last + 1):
         cycle = run[n - 1]
-        south = cycle.waiting.get("cobot_1")
-        assert south is not None, f"cycle {n}: cobot_1 waits for the person"
-        x0, y0, x1, y1 = south["region"]
-        assert x0 <= HANDS[0] <= x1, f"cycle {n}: the region is where the person is"
-        north = set(cycle.waiting.get("cobot_2", {}).get("components", []))
-        assert north < set(south["components"]), f"cycle {n}: cobot_2 is kept from fewer tasks"
-        blocked = set(south["components"])
+        south = cycle.waiting.get("cobot_1", [])
+        assert south, f"cycle {n}: cobot_1 waits for the person"
+        assert any(w["region"][0] <= HANDS[0] <= w["region"][2] for w in south), (
+            f"cycle {n}: the region is where the person is")
+        blocked = {c for w in south for c in w["components"]}
+        north = {c for w in cycle.waiting.get("cobot_2", []) for c in w["components"]}
+        assert north < blocked, f"cycle {n}: cobot_2 is kept from fewer tasks"
+        shown = {c for w in cycle.status["cobot_1"]["waiting"] for c in w["components"]}
+        assert shown == blocked, f"cycle {n}: the status page says what cobot_1 waits for"
         assert not blocked & set(cycle.starts["cobot_1"]), f"cycle {n}: cobot_1 began a blocked task"
     during = [c for n in range(first, last + 1) for c in run[n - 1].starts["cobot_2"]]
     assert during, "cobot_2 keeps working while the person stands at cobot_1's side"
