@@ -12,7 +12,6 @@ those keeps that robot, and only that one, from the task.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 
 from appliance.execution.poses import INCH_M
@@ -41,13 +40,11 @@ def hull(points: Sequence[Point]) -> list[Point]:
     return lower[:-1] + upper[:-1]
 
 
-def grown(polygon: Sequence[Point], by: float, sides: int = 8) -> list[Point]:
-    """A convex polygon grown by `by` (each corner replaced by a small ring of points)."""
+def grown(polygon: Sequence[Point], by: float) -> list[Point]:
+    """A convex polygon grown by at least `by` on every side (corners squared off)."""
     if by <= 0:
         return list(polygon)
-    ring = [(by * math.cos(2 * math.pi * k / sides), by * math.sin(2 * math.pi * k / sides))
-            for k in range(sides)]
-    return hull([(x + dx, y + dy) for x, y in polygon for dx, dy in ring])
+    return hull([(x + dx, y + dy) for x, y in polygon for dx in (-by, by) for dy in (-by, by)])
 
 
 class Workspace:

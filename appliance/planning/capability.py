@@ -12,6 +12,8 @@ from appliance.design.model import Component, Design
 from appliance.planning.settings import RobotSettings, TeamSettings
 
 Coalition = frozenset[str]
+#: a robot's sweep for a task: its bounding box x0, y0, x1, y1 and the convex polygons
+_Sweep = tuple[float, float, float, float, Sequence[Sequence[Sequence[float]]]]
 
 
 @dataclass(frozen=True)
@@ -91,6 +93,8 @@ def touches(polygon: Sequence[Sequence[float]], region: Region, margin: float = 
     xs, ys = [p[0] for p in polygon], [p[1] for p in polygon]
     if max(xs) < x0 or min(xs) > x1 or max(ys) < y0 or min(ys) > y1:
         return False
+    if any(x0 <= p[0] <= x1 and y0 <= p[1] <= y1 for p in polygon):
+        return True  # a corner of the polygon is in the region
     box = ((x0, y0), (x1, y0), (x1, y1), (x0, y1))
     n = len(polygon)
     for i in range(n):  # separating axes: the polygon's edge normals (the box's are x and y)
@@ -168,7 +172,7 @@ class Capability:
         self.eligible_set = {cid: frozenset(r) for cid, r in self.eligible.items()}
         self._cache: dict[tuple[object, ...], tuple[Coalition, ...]] = {}
         self._reach: dict[tuple[str, Coalition], bool] = {}
-        self._sweeps: dict[tuple[str, str], Sequence[Sequence[Sequence[float]]]] = {}
+        self._sweeps: dict[tuple[str, str], _Sweep] = {}
 
     def zone_regions(self, zones: Iterable[str | Region]) -> list[Region]:
         """Person occupancy as regions; zone names resolve through the team's zones."""
@@ -194,18 +198,24 @@ class Capability:
                 hits.update({(robot, cid): near for robot in self.robots if near})
                 continue
             for robot in self.eligible[cid]:
-                sweep = self._sweep(robot, cid)
-                near = tuple(r for r in occupancy if any(touches(p, r, margin) for p in sweep))
+                bx0, by0, bx1, by1, sweep = self._sweep(robot, cid)
+                near = tuple(r for r in occupancy
+                             if bx0 <= r.x1 + margin and r.x0 - margin <= bx1 and by0 <= r.y1 + margin
+                             and r.y0 - margin <= by1 and any(touches(p, r, margin) for p in sweep))
                 if near:
                     hits[(robot, cid)] = near
         return Blocked(hits)
 
-    def _sweep(self, robot: str, cid: str) -> Sequence[Sequence[Sequence[float]]]:
-        key = (robot, cid)
-        if key not in self._sweeps:
+    def _sweep(self, robot: str, cid: str) -> _Sweep:
+        """The robot's sweep for the task with its bounding box (computed once)."""
+        hit = self._sweeps.get((robot, cid))
+        if hit is None:
             assert self.workspace is not None
-            self._sweeps[key] = self.workspace.sweep(robot, cid)
-        return self._sweeps[key]
+            polygons = self.workspace.sweep(robot, cid)
+            xs = [p[0] for poly in polygons for p in poly]
+            ys = [p[1] for poly in polygons for p in poly]
+            hit = self._sweeps[(robot, cid)] = (min(xs), min(ys), max(xs), max(ys), polygons)
+        return hit
 
     def _reaches(self, cid: str, coalition: Coalition) -> bool:
         """Whether every member reaches its own poses (always, without a workspace)."""
