@@ -72,12 +72,14 @@ class Blocked:
         """The robots a person keeps from this task."""
         return self._by_task.get(cid, frozenset())
 
-    def waits(self, tasks: Iterable[str]) -> list[tuple[str, Region, tuple[str, ...]]]:
-        """(robot, region, the tasks of `tasks` it keeps the robot from), by robot and region."""
-        wanted = set(tasks)
+    def waits(self, tasks: Iterable[str], going: Iterable[tuple[str, str]] = ()
+              ) -> list[tuple[str, Region, tuple[str, ...]]]:
+        """(robot, region, the tasks of `tasks` it keeps the robot from), by robot and region;
+        `going`: (robot, task) pairs under way, which finish (left out)."""
+        wanted, under_way = set(tasks), set(going)
         grouped: dict[tuple[str, Region], list[str]] = {}
         for (robot, cid), regions in self.hits.items():
-            if cid in wanted:
+            if cid in wanted and (robot, cid) not in under_way:
                 for region in regions:
                     grouped.setdefault((robot, region), []).append(cid)
         return [(r, reg, tuple(sorted(c))) for (r, reg), c in sorted(

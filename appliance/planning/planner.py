@@ -140,8 +140,9 @@ class Planner:
     ) -> Plan:
         """P_t from I_t and E_t; people (zone names or regions) and robots out of service.
 
-        working: robot -> (task it is on, cycles it still needs), from the executor; only
-        used to place new tasks (a robot about to finish gets the next one).
+        working: robot -> (task it is on, cycles it still needs), from the executor; used to
+        place new tasks (a robot about to finish gets the next one) and to let a task under
+        way finish when a person comes near (only the robot's next tasks wait for them).
         """
         self.t += 1
         delta = self.frontier.update(installed, held)  # held: misplaced, not to build on
@@ -163,6 +164,7 @@ class Planner:
         # full replanning re-solves from scratch on every change: nothing kept, no progress known
         fresh = self.method == "full_replanning"
         kept: dict[str, Coalition] = {}
+        going = {(r, c) for r, (c, _) in (working or {}).items()}  # tasks under way
         if not fresh:
             cap = self.capability
             for cid, coalition in prev.assignments.items():
@@ -170,7 +172,8 @@ class Planner:
                     continue
                 # Capabilities are static: with the same people and robots, P_{t-1} stays feasible.
                 if same_feasibility or (
-                    not coalition & blocked.robots(cid) and cap.feasible(cid, coalition, available)
+                    not {r for r in coalition & blocked.robots(cid) if (r, cid) not in going}
+                    and cap.feasible(cid, coalition, available)
                 ):
                     kept[cid] = coalition
         if fresh:
@@ -184,7 +187,7 @@ class Planner:
             if assignments.get(cid, empty) != prev.assignments.get(cid, empty)
         )
         plan = Plan(self.t, assignments, order, frontier, infeasible, replan, changed,
-                    tuple(blocked.waits(frontier)))
+                    tuple(blocked.waits(frontier, going)))
         self.plan = plan
         return plan
 

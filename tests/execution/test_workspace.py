@@ -61,6 +61,22 @@ def test_a_person_on_one_robots_approach_keeps_only_that_robot_from_the_tasks_th
     assert "stud_2" in after.assignments and after.waiting == ()
 
 
+def test_a_task_under_way_finishes_when_a_person_comes_near_only_the_next_ones_wait() -> None:
+    planner, _ = _planner()
+    before = planner.update({"bottom_plate"})
+    mine = before.tasks_of("cobot_1")[0]
+    at_south_stock = Region(110.0, -45.0, 130.0, -30.0)  # keeps cobot_1 from all its work
+    plan = planner.update({"bottom_plate"}, occupancy=[at_south_stock],
+                          working={"cobot_1": (mine, 2.0)})
+    assert plan.tasks_of("cobot_1") == [mine], "it finishes what it holds, and takes nothing new"
+    waits = [w for w in plan.to_json()["waiting"] if w["robot"] == "cobot_1"]
+    assert waits and all(mine not in w["components"] for w in waits)
+    assert plan.waiting == planner.update({"bottom_plate"}, occupancy=[at_south_stock],
+                                          working={"cobot_1": (mine, 1.0)}).waiting
+    idle = planner.update({"bottom_plate", mine}, occupancy=[at_south_stock])
+    assert not idle.tasks_of("cobot_1") and idle.tasks_of("cobot_2")  # done: now it waits
+
+
 def test_a_person_at_one_robots_stock_keeps_it_from_all_its_work_but_not_the_other() -> None:
     planner, _ = _planner()
     at_south_stock = Region(110.0, -45.0, 130.0, -30.0)
