@@ -237,6 +237,9 @@ class RobotQueue(py_trees.composites.Composite):
         self.order: dict[py_trees.behaviour.Behaviour, int] = {}
         self.context: dict[py_trees.behaviour.Behaviour, TaskContext] = {}
         self.recoveries: list[Recovery] = []
+        #: the plan lets a robot still travelling (Move) for a task of its own turn to a better one
+        self.preempt = False
+        self.preempted: list[str] = []  # components whose travel was dropped this way (in order)
 
     def enqueue(self, child: py_trees.behaviour.Behaviour, task: TaskContext, order: int) -> None:
         """Add a task subtree with its shared context and execution rank."""
@@ -286,12 +289,33 @@ class RobotQueue(py_trees.composites.Composite):
                 yield self
                 return
 
+    def _better(self, running: py_trees.behaviour.Behaviour) -> py_trees.behaviour.Behaviour | None:
+        """A better-ordered task of its own to turn to, if the robot only travels for this one alone.
+
+        The travel is lost (ActionModel: a Move just stops); the task stays queued with the
+        same coalition, so the plan is unchanged.
+        """
+        if not self.preempt or self.context[running].cooperative:
+            return None
+        first = running.children[0] if isinstance(running, py_trees.composites.Sequence) else None
+        if first is None or first.status is not Status.RUNNING or not isinstance(first, CobotAction) \
+                or first.motion.kind != "move":
+            return None
+        rank = self.order.get(running, 0)
+        better = [c for c in self.children if c.status is Status.INVALID
+                  and self.order.get(c, 0) < rank and not self.context[c].cooperative]
+        if not better:
+            return None
+        running.stop(Status.INVALID)
+        self.preempted.append(self.context[running].component_id)
+        return min(better, key=lambda c: self.order.get(c, 0))
+
     def _next(self) -> py_trees.behaviour.Behaviour | None:
         if self.recoveries:
             return self.recoveries[0]
         running = self.current_child
         if running is not None and running in self.children and running.status is Status.RUNNING:
-            return running
+            return self._better(running) or running
         for child in self.children:
             if child.status is Status.RUNNING:
                 return child

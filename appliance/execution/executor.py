@@ -127,6 +127,8 @@ class Executor:
                 task.ctx.reset()
                 report.retried.append(cid)
         self._plan_t = plan.t
+        for queue in self.queues.values():
+            queue.preempt = plan.preempt
         self.awaiting = {
             k: t for k, t in self.awaiting.items() if plan.assignments.get(k[0]) == k[1]
         }

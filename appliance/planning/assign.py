@@ -12,7 +12,7 @@ task that opens a long chain goes to whoever is free first.
 from __future__ import annotations
 
 import random
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from typing import Any
 
 from appliance.planning.actions import ActionModel
@@ -97,3 +97,25 @@ def _book(free: dict[str, float], coalition: Coalition, cycles: int) -> None:
     start = max(free[r] for r in coalition)
     for r in coalition:
         free[r] = start + cycles
+
+
+class Remaining:
+    """What bounds the rest of the assembly: its longest chain or its amount of work."""
+
+    def __init__(
+        self,
+        prereq: Mapping[str, tuple[str, ...]],
+        priority: Mapping[str, tuple[Any, ...]],
+        size: Callable[[str], int],
+        model: ActionModel,
+    ) -> None:
+        self.tail = {c: -int(priority[c][0]) for c in prereq}  # chain_priority's first key
+        # robot-cycles per task: its cycles times the robots of its smallest coalition
+        self.work = {c: model.task_cycles(size(c) > 1) * size(c) for c in prereq}
+        self.total = sum(self.work.values())
+
+    def chain_bound(self, frontier: Iterable[str], installed: Iterable[str], robots: int) -> bool:
+        """Whether the longest chain still ahead takes longer than the work left per robot."""
+        chain = max((self.tail[c] for c in frontier), default=0)
+        left = self.total - sum(self.work[c] for c in installed if c in self.work)
+        return robots > 0 and chain * robots > left

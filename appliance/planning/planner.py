@@ -9,7 +9,7 @@ from typing import Any, Literal
 
 from appliance.design.model import Design
 from appliance.planning.actions import ActionModel
-from appliance.planning.assign import chain_priority, place_new
+from appliance.planning.assign import Remaining, chain_priority, place_new
 from appliance.planning.capability import NOBODY, Blocked, Capability, Coalition, Region, Workspace
 from appliance.planning.frontier import Frontier, prerequisites_of
 from appliance.planning.settings import TeamSettings
@@ -32,6 +32,9 @@ class Plan:
     edit_distance: int = 0
     #: (robot, person's region, frontier tasks it keeps the robot from): the robot waits or works elsewhere
     waiting: tuple[tuple[str, Region, tuple[str, ...]], ...] = ()
+    #: the chain of work, not the amount, bounds the rest: a robot still travelling for a task
+    #: turns to a better-ordered one of its own (assignments unchanged; the travel is lost)
+    preempt: bool = False
 
     def workload(self, robots: Iterable[str]) -> dict[str, int]:
         """n_j^t: how many tasks of this plan each robot takes part in."""
@@ -52,6 +55,7 @@ class Plan:
         return {
             "t": self.t,
             "replanned": self.replanned,
+            "preempt": self.preempt,
             "edit_distance": self.edit_distance,
             "frontier": sorted(self.frontier),
             "assignments": [
@@ -108,9 +112,12 @@ class Planner:
         self.frontier = Frontier(prereq)
         cap, everyone = self.capability, frozenset(self.robots)
 
-        def coop(cid: str) -> bool:
+        def size(cid: str) -> int:
             options = cap.smallest_coalitions(cid, everyone)
-            return bool(options) and len(options[0]) > 1
+            return len(options[0]) if options else 1
+
+        def coop(cid: str) -> bool:
+            return size(cid) > 1
 
         # Tasks that open the longest chains of work go first (assign.chain_priority).
         self.priority = chain_priority(prereq, cap.mass, coop, self.model)
@@ -121,6 +128,7 @@ class Planner:
         }
         # full replanning starts from nothing each time: equally good robots are drawn at random
         self._rng = random.Random(seed) if method == "full_replanning" else None
+        self.bound = Remaining(prereq, self.priority, size, self.model)
         ranked = sorted(prereq, key=self.priority.__getitem__)
         self.rank = {cid: i for i, cid in enumerate(ranked)}
         self.plan: Plan = EMPTY_PLAN
@@ -186,8 +194,9 @@ class Planner:
             for cid in frontier & prev.frontier
             if assignments.get(cid, empty) != prev.assignments.get(cid, empty)
         )
+        preempt = self.bound.chain_bound(frontier, self.frontier.installed, len(available))
         plan = Plan(self.t, assignments, order, frontier, infeasible, replan, changed,
-                    tuple(blocked.waits(frontier, going)))
+                    tuple(blocked.waits(frontier, going)), preempt)
         self.plan = plan
         return plan
 

@@ -52,6 +52,8 @@ class ScenarioRow:
     reassigned_in_motion: Stat  # per run: tasks moved to another coalition while being worked on
     reassignment_cost: Stat  # robot-cycles lost by each such reassignment (all runs pooled)
     reassignment_recovery: Stat  # of those, robot-cycles of Let-go / Put-Back + Retreat
+    preempted_travel: Stat  # per run: travels a robot dropped for a more urgent task of its own
+    preemption_cost: Stat  # robot-cycles of travel each one lost
     cancelled_in_motion: Stat  # per run: tasks dropped (member put in or support taken) while worked on
     cancellation_cost: Stat  # robot-cycles lost by each such cancellation
 
@@ -94,6 +96,8 @@ def summarise(
         reassigned_in_motion=Stat.of([len(r.lost("reassigned")) for r in results]),
         reassignment_cost=Stat.of([c for r in results for c in r.lost("reassigned")]),
         reassignment_recovery=Stat.of([c for r in results for c in r.recovering("reassigned")]),
+        preempted_travel=Stat.of([len(r.lost("preempted")) for r in results]),
+        preemption_cost=Stat.of([c for r in results for c in r.lost("preempted")]),
         cancelled_in_motion=Stat.of([len(r.lost("cancelled")) for r in results]),
         cancellation_cost=Stat.of([c for r in results for c in r.lost("cancelled")]),
     )
@@ -122,11 +126,17 @@ def format_row(row: ScenarioRow) -> str:
 def format_moves(row: ScenarioRow) -> str:
     """One line on what taking tasks from working robots cost in this scenario ('' if none)."""
     moved, cost, back = row.reassigned_in_motion, row.reassignment_cost, row.reassignment_recovery
-    if not moved.mean:
-        return ""
-    return (f"{row.scenario}: {moved.mean:.1f} tasks per run taken from robots working on them, "
-            f"{cost.mean:.2f} robot-cycles lost each ({cost.mean - back.mean:.2f} work done, "
-            f"{back.mean:.2f} Let-go/Put-Back + Retreat), {moved.mean * cost.mean:.1f} per run")
+    parts = []
+    if moved.mean:
+        parts.append(f"{moved.mean:.1f} tasks per run taken from robots working on them, "
+                     f"{cost.mean:.2f} robot-cycles lost each ({cost.mean - back.mean:.2f} work "
+                     f"done, {back.mean:.2f} Let-go/Put-Back + Retreat), "
+                     f"{moved.mean * cost.mean:.1f} per run")
+    dropped = row.preempted_travel
+    if dropped.mean:
+        parts.append(f"{dropped.mean:.2f} travels per run dropped for a more urgent task of the "
+                     f"same robot, {row.preemption_cost.mean:.2f} robot-cycles each")
+    return f"{row.scenario}: " + "; ".join(parts) if parts else ""
 
 
 def format_table(rows: Sequence[ScenarioRow]) -> str:

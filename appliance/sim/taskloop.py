@@ -138,7 +138,13 @@ def run_episode(
             cost = back + sum(t - first for _, first in on)
             if cost:
                 result.disruptions.append((why, cost, back))
+        dropped = {r: len(q.preempted) for r, q in executor.queues.items()}
         report = executor.tick()
+        for robot, queue in executor.queues.items():  # travel dropped for a more urgent task
+            for cid in queue.preempted[dropped[robot]:]:
+                task, first = since.get(robot, ("", t))
+                if task == cid and t > first:
+                    result.disruptions.append(("preempted", t - first, 0))
         cycle[0] += 1.0
         expected = {c.component_id for c in report.completed}
         for done in report.completed:

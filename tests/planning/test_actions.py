@@ -167,3 +167,43 @@ def test_executor_tells_the_planner_how_many_cycles_each_robot_still_needs() -> 
     assert executor.working(model) == {"cobot_1": ("stud_1", 3.0), "cobot_2": ("bottom_plate", 3.0)}
     executor.tick()  # Move done, Pick running
     assert executor.working(model)["cobot_1"] == ("stud_1", 2.0)
+
+
+def _preempt_plan(assign: dict[str, set[str]], order: dict[str, int], preempt: bool) -> Plan:
+    return Plan(1, {c: frozenset(r) for c, r in assign.items()}, order, frozenset(assign),
+                preempt=preempt)
+
+
+@pytest.mark.parametrize("preempt", [True, False])
+def test_a_robot_travelling_for_a_task_turns_to_a_more_urgent_one_only_when_the_plan_says(preempt: bool) -> None:
+    executor, drivers, clock = _executor()
+    drivers["cobot_1"].durations = ActionDurations(move=2)  # still on its way at the next cycle
+    executor.update(_preempt_plan({"stud_5": {"cobot_1"}}, {"stud_5": 5}, preempt))
+    executor.tick()  # Move for stud_5 running
+    clock.now += 1
+    executor.update(_preempt_plan({"stud_5": {"cobot_1"}, "stud_1": {"cobot_1"}},
+                                  {"stud_5": 5, "stud_1": 1}, preempt))
+    executor.tick()
+    clock.now += 1
+    starts = _starts(drivers["cobot_1"])
+    assert executor.queues["cobot_1"].preempted == (["stud_5"] if preempt else [])
+    if preempt:  # the travel is lost, the task stays queued on the same robot
+        assert starts == [("move", "stud_5"), ("move", "stud_1")]
+        assert ("cancel", "move") in [(w, m.kind) for w, m in drivers["cobot_1"].history]
+        assert executor.tasks["stud_5"].ctx.coalition == {"cobot_1"}
+    else:
+        assert starts == [("move", "stud_5")]
+
+
+def test_a_robot_travelling_for_a_coalition_task_is_never_turned() -> None:
+    executor, drivers, clock = _executor()
+    executor.update(_preempt_plan({"stud_5": {"cobot_1"}, "bottom_plate": {"cobot_2", "cobot_1"}},
+                                  {"bottom_plate": 0, "stud_5": 5}, True))
+    executor.tick()  # both on the plate's Move
+    clock.now += 1
+    executor.update(_preempt_plan({"stud_5": {"cobot_1"}, "bottom_plate": {"cobot_2", "cobot_1"},
+                                   "stud_1": {"cobot_2"}}, {"bottom_plate": 2, "stud_5": 5, "stud_1": 1}, True))
+    for _ in range(2):
+        executor.tick()
+        clock.now += 1
+    assert executor.queues["cobot_2"].preempted == [] and executor.queues["cobot_1"].preempted == []

@@ -204,3 +204,16 @@ def test_full_replanning_re_solves_from_scratch_on_every_change_without_memory()
     minimal = Planner(design, make_team([11.0, 11.0]))
     before = minimal.update(set())
     assert all(minimal.update({"c0"}).assignments[c] == before.assignments[c] for c in before.frontier - {"c0"})
+
+
+def test_plan_lets_robots_turn_to_urgent_work_only_where_the_chain_bounds_the_rest() -> None:
+    design = provisional_design()
+    after_plate = {"bottom_plate"}
+    # three 9 kg robots: 84 robot-cycles left over 3 robots is less than the 31-cycle chain ahead
+    assert Planner(design, load_team("scalable")).update(after_plate).preempt
+    # two robots: the work per robot (42 cycles) bounds the rest, dropped travel would be lost
+    assert not Planner(design, load_team("homogeneous")).update(after_plate).preempt
+    chain = make_design([2.0] * 4, {1: [0], 2: [1], 3: [2]})  # one chain: always chain-bound
+    assert Planner(chain, make_team([11.0, 11.0])).update(set()).preempt
+    spread = make_design([2.0] * 8)  # eight independent studs, one robot: work-bound
+    assert not Planner(spread, make_team([11.0])).update(set()).preempt

@@ -162,7 +162,7 @@ def test_cli_human_mix_changes_the_random_policy_and_is_checked(tmp_path, capsys
     assert "25% installs" in out and "action model:" in out
 
 
-@pytest.mark.parametrize("team", ["homogeneous", "heterogeneous"])
+@pytest.mark.parametrize("team", ["homogeneous", "heterogeneous", "scalable"])
 def test_no_intervention_run_ends_within_ten_percent_of_the_exact_optimum(team: str) -> None:
     pytest.importorskip("ortools")
     from appliance.planning.optimal import optimal_schedule
