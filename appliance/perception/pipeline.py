@@ -4,9 +4,10 @@ Stages (each a pure function in its own module): geometry (pixels -> design rast
 heights), segmentation (6-D K-means + cluster scoring), primitives (gradient, Canny, Hough,
 merging, minimum-area rectangles), refinement (topology-aware), tracking, evidence.
 
-``settings.fast`` (default) segments the table region of the design raster with a
-subsampled K-means warm-started from the previous frame; ``fast=False`` is the paper's
-variant: K-means over every pixel of the full camera image, mapped to the raster afterwards.
+``settings.fast`` (default) is the product pipeline (design-partition rectangles);
+``fast=False`` is the paper's pipeline stage by stage (``paper.py``: 6-D K-means and cluster
+scoring, depth consistency per level, morphology, contours and minimum-area rectangles,
+topology-aware refinement).
 """
 
 from __future__ import annotations
@@ -24,10 +25,11 @@ from appliance.perception import partition as part
 from appliance.perception import primitives as prim
 from appliance.perception.evidence import component_evidence
 from appliance.perception.model import Perception, Rectangle
+from appliance.perception.paper import paper_rectangles
 from appliance.perception.profile import detect_profile
-from appliance.perception.refinement import refine, shape_of
+from appliance.perception.refinement import shape_of
 from appliance.perception.registration import Placement, registration
-from appliance.perception.segmentation import fill_holes, lab_image, segment
+from appliance.perception.segmentation import lab_image
 from appliance.perception.settings import PerceptionSettings
 from appliance.perception.surface import Surface, level_maps, measure_surface
 from appliance.perception.tracking import Tracker
@@ -62,81 +64,6 @@ def design_mask(design: Design, raster: geo.DesignRaster, grow_in: float = 1.0) 
 def member_tops_m(design: Design) -> list[float]:
     """The distinct top heights of the design's members, metres above the table."""
     return sorted({round(c.geometry.z_range[1] * INCH, 5) for c in design.components})
-
-
-def observe(frame: Frame, design: Design, settings: PerceptionSettings) -> Observation:
-    """Resample colour and height above the table onto the design raster (member-top plane)."""
-    import cv2
-
-    K, T = frame.camera.K(), frame.camera.T()
-    raster = geo.DesignRaster.around(design.extent(), settings.margin_in, settings.px_per_inch)
-    top = max(member_tops_m(design))
-    maps = geo.raster_maps(raster, K, T, top)
-    height_cam = geo.height_above_table(frame.depth_m(), K, T)
-    rgb = geo.to_raster(frame.color, maps)
-    height = geo.to_raster(height_cam, maps, nearest=True, fill=np.nan)
-    valid = np.isfinite(height)
-    smooth = cv2.medianBlur(np.nan_to_num(fill_holes(height, 5), nan=0.0).astype(np.float32), 5)
-    height = np.where(valid, smooth, np.nan).astype(np.float32)
-    h, w = frame.depth.shape
-    region = (maps[0] >= 0) & (maps[0] <= w - 1) & (maps[1] >= 0) & (maps[1] <= h - 1)
-    return Observation(raster, rgb, lab_image(rgb), height, region, design_mask(design, raster),
-                       {"maps": maps, "height_cam": height_cam})
-
-
-def _paper_mask(frame: Frame, design: Design, obs: Observation, settings: PerceptionSettings,
-                profile: str) -> tuple[np.ndarray, object]:
-    """The paper's variant: K-means over every camera pixel, then the mask onto the raster."""
-    import cv2
-
-    K, T = frame.camera.K(), frame.camera.T()
-    top = max(member_tops_m(design))
-    on_design = np.zeros(frame.depth.shape, np.uint8)
-    for c in design.components:
-        pts = np.c_[np.asarray(c.geometry.corners) * INCH, np.full(4, c.geometry.z_range[1] * INCH)]
-        cv2.fillPoly(on_design, [np.round(geo.project(pts, K, T)).astype(np.int32)], 1)
-    seg = segment(frame.color, obs.extras["height_cam"], np.ones(frame.depth.shape, bool),
-                  on_design.astype(bool), member_tops_m(design), settings.weights(profile),
-                  clusters=settings.clusters, samples=None, tol_m=settings.height_tol_in * INCH)
-    del top
-    mask = geo.to_raster(seg.mask.astype(np.uint8), obs.extras["maps"], nearest=True) > 0
-    return mask, seg
-
-
-class _Coverage:
-    """Mask share inside a design-inch polygon (the refinement's view of the raster)."""
-
-    def __init__(self, mask: np.ndarray, raster: geo.DesignRaster) -> None:
-        self.mask, self.raster = mask, raster
-
-    def __call__(self, corners_in: np.ndarray) -> float:
-        return prim.polygon_coverage(self.mask, self.raster.to_px(corners_in))
-
-
-def rectangles_from_mask(mask: np.ndarray, design: Design, raster: geo.DesignRaster,
-                         settings: PerceptionSettings) -> list[np.ndarray]:
-    """Primitives + refinement: the lumber mask to design-inch rectangles (4, 2)."""
-    ppi = raster.px_per_inch
-    widths = [shape_of(np.asarray(c.geometry.corners)).width for c in design.components]
-    edges = prim.edge_map(mask)
-    segs = prim.hough_segments(edges, min_length_px=3.0 * ppi, max_gap_px=2.5 * ppi,
-                               threshold=int(max(10, 2 * ppi)), polarity=prim.edge_polarity(mask, edges))
-    # In the raster, image rows run down: a design angle a is the raster angle -a.
-    angles = sorted({round(-shape_of(np.asarray(c.geometry.corners)).angle % 180.0, 2)
-                     for c in design.components})
-    segs = prim.snap_angles(segs, angles, tol_deg=4.0)
-    lines = prim.merge_collinear(segs, angle_tol_deg=3.0, offset_px=0.75 * ppi,
-                                 gap_px=settings.merge_gap_in * ppi, mask=mask)
-    lines = prim.snap_angles(lines, angles, tol_deg=2.0)
-    rects_px = prim.pair_rectangles(
-        lines, mask, min_width_px=0.6 * min(widths) * ppi,
-        max_width_px=(max(widths) + settings.width_tol_in) * ppi,
-        min_length_px=0.5 * settings.min_member_in * ppi, min_coverage=0.7)
-    rects = [raster.to_design(r) for r in rects_px]
-    return refine(rects, design, _Coverage(mask, raster), _Coverage(
-        design_mask(design, raster, 0.5), raster), width_tol=settings.width_tol_in,
-        min_length=settings.min_member_in, max_gap=settings.merge_gap_in,
-        split_min_coverage=settings.split_min_coverage)
 
 
 def _rect_stats(corners: np.ndarray, obs: Observation) -> dict:
@@ -219,8 +146,8 @@ def perceive(frame: Frame, design: Design, settings: PerceptionSettings | None =
     """The whole perception stage for one frame; ``tracker`` keeps ids stable over frames.
 
     ``settings.fast`` (default) is the product pipeline (true-position heights per member
-    level, design-partition rectangles); ``fast=False`` is the paper's variant (full-image
-    6-D K-means, gradient/Canny/Hough primitives, topology-aware refinement). ``state``
+    level, design-partition rectangles); ``fast=False`` is the paper's pipeline
+    (``paper.py``). ``state``
     (default: the tracker's memory) carries the previous frame's K-means centres.
     """
     import cv2
@@ -267,14 +194,13 @@ def perceive(frame: Frame, design: Design, settings: PerceptionSettings | None =
         rects = _product_rectangles(design, surf, raster, region, settings, moved)
         mask_share = float(np.mean([surf.at[lv].mean() for lv in surf.levels[1:]]))
         times["segmentation_rectangles"] = (time.perf_counter() - t) * 1000
-    else:
-        obs = observe(frame, design, settings)
-        mask, _ = _paper_mask(frame, design, obs, settings, profile)
-        times["segmentation"] = (time.perf_counter() - t) * 1000
-        t = time.perf_counter()
-        rects = rectangles_from_mask(mask, design, obs.raster, settings)
-        mask_share = float(mask.mean())
-        times["primitives_refinement"] = (time.perf_counter() - t) * 1000
+    else:  # the paper's pipeline (appliance/perception/paper.py)
+        centre = -T[:3, :3].T @ T[:3, 3]  # the camera in the design frame (the solved pose)
+        paper = paper_rectangles(design, surf, lab, raster, region, on_design, settings, profile,
+                                 centre)
+        rects = paper.rectangles
+        mask_share = float(paper.mask.mean())
+        times["paper_pipeline"] = (time.perf_counter() - t) * 1000
     t = time.perf_counter()
     obs_out = Observation(raster, rgb, lab, surf.surface, region, on_design)
     if tracker is not None:

@@ -208,11 +208,12 @@ def member_sizes(design: Design) -> list[tuple[float, float]]:
 
 def plausible(rect: np.ndarray, sizes: list[tuple[float, float]], width_tol: float,
               min_length: float) -> bool:
-    """Some design member has this rectangle's width and at least its length."""
+    """Some design member has this rectangle's width and at least its length (a rectangle
+    around a member whose ends are cut at an angle, a brace, runs up to a width longer)."""
     s = shape_of(rect)
     if s.length < min_length:
         return False
-    return any(abs(s.width - w) <= width_tol and s.length <= length + 2 * width_tol
+    return any(abs(s.width - w) <= width_tol and s.length <= length + 2 * width_tol + w
                for w, length in sizes)
 
 

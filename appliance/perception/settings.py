@@ -108,6 +108,14 @@ class PerceptionSettings(_S):
     min_member_in: float = Field(6.0, gt=0, le=120, description="shortest rectangle kept, inches")
     width_tol_in: float = Field(1.0, gt=0, le=12, description="width slack vs. design members")
     merge_gap_in: float = Field(8.0, ge=0, le=48, description="largest gap bridged between fragments")
+    paper_strip_in: float = Field(
+        8.0, gt=0, le=48, description="paper pipeline: line opening along member axes, inches")
+    paper_below_in: float = Field(
+        0.6, gt=0, le=6, description="paper pipeline: tolerance below a member top of the "
+        "height averaged along the member, in")
+    paper_min_share: float = Field(
+        0.5, gt=0, le=1, description="paper pipeline: shortest strip kept, share of the "
+        "shortest design member of its level and orientation")
     split_min_coverage: float = Field(0.6, gt=0, le=1, description="mask share a split piece needs")
     low_tol_in: float = Field(0.8, gt=0, le=6, description="tolerance below a member top, in")
     depth_offset: bool = Field(True, description="estimate and remove the depth-to-design shift")

@@ -3,6 +3,7 @@ import numpy as np
 from appliance.perception.image import render_perception_image
 from appliance.perception.pipeline import perceive
 from appliance.perception.refinement import intersection, polygon_area
+from appliance.perception.scoring import score_frame
 from appliance.perception.settings import PerceptionSettings
 from appliance.perception.tracking import Tracker
 from tests.perception.conftest import MISSING
@@ -48,9 +49,12 @@ def test_person_over_members_reads_as_occluded_not_absent(design, occluded_frame
     assert ev["stud_8"].occluded > 0.2 and ev["stud_8"].at_table < 0.05
 
 
-def test_fast_and_paper_variants_agree(design, frame):
+def test_paper_pipeline_finds_the_members_and_agrees_with_the_fast_one(design, frame, installed):
     fast = perceive(frame, design, profile="indoor")
     paper = perceive(frame, design, PerceptionSettings(fast=False), profile="indoor")
+    truth = {"installed": sorted(installed), "visible": {"window_1_header_layer_1": 0.0}}
+    score, details = score_frame(design, paper, truth)  # braces, plates, the trimmer pairs
+    assert score.recall >= 0.95 and score.precision >= 0.9, details
     assert abs(len(fast.rectangles) - len(paper.rectangles)) <= 3
     a = {e.component_id: e.at_top for e in fast.evidence}
     b = {e.component_id: e.at_top for e in paper.evidence}
