@@ -42,7 +42,13 @@ from appliance.perception import refinement as ref
 from appliance.perception.evidence import lumber_model, lumber_pixels
 from appliance.perception.geometry import INCH, DesignRaster
 from appliance.perception.refinement import intersection, polygon_area, shape_of
-from appliance.perception.segmentation import assign, features, fill_holes, kmeans
+from appliance.perception.segmentation import (
+    assign,
+    features,
+    fill_holes,
+    kmeans,
+    score_clusters,
+)
 from appliance.perception.settings import PerceptionSettings, ProfileWeights
 from appliance.perception.surface import Surface, level_tolerance
 
@@ -92,14 +98,7 @@ def strip_kinds(design: Design, levels: list[float], share: float,
 def select_clusters(labels: np.ndarray, k: int, at_member: np.ndarray, lumber: np.ndarray,
                     on_design: np.ndarray, w: ProfileWeights) -> list[int]:
     """The clusters of structural material: mostly at a member-top height, scored."""
-    n = np.bincount(labels, minlength=k).astype(float)
-    safe = np.maximum(n, 1)
-    depth = np.bincount(labels, weights=at_member, minlength=k) / safe
-    colour = np.bincount(labels, weights=lumber, minlength=k) / safe
-    pos = np.bincount(labels, weights=on_design, minlength=k) / safe
-    total = w.score_color + w.score_depth + w.score_position or 1.0
-    score = (w.score_color * colour + w.score_depth * depth + w.score_position * pos) / total
-    score[n < 20] = 0.0
+    score, depth = score_clusters(labels, k, at_member, lumber, on_design, w)
     return [c for c in range(k) if depth[c] >= 0.3 and score[c] >= 0.35]
 
 

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 INDOOR, OUTDOOR, SEED = 16, 8, 5
-PAPER_FRAMES = 3
+NAMES = ("indoor_clean", "indoor_cluttered", "outdoor_clean")
 
 
 def _design():
@@ -86,10 +86,11 @@ def main() -> None:
     folder = dataset_dir(design)
     scores: dict[str, Score] = {}
     cal_err, fast_cpu, fast_wall, paper_cpu, paper_wall, profiles = [], [], [], [], [], []
-    paper_score = Score()
+    paper_scores: dict[str, Score] = {}
     refused: list[str] = []
     unsure: list[bool] = []
     trackers: dict[str, Tracker] = {}
+    paper_trackers: dict[str, Tracker] = {}
     cal_ms: list[float] = []
     try:  # warm up (imports, the ArUco detector): the timed calibrations start from scratch
         calibrate(read_frame_dir(next(p for p in sorted(folder.iterdir()) if p.is_dir())), workcell)
@@ -117,21 +118,28 @@ def main() -> None:
         profiles.append(p.profile == truth["setting"])
         unsure.append(not (p.model_dump().get("profile_auto") or {}).get("sure", True))
         scores[name] = scores.get(name, Score()) + score_frame(design, p, truth)[0]
-        if len(paper_cpu) < PAPER_FRAMES and len(truth["installed"]) >= 10:
-            slow = PerceptionSettings(fast=False)
-            pp, c_ms, w_ms = _timed(perceive, frame, design, slow, profile=truth["setting"])
-            paper_cpu.append(c_ms)
-            paper_wall.append(w_ms)
-            paper_score = paper_score + score_frame(design, pp, truth)[0]
-    for name in ("indoor_clean", "indoor_cluttered", "outdoor_clean"):
+        slow = PerceptionSettings(fast=False)  # the paper's pipeline on the same frame
+        pp, c_ms, w_ms = _timed(perceive, frame, design, slow, tracker=paper_trackers.setdefault(
+            name, Tracker()), profile=p.profile)
+        paper_cpu.append(c_ms)
+        paper_wall.append(w_ms)
+        paper_scores[name] = paper_scores.get(name, Score()) + score_frame(design, pp, truth)[0]
+    for name in NAMES:
         s = scores.get(name, Score())
         print(f"perception_recall_{name}: {100 * s.recall:.1f} % (target >= 98)")
         print(f"perception_precision_{name}: {100 * s.precision:.1f} % (target >= 95)")
+    for name in NAMES:
+        s = paper_scores.get(name, Score())
+        target = " (target >= 90)" if name == "indoor_clean" else " (baseline)"
+        print(f"perception_paper_recall_{name}: {100 * s.recall:.1f} %{target}")
+        print(f"perception_paper_precision_{name}: {100 * s.precision:.1f} % (baseline)")
     total = sum(scores.values(), Score())
     print(f"perception_recall_all: {100 * total.recall:.1f} % (target >= 98; {total.hit}/{total.want})")
     print(f"perception_precision_all: {100 * total.precision:.1f} % (target >= 95; {total.good}/{total.total})")
-    print(f"perception_paper_recall: {100 * paper_score.recall:.1f} % (baseline, {len(paper_cpu)} frames)")
-    print(f"perception_paper_precision: {100 * paper_score.precision:.1f} % (baseline)")
+    paper = sum(paper_scores.values(), Score())
+    print(f"perception_paper_recall_all: {100 * paper.recall:.1f} % (baseline; {paper.hit}/{paper.want})")
+    print(f"perception_paper_precision_all: {100 * paper.precision:.1f} % (baseline; "
+          f"{paper.good}/{paper.total})")
     print(f"calibration_error_p50: {statistics.median(cal_err):.3f} in (target < 0.25)")
     print(f"calibration_error_max: {max(cal_err):.3f} in (target < 0.25)")
     print(f"calibration_refused: {len(refused)} of {len(profiles)} frames (markers hidden; true pose used)")
