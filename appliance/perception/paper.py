@@ -209,7 +209,7 @@ def fit_rectangles(cells: np.ndarray, share: float = 0.5, step_px: float = 24.0,
     d = np.array([np.cos(th), np.sin(th)])
     nrm = np.array([-d[1], d[0]])
     rel = cells - np.array([cx, cy], np.float32)
-    u, v = rel @ d, np.round(rel @ nrm).astype(int)
+    u, v = rel @ d, np.floor(rel @ nrm + 0.5).astype(int)  # not round: .5 goes to even
     v0 = int(v.min())
     counts = np.bincount(v - v0)
     on = counts >= share * np.percentile(counts[counts > 0], 75)
@@ -225,7 +225,7 @@ def fit_rectangles(cells: np.ndarray, share: float = 0.5, step_px: float = 24.0,
         if b1 - b0 + 1 < min_bins:
             continue
         sel = (v - v0 >= b0) & (v - v0 <= b1)
-        ext = _extent(np.round(u[sel]).astype(int), share)
+        ext = _extent(np.floor(u[sel] + 0.5).astype(int), share)
         if ext is None:
             continue
         (p0, p1), (q0, q1) = ext, (v0 + b0 - 0.5, v0 + b1 + 0.5)
