@@ -6,6 +6,8 @@ Perception is not what these tests are about, so the estimator takes the table's
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
+
 import numpy as np
 
 from appliance.camera.errors import CameraDisconnectedError
@@ -65,16 +67,18 @@ def build_test_services(config: AppConfig, design: Design) -> Services:
     """Real planning and execution around the truth camera (crew off unless configured)."""
     from appliance.execution.driver import open_driver
     from appliance.execution.executor import Executor
+    from appliance.execution.targets import build_targets
     from appliance.planning.frontier import frontier_from_scratch, prerequisites_of
     from appliance.planning.planner import Planner
     from appliance.state.events import DetectEvent, detect_event
 
     world = SimWorld(design, config.service.sim_crew)
-    drivers = {}
-    for robot in config.team.robots:
-        drivers[robot.name] = open_driver(robot, config.execution, clock=world.clock)
-        drivers[robot.name].connect()
-    executor = ExecutionAdapter(Executor(drivers, design), drivers, world)
+    drivers = {r.name: open_driver(r, config.execution, clock=world.clock) for r in config.team.robots}
+    with ThreadPoolExecutor(len(drivers)) as pool:  # robots connect side by side, as in the service
+        list(pool.map(lambda d: d.connect(), drivers.values()))
+    targets = build_targets(design, config.team, config.execution)  # each robot's base frame
+    executor = ExecutionAdapter(Executor(drivers, design, targets, liveness=config.execution.liveness),
+                                drivers, world)
     world.executor = executor
     ids = set(design.ids())
     prereq = prerequisites_of(design)

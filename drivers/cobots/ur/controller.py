@@ -86,6 +86,7 @@ class Controller:
         self.last_target: list[float] | None = None
         self.free_tcp: list[float] | None = None  # where a free move left the TCP
         self.events: list[Event] = []
+        self.silent_until = 0.0  # a cable pulled: nothing in or out on the network until then
         self.started = self.clock()
         self._cache: tuple[float, np.ndarray] | None = None
 
@@ -95,6 +96,15 @@ class Controller:
         self.events.append(Event(round(self.clock() - self.started, 4), what, detail))
         del self.events[:-200]
         log.info("%s %s %s", self.serial, what, detail)
+
+    def silence(self, seconds: float) -> None:
+        """Go quiet on every port for `seconds` without closing a connection (a cable pulled)."""
+        self.silent_until = self.clock() + seconds
+        self.note("network", f"silent for {seconds:g} s (connections stay open)")
+
+    def silent(self) -> bool:
+        """Whether the network is cut now (nothing sent, client data lost)."""
+        return self.clock() < self.silent_until
 
     def ready_for_motion(self) -> bool:
         """Powered, brakes released and no safety stop: a program may move the arm."""
@@ -288,6 +298,7 @@ class Controller:
             self.robot_mode = p.RUNNING
             self.digital_out = 0
             self.last_target = None
+            self.silent_until = 0.0
             self.arm.tcp = np.eye(4)
             self.note("twin reset")
 
@@ -342,7 +353,8 @@ class Controller:
             self.tool_changed_at = self.clock()
         value = int(values.get(name, 0))
         self.digital_out = (self.digital_out & ~(mask << shift)) | ((value & mask) << shift)
-        self.note("digital output", f"{name} mask {mask:#x} value {value:#x}")
+        at = [round(v, 4) for v in self.tcp()[:3]]
+        self.note("digital output", f"{name} mask {mask:#x} value {value:#x} at {at}")
 
     def digital_inputs(self) -> int:
         """Digital input bits: tool inputs 0/1 (bits 16/17) follow the gripper's outputs."""
@@ -416,7 +428,7 @@ class Controller:
                 "last_target": self.last_target,
                 "tool_out": [(self.digital_out >> 16) & 1, (self.digital_out >> 17) & 1],
                 "watchdogs": [wd.__dict__ for wd in self.watchdogs],
-                "events": [e.__dict__ for e in self.events[-40:]],
+                "events": [e.__dict__ for e in self.events[-120:]],
             }
 
 

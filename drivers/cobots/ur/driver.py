@@ -4,6 +4,8 @@ The worker kicks the controller's RTDE watchdog (so the controller stops the pro
 the arm, when the box dies or the link drops), reads the robot state, and runs each motion
 as async moveJ/moveL segments and gripper I/O. Protective stops, e-stops and faults read
 back from RTDE as typed errors; a state older than `lost_after_s` means the robot is lost.
+ur-rtde itself runs in a child process per robot (linkproc.py): its crashes and hangs on a
+lost link end that process, not the service.
 """
 
 from __future__ import annotations
@@ -35,7 +37,8 @@ from appliance.execution.poses import Pose
 from appliance.execution.settings import ExecutionSettings, URSettings
 from appliance.planning.settings import RobotSettings
 from drivers.cobots.ur import protocol as p
-from drivers.cobots.ur.link import Snapshot, URLink, safety_error
+from drivers.cobots.ur.link import Snapshot, safety_error
+from drivers.cobots.ur.linkproc import LinkProcess
 from drivers.cobots.ur.twins import Twin, twin_host
 
 _MODES = {
@@ -93,7 +96,7 @@ class URCobot(CobotDriver):
         self.lock = threading.Lock()
         self.requests: queue.Queue[tuple[str, Any]] = queue.Queue()
         self.worker: threading.Thread | None = None
-        self.link: URLink | None = None
+        self.link: LinkProcess | None = None
         self.identity: dict[str, Any] = {}
         self._handle = 0
 
@@ -116,7 +119,7 @@ class URCobot(CobotDriver):
             return
         if self.twin is not None:
             self.twin.start()
-        link = URLink(self.name, self.host, self.s)
+        link = LinkProcess(self.name, self.host, self.s)
         link.open(timeout_s if timeout_s is not None else self.s.connect_timeout_s)
         self.link, self.identity = link, dict(link.identity)
         with self.lock:
@@ -259,7 +262,7 @@ class URCobot(CobotDriver):
             if job.state is MotionState.RUNNING:
                 job.state, job.reason, job.error = MotionState.FAILED, error.message, error
 
-    def _refresh(self, link: URLink) -> Snapshot | None:
+    def _refresh(self, link: LinkProcess) -> Snapshot | None:
         """Read the controller's state; the robot error it implies."""
         if not link.connected():
             return None
@@ -279,7 +282,7 @@ class URCobot(CobotDriver):
             sh.error = error
         return snap
 
-    def _run(self, link: URLink, requests: queue.Queue[tuple[str, Any]]) -> None:
+    def _run(self, link: LinkProcess, requests: queue.Queue[tuple[str, Any]]) -> None:
         period = 1.0 / self.s.keepalive_hz
         next_kick = 0.0
         job: _Job | None = None
@@ -328,7 +331,7 @@ class URCobot(CobotDriver):
                 self.shared.fresh_at = -1e9
                 self._fail_running(self.shared.error)
 
-    def _reset(self, link: URLink, done: Future[None]) -> None:
+    def _reset(self, link: LinkProcess, done: Future[None]) -> None:
         with self.lock:
             error = self.shared.error
         try:
@@ -350,7 +353,7 @@ class URCobot(CobotDriver):
             if job.state is MotionState.RUNNING:
                 job.state, job.reason, job.error = state, reason, error
 
-    def _advance(self, link: URLink, job: _Job, snap: Snapshot) -> _Job | None:
+    def _advance(self, link: LinkProcess, job: _Job, snap: Snapshot) -> _Job | None:
         """Run the job's current segment; the job while it is still running."""
         if job.state is not MotionState.RUNNING:
             return None
@@ -395,7 +398,7 @@ class URCobot(CobotDriver):
                 return None
         return job
 
-    def _grip(self, link: URLink, job: _Job, snap: Snapshot, closed: bool, now: float) -> _Job | None:
+    def _grip(self, link: LinkProcess, job: _Job, snap: Snapshot, closed: bool, now: float) -> _Job | None:
         if not job.issued:
             link.grip(closed)
             job.issued, job.step_t = True, now

@@ -7,7 +7,8 @@ and RTDE (30004) at `--host`, each port shifted by `--port-base`. ur-rtde connec
 port numbers, so two emulators for ur-rtde differ by address (127.0.0.2, 127.0.0.3, ...), all
 loopback. The twin's own control port (default 30010) takes one command per line and answers
 one JSON line: `state`, `protective_stop`, `estop`, `estop system`, `estop release`,
-`drop [seconds]` (cut every connection and refuse new ones), `remote on|off`, `fault`,
+`drop [seconds]` (cut every connection and refuse new ones), `silence seconds` (a cable
+pulled: nothing sent, client data lost, connections stay open), `remote on|off`, `fault`,
 `reset` (back to the start state: powered, home pose; for test rigs).
 """
 
@@ -126,6 +127,8 @@ class Emulator:
                 ctl.emergency_stop(system=rest[:1] == ["system"])
         elif head == "drop":
             self.drop(float(rest[0]) if rest else 0.0)
+        elif head == "silence":
+            ctl.silence(float(rest[0]))
         elif head == "reset":
             self.ctl.reset_twin()
             if self.refusing_until:

@@ -74,6 +74,14 @@ def safety_error(robot: str, safety_mode: int, robot_mode: int) -> CobotError | 
     return None
 
 
+def grip_confirmed(settings: URSettings, snap: Snapshot, closed: bool) -> bool:
+    """The gripper's input in this state reads `closed` (True when no input is configured)."""
+    if settings.gripper_input is None:
+        return True
+    bit = settings.gripper_input + (16 if settings.gripper_io == "tool" else 0)
+    return bool(snap.digital_in >> bit & 1) == closed
+
+
 class URLink:
     """Dashboard + RTDE receive/control/IO for one UR controller at `host`."""
 
@@ -236,10 +244,7 @@ class URLink:
 
     def grip_confirmed(self, snap: Snapshot, closed: bool) -> bool:
         """The gripper's input reads the commanded state (True when no input is configured)."""
-        if self.s.gripper_input is None:
-            return True
-        bit = self.s.gripper_input + (16 if self.s.gripper_io == "tool" else 0)
-        return bool(snap.digital_in >> bit & 1) == closed
+        return grip_confirmed(self.s, snap, closed)
 
     def close(self) -> None:
         """Stop the control script and disconnect everything (ur-rtde waits 0.5 s per link)."""

@@ -178,6 +178,8 @@ class RtdeSession:
         if recipe is None:
             self._send(p.text_message(f"data package for unknown input recipe {payload[0]}", level=0))
             return
+        if self.ctl.silent():
+            return  # lost on the pulled cable: the controller never hears it
         names, types, st = recipe
         values = p.unflatten(st.unpack(payload[1 : 1 + st.size]), types)
         self.ctl.apply_inputs(dict(zip(names, values, strict=True)))
@@ -189,6 +191,9 @@ class RtdeSession:
             if self.closed.is_set() or self.output is None:
                 if self.output is None:
                     self.closed.wait(0.01)
+                continue
+            if self.ctl.silent():
+                self.closed.wait(0.01)
                 continue
             recipe, names, _types, st = self.output
             body = st.pack(*p.flatten(self.ctl.outputs(names)))
@@ -298,6 +303,8 @@ def serve_dashboard(ctl: Controller, conn: socket.socket) -> None:
     conn.sendall(b"Connected: Universal Robots Dashboard Server\n")
 
     def answer(line: str) -> str | None:
+        while ctl.silent():  # TCP delivers the command once the cable is back
+            time.sleep(0.01)
         reply = dashboard_answer(ctl, line)
         if reply is None:
             conn.sendall(b"Disconnected\n")
@@ -367,7 +374,8 @@ def _primary_stream(ctl: Controller, conn: socket.socket) -> None:
     """Robot state at 10 Hz on the primary/secondary ports (dropped when the client stops reading)."""
     try:
         while True:
-            conn.sendall(_robot_mode_package(ctl))
+            if not ctl.silent():
+                conn.sendall(_robot_mode_package(ctl))
             time.sleep(0.1)
     except OSError:
         return

@@ -7,6 +7,7 @@ import signal
 import subprocess
 import sys
 from collections.abc import Iterator
+from pathlib import Path
 
 import pytest
 
@@ -48,6 +49,19 @@ def rig(emulator: EmulatorProcess) -> Iterator[URRig]:
     emulator("reset")
 
 
+def _link_processes(host: str) -> list[int]:
+    """Pids of ur-rtde link processes (drivers.cobots.ur.linkproc) talking to `host`."""
+    pids = []
+    for cmdline in Path("/proc").glob("[0-9]*/cmdline"):
+        try:
+            args = cmdline.read_bytes().split(b"\0")
+        except OSError:
+            continue
+        if b"drivers.cobots.ur.linkproc" in args and host.encode() in args:
+            pids.append(int(cmdline.parent.name))
+    return pids
+
+
 def _events(emu: EmulatorProcess) -> list[str]:
     return [f"{e['what']} {e['detail']}" for e in emu("state")["events"]]
 
@@ -61,11 +75,12 @@ def test_box_sigkilled_mid_motion_and_the_controller_stops_the_arm(emulator: Emu
         assert wait_for(lambda: emulator("state")["moving"], 3.0)
         os.kill(box.pid, signal.SIGKILL)
         box.wait(timeout=5)
-        # the watchdog (4 Hz in this box) stops the program, then the arm decelerates
+        # the box's ur-rtde process stops the arm and leaves; the watchdog (4 Hz in this box)
+        # stops the program too (alone, it would stop the arm a period later)
         assert wait_for(lambda: not emulator("state")["moving"], 1.0)
-        state = emulator("state")
-        assert state["runtime_state"] == "STOPPED"
+        assert wait_for(lambda: emulator("state")["runtime_state"] == "STOPPED", 1.0)
         assert any(e.startswith("watchdog input_int_register_0 not updated") for e in _events(emulator))
+        assert wait_for(lambda: not _link_processes(emulator.host), 3.0)  # no orphan holds the RTDE inputs
     finally:
         box.kill()
         box.wait()

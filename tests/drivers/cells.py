@@ -1,0 +1,157 @@
+"""Three robots of one kind for the live loop, and what their own side (the peer) saw.
+
+`canopen`: CiA 402 twins (LocalNode, shipped EDS) each on its own canopen Network of an
+in-process python-can virtual bus. `ur`: ur-rtde against three emulator processes on their
+own loopback addresses. The loop drives them through `execution` settings, as a site would.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+from appliance.execution.settings import ActionDurations, ExecutionSettings, LivenessSettings
+
+ROBOTS = ("cobot_1", "cobot_2", "cobot_3")
+#: the faults of issue 12, per kind: what the robot's own side does
+FAULTS = ("heartbeat", "stop", "drop")
+LIVENESS = LivenessSettings(sync_timeout=2.0, motion_timeout_factor=3.0)
+
+
+@dataclass(frozen=True)
+class Grip:
+    """The gripper closing or opening, as the robot's own side recorded it (its clock)."""
+
+    t: float
+    closed: bool
+    at: tuple[float, ...]  # where (x, y, z in the robot's base frame, m)
+
+
+class Cell(Protocol):
+    """The robots' side of a cell under test."""
+
+    kind: str
+    execution: ExecutionSettings
+    lost_within_s: float  # how soon the box must see a silent robot as lost
+
+    def inject(self, robot: str, fault: str) -> None: ...
+    def moving(self, robot: str) -> bool: ...
+    def grips(self, robot: str) -> list[Grip]: ...
+    def stopped_why(self, robot: str) -> str: ...
+    def close(self) -> None: ...
+
+
+class CanopenCell:
+    """CiA 402 twins on their own Networks (the robots' cables), the box on the same virtual bus."""
+
+    kind = "canopen"
+
+    def __init__(self, robots: tuple[str, ...] = ROBOTS) -> None:
+        from tests.drivers.canopen_rig import CanopenRig
+
+        self.rig = CanopenRig(robots, heartbeat_ms=150, speed_mps=6.0, connect=False,
+                              box_timeout_ms=400)
+        self.lost_within_s = 2 * self.rig.heartbeat_s + 0.2  # two periods, plus scheduling slack
+        self.execution = ExecutionSettings(
+            driver="canopen", canopen=self.rig.settings, liveness=LIVENESS,
+            durations_s=ActionDurations(move=1.0, pick=1.0, install=1.0, co_pick=1.0,
+                                        co_install=1.0, release=1.0, put_back=1.0, retreat=1.0))
+
+    def inject(self, robot: str, fault: str) -> None:
+        """heartbeat: the node goes silent; stop: a drive fault (EMCY 5530h); drop: cable pulled."""
+        if fault == "drop":
+            self.rig.unplug(robot)
+        else:
+            self.rig.twins[robot].inject({"heartbeat": "lost", "stop": "fault"}[fault])
+
+    def moving(self, robot: str) -> bool:
+        return self.rig.twins[robot].moving
+
+    def grips(self, robot: str) -> list[Grip]:
+        """Set-points that close (1) or open (2) the gripper at their target."""
+        return [Grip(e["t"], e["grip"] == 1, tuple(e["target"][:3])) for e in self.rig.twins[robot].events
+                if e["kind"] == "motion" and e["grip"] in (1, 2)]
+
+    def stopped_why(self, robot: str) -> str:
+        """The twin's own record of stopping mid-motion (empty if it never did)."""
+        stops = [e["text"] for e in self.rig.twins[robot].events if e["kind"] == "stopped"]
+        return stops[-1] if stops else ""
+
+    def close(self) -> None:
+        self.rig.close()
+
+
+class URCell:
+    """ur-rtde against one emulator process per robot (shared by a module's tests, reset each time)."""
+
+    kind = "ur"
+
+    def __init__(self, emulators: dict[str, Any]) -> None:
+        from tests.drivers.ur.rig import FAST
+
+        self.emulators = emulators
+        settings = FAST.model_copy(update={"speed_l": 3.0, "accel_l": 15.0, "speed_j": 3.0,
+                                           "accel_j": 15.0, "grip_s": 0.2, "gripper_input": None})
+        self.lost_within_s = settings.lost_after_s + 0.3
+        self.execution = ExecutionSettings.model_validate({
+            "driver": "ur", "ur": settings.model_dump(), "liveness": LIVENESS.model_dump(),
+            "robots": {r: {"host": e.host} for r, e in emulators.items()}})
+        for emu in emulators.values():
+            emu("reset")
+
+    def inject(self, robot: str, fault: str) -> None:
+        """heartbeat: the controller goes quiet (cable pulled, no FIN); stop: a protective stop;
+        drop: every connection cut and refused for 3 s."""
+        self.emulators[robot]({"heartbeat": "silence 3", "stop": "protective_stop",
+                               "drop": "drop 3"}[fault])
+
+    def _state(self, robot: str) -> dict[str, Any]:
+        return self.emulators[robot]("state")
+
+    def moving(self, robot: str) -> bool:
+        return bool(self._state(robot)["moving"])
+
+    def grips(self, robot: str) -> list[Grip]:
+        """The gripper's tool output switching, at the controller's own TCP."""
+        out = []
+        for event in self._state(robot)["events"]:
+            found = re.match(r"tool_digital_output mask \S+ value (\S+) at \[(.*)\]", event["detail"])
+            if event["what"] == "digital output" and found:
+                out.append(Grip(event["t"], bool(int(found[1], 16) & 1),
+                                tuple(float(v) for v in found[2].split(","))))
+        return out
+
+    def stopped_why(self, robot: str) -> str:
+        """The controller's record of ending the program (watchdog, protective stop)."""
+        stops = [e["detail"] for e in self._state(robot)["events"] if e["what"] == "program stopped"]
+        return stops[-1] if stops else ""
+
+    def close(self) -> None:
+        for emu in self.emulators.values():
+            emu("reset")
+
+
+def spawn_emulators(robots: tuple[str, ...] = ROBOTS) -> dict[str, Any]:
+    """One powered UR emulator process per robot, started together."""
+    from tests.drivers.ur.rig import spawn_emulator
+
+    def one(_: str) -> Any:
+        return spawn_emulator("--powered", "--reach-any", "--unlock-delay", "1.0")
+
+    with ThreadPoolExecutor(len(robots)) as pool:
+        return dict(zip(robots, pool.map(one, robots), strict=True))
+
+
+def wait_until(step: Callable[[], None], predicate: Callable[[], bool], timeout_s: float) -> bool:
+    """Run `step` (one loop cycle) until predicate holds or the time is up."""
+    import time
+
+    end = time.monotonic() + timeout_s
+    while not predicate():
+        if time.monotonic() > end:
+            return False
+        step()
+    return True
