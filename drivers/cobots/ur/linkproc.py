@@ -194,10 +194,11 @@ def serve(fd: int, parent: int) -> None:
             method, args = conn.recv()
         except (EOFError, OSError):
             _leave(link)
+        reply: tuple[bool, Any]
         try:
             if method == "state":  # connected, and the state when it is
                 up = link.connected()
-                value = (up, link.snapshot() if up else None)
+                value: Any = (up, link.snapshot() if up else None)
             else:
                 value = getattr(link, method)(*args)
             reply = (True, link.identity if method == "open" else value)
