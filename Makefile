@@ -46,9 +46,10 @@ fleet-soak: setup
 	FLEET_OUTAGE_S=60 $(PY) -m pytest -q tests/fleet/test_link.py -k outage
 
 # The service as real processes booting with a part missing (no camera, no CAN bus, a damaged
-# store, a root-owned LED delay_on): HTTP within 10 s, /health names the part.
+# store, a root-owned LED delay_on): HTTP within 10 s, /health names the part. And SIGKILLed
+# while CANopen / UR twins move: every arm stops by itself (tests/box/test_cobot_kill.py).
 test-box: setup
-	FRAMEWRIGHT_BOX_TESTS=1 $(PY) -m pytest -q tests/box/test_boot.py
+	FRAMEWRIGHT_BOX_TESTS=1 $(PY) -m pytest -q tests/box/test_boot.py tests/box/test_cobot_kill.py
 
 # Field updates against `framewright run` as real processes (browser, software slots).
 test-field: setup

@@ -252,7 +252,7 @@ class ArmTwin:
         motion, self.motion = self.motion, None
         if motion is not None:
             self.pose = self._interpolate(motion, time.monotonic())
-            self._event("stopped", why, setpoint=motion["id"])
+            self._event("stopped", why, setpoint=motion["id"], gripper=self.gripper)
         self.flags |= TARGET_REACHED
 
     def _fault(self, code: int, why: str) -> None:

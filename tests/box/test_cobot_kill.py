@@ -1,0 +1,195 @@
+"""`framewright run` SIGKILLed while its robots move, on both kinds: the robots stop by themselves.
+
+The service drives two robots (CANopen twins over the loopback CAN bridge, or UR controller
+emulators) as real processes. When a robot moves, the service is killed with SIGKILL, and
+with it every ur-rtde link process it started (as systemd kills the unit's whole cgroup),
+so nothing of the box can stop the arms. On the robots' side: each arm that moved stands
+still within its own timeout (CANopen 1016h consumer: EMCY 8130h; UR: the RTDE watchdog),
+the partner does not carry on, and the gripper still holds what it held (nothing dropped).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from appliance.execution.settings import CanopenSettings
+from drivers.cobots.canopen.twins import runtime_dir, stop_twins
+from tests.box.test_boot import Boot
+
+pytestmark = pytest.mark.skipif(not os.environ.get("FRAMEWRIGHT_BOX_TESTS"),
+                                reason="whole-service SIGKILL tests run in make test-box")
+
+ROBOTS = ("cobot_1", "cobot_2")
+SLACK_S = 0.6  # scheduling on a shared 2-core machine
+
+
+def _procs(module: str, *words: str) -> list[int]:
+    """Pids whose command line runs `module` with all of `words` among its arguments."""
+    found = []
+    for cmdline in Path("/proc").glob("[0-9]*/cmdline"):
+        try:
+            args = cmdline.read_bytes().decode(errors="replace").split("\0")
+        except OSError:
+            continue
+        if module in args and all(w in args for w in words):
+            found.append(int(cmdline.parent.name))
+    return found
+
+
+class CanopenPeers:
+    """The twins' own event logs (one JSON line per event, wall-clock times)."""
+
+    kind = "canopen"
+
+    def __init__(self) -> None:
+        with socket.socket() as s:
+            s.bind(("127.0.0.1", 0))
+            port = s.getsockname()[1]
+        self.settings = CanopenSettings(port=port)
+        self.line = f"execution: {{driver: canopen, canopen: {{twins: true, port: {port}}}}}"
+        self.stops_within_s = self.settings.box_timeout_ms / 1000 + SLACK_S
+
+    def _events(self, robot: str) -> list[dict[str, Any]]:
+        path = runtime_dir(self.settings) / f"node-{robot[-1]}.events"
+        if not path.exists():
+            return []
+        return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+
+    def moving(self, robot: str) -> bool:
+        kinds = [e["kind"] for e in self._events(robot) if e["kind"] in ("motion", "reached", "stopped")]
+        return bool(kinds) and kinds[-1] == "motion"
+
+    def stopped(self, robot: str, since: float) -> tuple[float, str] | None:
+        """(seconds after `since`, why) of its first stop after `since`."""
+        for e in self._events(robot):
+            if e["kind"] == "stopped" and e["t"] >= since:
+                return e["t"] - since, e["text"]
+        return None
+
+    def moved_after(self, robot: str, t: float) -> bool:
+        return any(e["kind"] == "motion" and e["t"] > t for e in self._events(robot))
+
+    def gripping(self, robot: str) -> bool:
+        """Whether the gripper is closed: the last set-point that reached its end and moved it."""
+        grips, closed = {}, False
+        for e in self._events(robot):
+            if e["kind"] == "motion":
+                grips[e["text"]] = e["grip"]
+            elif e["kind"] == "reached" and grips.get(e["text"]) in (1, 2):
+                closed = grips[e["text"]] == 1
+        return closed
+
+    def close(self) -> None:
+        stop_twins(self.settings)
+
+
+class URPeers:
+    """The emulators' control ports (state, event log); they are the robots' controllers."""
+
+    kind = "ur"
+
+    def __init__(self) -> None:
+        from drivers.cobots.ur.twins import twin_host
+
+        self.hosts = {r: twin_host(r) for r in ROBOTS}
+        self.line = "execution: {driver: ur, ur: {twins: true, speed_l: 1.5, speed_j: 2.0}}"
+        from appliance.execution.settings import URSettings
+
+        self.stops_within_s = 1 / URSettings().watchdog_hz + 0.5 + SLACK_S  # period + ramp-down
+        self.clients: dict[str, Any] = {}
+
+    def _state(self, robot: str) -> dict[str, Any] | None:
+        from drivers.cobots.ur.emulator import ControlClient
+
+        try:
+            client = self.clients.get(robot) or ControlClient(self.hosts[robot], timeout_s=1.0)
+            self.clients[robot] = client
+            return client("state")
+        except OSError:
+            self.clients.pop(robot, None)
+            return None
+
+    def moving(self, robot: str) -> bool:
+        state = self._state(robot)
+        return bool(state and state["moving"])
+
+    def gripping(self, robot: str) -> bool:
+        state = self._state(robot)
+        return bool(state and state["tool_out"][0])
+
+    def stopped(self, robot: str, since: float) -> tuple[float, str] | None:
+        """(seconds after `since`, why) once the arm stands still."""
+        state = self._state(robot)
+        if state is None or state["moving"]:
+            return None
+        why = [e["detail"] for e in state["events"] if e["what"] == "program stopped"]
+        return time.time() - since, why[-1] if why else ""
+
+    def moved_after(self, robot: str, t: float) -> bool:
+        return self.moving(robot)
+
+    def close(self) -> None:
+        for client in self.clients.values():
+            client.close()
+        for host in self.hosts.values():
+            for pid in _procs("drivers.cobots.ur.emulator", host):
+                os.kill(pid, signal.SIGTERM)
+
+
+@pytest.fixture(params=["canopen", "ur"])
+def peers(request: pytest.FixtureRequest) -> Iterator[Any]:
+    if request.param == "ur":
+        pytest.importorskip("rtde_control")
+    made = CanopenPeers() if request.param == "canopen" else URPeers()
+    yield made
+    made.close()
+
+
+def test_sigkill_of_the_service_mid_motion_and_every_robot_stops_by_itself(tmp_path: Path, peers: Any) -> None:
+    boot = Boot(tmp_path, {"extra": peers.line, "top": True, "part": "cobots"})
+    try:
+        boot.url()  # serving: the loop runs
+        deadline = time.monotonic() + 120
+        while not any(peers.moving(r) for r in ROBOTS):
+            assert time.monotonic() < deadline and boot.proc.poll() is None, \
+                f"no robot moved: {boot.log.read_text()[-2000:]}"
+            time.sleep(0.05)
+        moving = [r for r in ROBOTS if peers.moving(r)]
+        held = {r: peers.gripping(r) for r in ROBOTS}
+        links = _procs("drivers.cobots.ur.linkproc", str(boot.proc.pid))
+        killed = time.time()
+        for pid in [boot.proc.pid, *links]:  # the unit's whole cgroup, as systemd kills it
+            os.kill(pid, signal.SIGKILL)
+        boot.proc.wait(timeout=10)
+        end = time.monotonic() + peers.stops_within_s + 2
+        stops: dict[str, Any] = {}
+        while len(stops) < len(moving) and time.monotonic() < end:
+            for robot in moving:
+                stops[robot] = stops.get(robot) or peers.stopped(robot, killed)
+            stops = {r: s for r, s in stops.items() if s}
+            time.sleep(0.01)
+        print(f"{peers.kind}: arms still after the SIGKILL: "
+              + ", ".join(f"{r} {s[0]:.2f} s ({s[1]})" for r, s in stops.items()))
+        assert set(stops) == set(moving), f"still moving: {sorted(set(moving) - set(stops))}"
+        for robot, (after, why) in stops.items():
+            assert after <= peers.stops_within_s, (robot, after, why)
+            assert why, f"{robot} stopped without its own reason"
+        # nobody carries on without the box, and nothing is dropped: grippers hold what they held
+        settle = time.time()
+        time.sleep(1.0)
+        assert not any(peers.moved_after(r, settle) for r in ROBOTS)
+        assert {r: peers.gripping(r) for r in ROBOTS} == held
+        assert not _procs("drivers.cobots.ur.linkproc", str(boot.proc.pid))
+    finally:
+        if boot.proc.poll() is None:
+            boot.proc.kill()
+        boot.proc.wait(timeout=30)
