@@ -36,7 +36,7 @@ def canopen_round_trip(n: int = 300) -> None:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
-    settings = CanopenSettings(interface="socketcand", port=port, heartbeat_ms=100)
+    settings = CanopenSettings(interface="socketcand", port=port)  # the site defaults
     affinity = os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else None
     if affinity is not None:  # the bus and the robot are other machines: not on our core
         os.sched_setaffinity(0, set(range(os.cpu_count() or 1)))

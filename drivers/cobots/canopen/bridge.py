@@ -98,12 +98,15 @@ class Bridge:
                 if not data:
                     break
                 buffer += data.decode("ascii", "replace")
+                frames: list[str] = []  # what this read carried, to every peer in one write
                 while True:
                     start, end = buffer.find("<"), buffer.find(">")
                     if start < 0 or end < 0:
                         break
-                    self._command(client, buffer[start + 1:end].split())
+                    self._command(client, buffer[start + 1:end].split(), frames)
                     buffer = buffer[end + 1:]
+                if frames:
+                    self._forward(client, "".join(frames))
                 if len(buffer) > 4096:
                     buffer = ""
         except OSError:
@@ -114,7 +117,7 @@ class Bridge:
                     self.clients.remove(client)
             _shut(client.conn)
 
-    def _command(self, client: _Client, words: list[str]) -> None:
+    def _command(self, client: _Client, words: list[str], frames: list[str]) -> None:
         if not words:
             return
         verb = words[0]
@@ -128,24 +131,31 @@ class Bridge:
             with self.lock:
                 self.clients.append(client)
         elif verb == "send" and client.raw and len(words) >= 3:
-            self._forward(client, words)
+            frame = _frame(words)
+            if frame:
+                frames.append(frame)
         else:
             client.write(f"< error unsupported command {verb} >")
 
-    def _forward(self, sender: _Client, words: list[str]) -> None:
-        try:
-            can_id = int(words[1], 16)
-            length = int(words[2], 16)
-            data = bytes(int(b, 16) for b in words[3:3 + length])
-        except ValueError:
-            return
-        ident = f"{can_id:08X}" if len(words[1]) > 3 else f"{can_id:03X}"
-        frame = f"< frame {ident} {time.time():.6f} {data.hex().upper()} >"
-        self.frames += 1
+    def _forward(self, sender: _Client, frames: str) -> None:
+        """The frames one client sent, to every other client on its channel (one write each)."""
+        self.frames += frames.count("<")
         with self.lock:
             peers = [c for c in self.clients if c is not sender and c.channel == sender.channel]
         for peer in peers:
-            peer.write(frame)
+            peer.write(frames)
+
+
+def _frame(words: list[str]) -> str:
+    """`send ID LEN B0 ...` as the `< frame ID TIME DATA >` peers receive ('' when malformed)."""
+    try:
+        can_id = int(words[1], 16)
+        length = int(words[2], 16)
+        data = bytes(int(b, 16) for b in words[3:3 + length])
+    except ValueError:
+        return ""
+    ident = f"{can_id:08X}" if len(words[1]) > 3 else f"{can_id:03X}"
+    return f"< frame {ident} {time.time():.6f} {data.hex().upper()} >"
 
 
 def _shut(conn: socket.socket) -> None:

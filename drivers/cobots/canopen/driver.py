@@ -107,6 +107,7 @@ class CanopenCobot(CobotDriver):
         self.emcy: CobotError | None = None
         self.identity: dict[str, Any] = {}
         self._next = 0
+        self._sent_cw: int | None = None  # the controlword last sent by RPDO (None: unknown)
         self._closed = True
 
     @classmethod
@@ -199,6 +200,7 @@ class CanopenCobot(CobotDriver):
         if node.is_faulted():
             node.reset_from_fault()
         node.state = "OPERATION ENABLED"
+        self._sent_cw = None
 
     def _map_pdos(self, node: BaseNode402) -> None:
         """RPDO1 control, RPDO2-4 the target pose, TPDO1 the status (cleared and written by SDO)."""
@@ -270,7 +272,9 @@ class CanopenCobot(CobotDriver):
             control[2].raw = round(motion.approach_m * 1000)
             control[3].raw = round(float(motion.retreat_m or 0.0) * 1000)
             try:
-                self._control(node, CW_ENABLE)  # falling edge of bit 4 first
+                if self._sent_cw is None or self._sent_cw & CW_NEW_SETPOINT:
+                    self._control(node, CW_ENABLE)  # falling edge of bit 4 first (the ack's
+                    # hand-shake cleared it already, unless the last set-point went unanswered)
                 for pdo in (node.rpdo[2], node.rpdo[3], node.rpdo[4]):
                     pdo.transmit()
                 self._control(node, CW_ENABLE | CW_NEW_SETPOINT)
@@ -340,10 +344,10 @@ class CanopenCobot(CobotDriver):
                 except (can.CanError, OSError, RuntimeError):
                     pass
 
-    @staticmethod
-    def _control(node: BaseNode402, word: int) -> None:
+    def _control(self, node: BaseNode402, word: int) -> None:
         node.rpdo[1][4].raw = word
         node.rpdo[1].transmit()
+        self._sent_cw = word
 
     # -- liveness ------------------------------------------------------------------------------------
     def status(self) -> RobotStatus:
@@ -400,6 +404,7 @@ class CanopenCobot(CobotDriver):
             if node.is_faulted():
                 node.reset_from_fault()
             node.state = "OPERATION ENABLED"
+            self._sent_cw = None
         except (SdoCommunicationError, RuntimeError) as exc:
             raise CobotTimeoutError(self.name, f"reset failed: {exc}", "connect", 1.0) from None
         self.emcy = None

@@ -68,7 +68,7 @@ class ArmTwin:
         self.silent = False
         self.events: list[dict[str, Any]] = []
         self._stop = threading.Event()
-        self._last_tpdo: bytes | None = None
+        self._last_tpdo: tuple[int, ...] | None = None
         self._sent_at = 0.0
         self.node.add_read_callback(self._on_read)
         self.node.add_write_callback(self._on_write)
@@ -316,16 +316,16 @@ class ArmTwin:
             values = {0x6041: self.statusword, 0x2110: self.accepted, 0x2111: self.completed,
                       0x2112: self.gripper, 0x6061: 1 if self.state == OE else 0,
                       0x603F: self.error_code, 0x1001: 1 if self.state == FAULT else 0}
-            for var in pdo:
-                if var.index in values:
-                    var.raw = values[var.index]
-            data = bytes(pdo.data)
+            key = tuple(values.values())  # compared before encoding: this runs every 5 ms
             periodic = pdo.trans_type is not None and 1 <= pdo.trans_type <= 240
             now = time.monotonic()
             due = bool(pdo.event_timer) and now - self._sent_at >= pdo.event_timer / 1000
-            if not force and (periodic or (data == self._last_tpdo and not due)):
+            if not force and (periodic or (key == self._last_tpdo and not due)):
                 return
-            self._last_tpdo, self._sent_at = data, now
+            for var in pdo:
+                if var.index in values:
+                    var.raw = values[var.index]
+            self._last_tpdo, self._sent_at = key, now
         try:
             pdo.transmit()
         except Exception:  # noqa: BLE001 - the bus went away: the box will see us lost
