@@ -76,8 +76,8 @@ class CanopenCell:
                 if e["kind"] == "motion" and e["grip"] in (1, 2)]
 
     def stopped_why(self, robot: str) -> str:
-        """The twin's own record of stopping mid-motion (empty if it never did)."""
-        stops = [e["text"] for e in self.rig.twins[robot].events if e["kind"] == "stopped"]
+        """The twin's own record of stopping (a motion halted, or its fault's EMCY)."""
+        stops = [e["text"] for e in self.rig.twins[robot].events if e["kind"] in ("stopped", "emcy")]
         return stops[-1] if stops else ""
 
     def close(self) -> None:
@@ -94,8 +94,9 @@ class URCell:
 
         self.emulators = emulators
         settings = FAST.model_copy(update={"speed_l": 3.0, "accel_l": 15.0, "speed_j": 3.0,
-                                           "accel_j": 15.0, "grip_s": 0.2, "gripper_input": None})
-        self.lost_within_s = settings.lost_after_s + 0.3
+                                           "accel_j": 15.0, "grip_s": 0.2, "gripper_input": None,
+                                           "lost_after_s": 1.0})  # a loaded 2-core box stalls 0.9 s
+        self.lost_within_s = settings.lost_after_s + 0.4
         self.execution = ExecutionSettings.model_validate({
             "driver": "ur", "ur": settings.model_dump(), "liveness": LIVENESS.model_dump(),
             "robots": {r: {"host": e.host} for r, e in emulators.items()}})

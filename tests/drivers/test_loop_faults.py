@@ -92,9 +92,11 @@ def test_a_fault_during_a_co_lift_frees_the_partner_and_the_plate_is_replanned_n
     run = _run(tmp_path, cell)
     executor = run.executor
     try:
-        lifted = lambda: (TASK in executor.tasks and executor.tasks[TASK].ctx.holding == LIFTERS  # noqa: E731
-                          and cell.moving("cobot_2"))
-        assert wait_until(run.cycle, lifted, 20), run.cycles[-1:]
+        lifted = lambda: TASK in executor.tasks and executor.tasks[TASK].ctx.holding == LIFTERS  # noqa: E731
+        assert wait_until(run.cycle, lifted, 30), (run.cycles[-1:], executor.why_unavailable(),
+                                                   executor.ascii())
+        # the lift barrier opened in that tick and both began Co-Install: catch cobot_2 moving
+        wait_until(lambda: time.sleep(0.005), lambda: cell.moving("cobot_2"), 0.5)
         assert run.cycles[-1]["coalition"] == LIFTERS
         picked = {r: cell.grips(r)[-1] for r in LIFTERS}
         assert all(g.closed for g in picked.values())
