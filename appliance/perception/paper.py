@@ -190,7 +190,7 @@ def _split_run(ends: np.ndarray, step_px: float, k: int, offset: int) -> list[tu
 
 
 def fit_rectangles(cells: np.ndarray, share: float = 0.5, step_px: float = 24.0,
-                   min_bins: int = 4) -> list[np.ndarray]:
+                   min_bins: int = 6, min_cols: int = 4) -> list[np.ndarray]:
     """The rectangles of a strip of cells (x, y), oriented by its minimum-area rectangle.
 
     Across the strip, the columns (one pixel wide, along the axis) holding at least
@@ -222,7 +222,7 @@ def fit_rectangles(cells: np.ndarray, share: float = 0.5, step_px: float = 24.0,
     c = np.array([cx, cy])
     out = []
     for b0, b1 in parts:
-        if b1 - b0 + 1 < min_bins:
+        if b1 - b0 + 1 < min_cols:
             continue
         sel = (v - v0 >= b0) & (v - v0 <= b1)
         ext = _extent(np.floor(u[sel] + 0.5).astype(int), share)
@@ -240,7 +240,7 @@ def _angle_gap(a: float, b: float) -> float:
 
 
 def strip_rectangles(mask: np.ndarray, a: float, shortest_px: float, length_px: int,
-                     close_px: int, min_area_px: float, max_turn_deg: float = 10.0
+                     close_px: int, min_area_px: float, part_px: int, max_turn_deg: float = 10.0
                      ) -> list[np.ndarray]:
     """Stages 4-5: a closing and an opening with a line along raster angle ``a`` (holes of
     depth noise bridged along the member, specks and crossing members cut off), then
@@ -257,7 +257,8 @@ def strip_rectangles(mask: np.ndarray, a: float, shortest_px: float, length_px: 
             continue
         x, y, bw, bh = stats[i, :4]
         ys, xs = np.nonzero(labels[y:y + bh, x:x + bw] == i)
-        for rect in fit_rectangles(np.column_stack([xs + x, ys + y]).astype(np.float32)):
+        cells = np.column_stack([xs + x, ys + y]).astype(np.float32)
+        for rect in fit_rectangles(cells, min_bins=part_px, min_cols=max(2, part_px * 2 // 3)):
             s = shape_of(rect)
             if (s.length >= max(shortest_px, 1.5 * s.width)
                     and _angle_gap(s.angle, a) <= max_turn_deg):
@@ -331,6 +332,7 @@ def paper_rectangles(design: Design, surf: Surface, lab: np.ndarray, raster: Des
     length_px = int(round(settings.paper_strip_in * ppi))
     close_px = int(round(0.4 * settings.paper_strip_in * ppi))
     min_area = 0.5 * min(widths) * settings.min_member_in * ppi * ppi
+    part_px = max(int(np.ceil(0.9 * min(widths) * ppi)), 2)  # a split leaves whole members
     kinds = strip_kinds(design, surf.levels[1:], settings.paper_min_share, settings.min_member_in)
     rects: list[np.ndarray] = []
     union = np.zeros(region.shape, bool)
@@ -343,7 +345,8 @@ def paper_rectangles(design: Design, surf: Surface, lab: np.ndarray, raster: Des
             m = level_mask(material, surf, lv, a, close_px, below, above)
             levels[lv] |= m
             rects += [parallax_trim(raster.to_design(r), lv, below, camera_m) for r in
-                      strip_rectangles(m, a, shortest * ppi, length_px, close_px, min_area)]
+                      strip_rectangles(m, a, shortest * ppi, length_px, close_px, min_area,
+                                       part_px)]
         union |= levels[lv]
 
     def coverage(corners_in: np.ndarray) -> float:
