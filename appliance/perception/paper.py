@@ -185,8 +185,23 @@ def _split_run(ends: np.ndarray, step_px: float, k: int, offset: int) -> list[tu
             break
         if all(abs(b - c) >= k for c in cuts):
             cuts.append(int(b))
+    cuts = [_best_cut(ends, c, k) for c in cuts]
     bounds = [0, *sorted(cuts), n]
     return [(offset + lo, offset + hi - 1) for lo, hi in zip(bounds[:-1], bounds[1:], strict=True)]
+
+
+def _best_cut(ends: np.ndarray, c: int, k: int) -> int:
+    """Where near ``c`` a step in the columns' ends lies: the cut that leaves both sides
+    (``2k`` columns each way at most) closest to their own medians."""
+    lo, hi = max(c - 2 * k, 0), min(c + 2 * k, len(ends))
+    best, best_err = c, np.inf
+    for b in range(max(c - k, lo + 1), min(c + k, hi - 1) + 1):
+        left, right = ends[lo:b], ends[b:hi]
+        err = float(np.abs(left - np.median(left, axis=0)).sum()
+                    + np.abs(right - np.median(right, axis=0)).sum())
+        if err < best_err:
+            best, best_err = b, err
+    return best
 
 
 def fit_rectangles(cells: np.ndarray, share: float = 0.5, step_px: float = 24.0,
@@ -357,7 +372,6 @@ def paper_rectangles(design: Design, surf: Surface, lab: np.ndarray, raster: Des
 
     polys = ref.footprints(design)
     out = split_side_by_side(rects, polys, settings.width_tol_in)
-    out = ref.split_crossings(out, polys, settings.min_member_in)
     out = ref.merge_fragments(out, polys, coverage, settings.width_tol_in, settings.merge_gap_in)
     sizes = ref.member_sizes(design)
     out = [r for r in out if ref.plausible(r, sizes, settings.width_tol_in, settings.min_member_in)
