@@ -52,8 +52,8 @@ class CanopenCell:
     def __init__(self, robots: tuple[str, ...] = ROBOTS) -> None:
         from tests.drivers.canopen_rig import CanopenRig
 
-        self.rig = CanopenRig(robots, heartbeat_ms=150, speed_mps=6.0, connect=False,
-                              box_timeout_ms=400)
+        self.rig = CanopenRig(robots, heartbeat_ms=200, speed_mps=6.0, connect=False,
+                              box_timeout_ms=1000)  # the site defaults
         self.lost_within_s = 2 * self.rig.heartbeat_s + 0.2  # two periods, plus scheduling slack
         self.execution = ExecutionSettings(
             driver="canopen", canopen=self.rig.settings, liveness=LIVENESS,
