@@ -277,7 +277,7 @@ class ArmTwin:
         consumer = self._unsigned(0x1016, 1)
         limit_ms = consumer & 0xFFFF
         if limit_ms and (consumer >> 16) & 0x7F == self.box_node_id and self.box_seen is not None:
-            if self.silent or time.monotonic() - self.box_seen > limit_ms / 1000:
+            if time.monotonic() - self.box_seen > limit_ms / 1000:  # silent: it hears nothing
                 self.box_seen = None
                 if self.state in (OE, QSA, SO, RTSO) or self.motion is not None:
                     self._fault(EMCY_HEARTBEAT, "box heartbeat lost")
