@@ -111,7 +111,7 @@ class PerceptionSettings(_S):
     paper_strip_in: float = Field(
         8.0, gt=0, le=48, description="paper pipeline: line opening along member axes, inches")
     paper_below_in: float = Field(
-        0.6, gt=0, le=6, description="paper pipeline: tolerance below a member top of the "
+        0.7, gt=0, le=6, description="paper pipeline: tolerance below a member top of the "
         "height averaged along the member, in")
     paper_min_share: float = Field(
         0.5, gt=0, le=1, description="paper pipeline: shortest strip kept, share of the "
