@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import itertools
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -184,6 +184,31 @@ class Executor:
             self.recoveries.append((robot, task.ctx.component_id))
         task.ctx.holding.clear()
         stuck.clear()
+
+    def adopt(self, assignments: Mapping[str, Iterable[str]]) -> list[tuple[str, str]]:
+        """After a restart: a robot whose gripper still holds puts back the member it had in
+        the last plan (`assignments`: component -> coalition) before it takes new work.
+
+        Returns (robot, component) for every recovery built; a robot holding something no
+        task of that plan explains is left alone (the status page shows what it holds).
+        """
+        adopted: list[tuple[str, str]] = []
+        if self.targets is None:
+            return adopted
+        for robot, driver in self.drivers.items():
+            held = driver.status().holding
+            if not held or self.queues[robot].recovering():
+                continue
+            mine = [c for c, co in assignments.items() if robot in co and c in self.targets.components]
+            cid = held if held in mine else (mine[0] if len(mine) == 1 else None)
+            if cid is None:
+                continue
+            coalition = sorted(assignments[cid])
+            ctx = TaskContext(cid, frozenset(coalition), self.targets.for_task(cid, coalition))
+            ctx.holding.add(robot)
+            self._recover(_Task(ctx, -1, {}))
+            adopted.append((robot, cid))
+        return adopted
 
     def tick(self) -> TickReport:
         """Tick every robot's tree once, open barriers, and report finished tasks."""

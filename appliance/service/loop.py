@@ -83,6 +83,9 @@ class ServiceLoop:
                 self.perceived = set(found.installed) & set(self.services.design.ids())
                 self.installed = set(self.perceived)
             self.plan_json = found.plan
+            adopt = getattr(self.services.executor, "adopt", None)
+            if adopt is not None and found.plan:  # a gripper that still holds: put back first
+                adopt(found.plan)
             if self.services.restore is not None:
                 self.services.restore(set(self.installed))
         ids = set(self.services.design.ids())

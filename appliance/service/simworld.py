@@ -38,6 +38,12 @@ class ExecutionAdapter:
         self.executor.update(plan)
         self.waiting = list(getattr(plan, "waiting", ()))  # robots a person keeps from tasks
 
+    def adopt(self, plan_json: dict[str, Any]) -> None:
+        """After a restart: robots still holding a member of the stored plan put it back first."""
+        assignments = {a["component_id"]: a["robots"] for a in plan_json.get("assignments", [])}
+        for robot, cid in self.executor.adopt(assignments):
+            log.warning("cobot %s still holds %s after the restart: putting it back first", robot, cid)
+
     def tick(self) -> None:
         """Tick every tree; finished members are physically on the table in simulation."""
         report = self.executor.tick()

@@ -6,6 +6,9 @@ with it every ur-rtde link process it started (as systemd kills the unit's whole
 so nothing of the box can stop the arms. On the robots' side: each arm that moved stands
 still within its own timeout (CANopen 1016h consumer: EMCY 8130h; UR: the RTDE watchdog),
 the partner does not carry on, and the gripper still holds what it held (nothing dropped).
+CANopen twins outlive the box like real arms: started again on its store, the service has
+each robot that still grips put its member back where it picked it before anything else,
+and its first plan gives the task out again.
 """
 
 from __future__ import annotations
@@ -88,6 +91,11 @@ class CanopenPeers:
                 closed = grips[e["text"]] == 1
         return closed
 
+    def grips(self, robot: str) -> list[tuple[float, bool, list[float]]]:
+        """(time, closes, target) of every set-point that moves the gripper."""
+        return [(e["t"], e["grip"] == 1, e["target"]) for e in self._events(robot)
+                if e["kind"] == "motion" and e["grip"] in (1, 2)]
+
     def close(self) -> None:
         stop_twins(self.settings)
 
@@ -127,9 +135,10 @@ class URPeers:
         return bool(state and state["tool_out"][0])
 
     def stopped(self, robot: str, since: float) -> tuple[float, str] | None:
-        """(seconds after `since`, why) once the arm stands still."""
+        """(seconds after `since`, why) once the arm stands still and the program has ended
+        (between two segments an arm also stands still for a moment)."""
         state = self._state(robot)
-        if state is None or state["moving"]:
+        if state is None or state["moving"] or state["runtime_state"] != "STOPPED":
             return None
         why = [e["detail"] for e in state["events"] if e["what"] == "program stopped"]
         return time.time() - since, why[-1] if why else ""
@@ -159,9 +168,10 @@ def test_sigkill_of_the_service_mid_motion_and_every_robot_stops_by_itself(tmp_p
     try:
         boot.url()  # serving: the loop runs
         deadline = time.monotonic() + 120
-        while not any(peers.moving(r) for r in ROBOTS):
+        carrying = lambda: any(peers.moving(r) and peers.gripping(r) for r in ROBOTS)  # noqa: E731
+        while not carrying():  # mid-motion with a member in the gripper
             assert time.monotonic() < deadline and boot.proc.poll() is None, \
-                f"no robot moved: {boot.log.read_text()[-2000:]}"
+                f"no robot carried a member: {boot.log.read_text()[-2000:]}"
             time.sleep(0.05)
         moving = [r for r in ROBOTS if peers.moving(r)]
         held = {r: peers.gripping(r) for r in ROBOTS}
@@ -189,7 +199,51 @@ def test_sigkill_of_the_service_mid_motion_and_every_robot_stops_by_itself(tmp_p
         assert not any(peers.moved_after(r, settle) for r in ROBOTS)
         assert {r: peers.gripping(r) for r in ROBOTS} == held
         assert not _procs("drivers.cobots.ur.linkproc", str(boot.proc.pid))
+        if isinstance(peers, CanopenPeers):  # these twins outlive the box, like real arms
+            _restart_puts_the_member_back(tmp_path, peers, [r for r in ROBOTS if held[r]], killed)
     finally:
         if boot.proc.poll() is None:
             boot.proc.kill()
         boot.proc.wait(timeout=30)
+
+
+def _restart_puts_the_member_back(tmp_path: Path, peers: CanopenPeers, holding: list[str],
+                                  killed: float) -> None:
+    """The service started again on its store: each robot still gripping puts its member back
+    where it picked it before anything else, and the first plan gives that task out again."""
+    import sqlite3
+
+    assert holding, "nobody held a member at the kill"
+
+    store = tmp_path / "fw.db"
+    with sqlite3.connect(store) as db:
+        plans_before = db.execute("SELECT COUNT(*) FROM plans").fetchone()[0]
+        last = json.loads(db.execute("SELECT plan_json FROM plans ORDER BY id DESC LIMIT 1").fetchone()[0])
+    tasks = {r: [a["component_id"] for a in last["assignments"] if r in a["robots"]] for r in holding}
+    again = Boot(tmp_path, {"extra": peers.line, "top": True, "part": "cobots"})
+    try:
+        again.url()
+        end = time.monotonic() + 60
+        first: dict[str, Any] = {}
+        while len(first) < len(holding):
+            assert time.monotonic() < end, f"not put back: {first}, {again.log.read_text()[-2000:]}"
+            for robot in holding:
+                after = [g for g in peers.grips(robot) if g[0] > killed]
+                if after:
+                    first[robot] = after[0]
+            time.sleep(0.05)
+        for robot, (_, closes, target) in first.items():
+            picked = [g for g in peers.grips(robot) if g[0] < killed][-1]
+            assert picked[1] and not closes, (robot, picked, first[robot])  # an open, first
+            assert max(abs(a - b) for a, b in zip(target, picked[2], strict=True)) < 1e-5
+        again.stop()
+    finally:
+        if again.proc.poll() is None:
+            again.proc.kill()
+        again.proc.wait(timeout=30)
+    with sqlite3.connect(store) as db:
+        row = db.execute("SELECT plan_json FROM plans ORDER BY id LIMIT 1 OFFSET ?",
+                         (plans_before,)).fetchone()
+    planned = {a["component_id"]: a["robots"] for a in json.loads(row[0])["assignments"]}
+    for robot in holding:  # the first plan after the restart gives the interrupted task out
+        assert all(cid in planned for cid in tasks[robot]), (tasks, planned)

@@ -118,3 +118,23 @@ def test_a_faulted_robot_loses_its_task_to_the_partner_in_the_next_cycle() -> No
     assert task in {executor.busy()["cobot_2"]} | {c for c, t in executor.tasks.items()
                                                     if "cobot_2" in t.ctx.coalition}
     assert executor.busy()["cobot_1"] is None
+
+
+def test_after_a_restart_a_robot_still_holding_its_member_puts_it_back_before_new_work() -> None:
+    executor, drivers, clock, design, team = _rig()
+    drivers["cobot_1"].holding = "member"  # the gripper reads closed; the new box cannot name it
+    drivers["cobot_2"].holding = "member"  # holds something the stored plan does not explain
+    adopted = executor.adopt({"stud_1": ["cobot_1"], "bottom_plate": ["cobot_1", "cobot_2"],
+                              "stud_2": ["cobot_2"], "stud_3": ["cobot_2"]})
+    assert adopted == []  # two candidate members each: neither is guessed
+    executor.adopt({"stud_1": ["cobot_1"]})
+    assert executor.queues["cobot_1"].recovering() and not executor.queues["cobot_2"].recovering()
+    executor.update(Planner(design, team).update({"bottom_plate"}))  # the first plan after it
+    for _ in range(4):
+        executor.tick()
+        clock.now += 1
+    kinds = _kinds(drivers["cobot_1"])
+    assert kinds[:2] == ["put_back", "retreat"] and "pick" in kinds[2:]  # then new work
+    put_back = next(m for w, m in drivers["cobot_1"].history if w == "start" and m.kind == "put_back")
+    assert put_back.component_id == "stud_1" and put_back.grip == "open"
+    assert put_back.target == executor.targets.for_task("stud_1", ["cobot_1"])["cobot_1"].pick

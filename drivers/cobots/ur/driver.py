@@ -37,7 +37,7 @@ from appliance.execution.poses import Pose
 from appliance.execution.settings import ExecutionSettings, URSettings
 from appliance.planning.settings import RobotSettings
 from drivers.cobots.ur import protocol as p
-from drivers.cobots.ur.link import Snapshot, safety_error
+from drivers.cobots.ur.link import Snapshot, gripper_closed, safety_error
 from drivers.cobots.ur.linkproc import LinkProcess
 from drivers.cobots.ur.twins import Twin, twin_host
 
@@ -127,7 +127,10 @@ class URCobot(CobotDriver):
             self.shared = _Shared(connected=True, fresh_at=time.monotonic(), holding=old.holding,
                                   jobs=old.jobs)
         self.requests = queue.Queue()
-        self._refresh(link)
+        snap = self._refresh(link)
+        with self.lock:  # closed before this connect (the box restarted): a member it cannot name
+            if snap is not None and self.shared.holding is None and gripper_closed(self.s, snap):
+                self.shared.holding = "member"
         self.worker = threading.Thread(target=self._run, args=(link, self.requests), daemon=True,
                                        name=f"ur-{self.name}")
         self.worker.start()

@@ -82,6 +82,12 @@ def grip_confirmed(settings: URSettings, snap: Snapshot, closed: bool) -> bool:
     return bool(snap.digital_in >> bit & 1) == closed
 
 
+def gripper_closed(settings: URSettings, snap: Snapshot) -> bool:
+    """Whether the gripper's output is high (closed) in this state."""
+    bit = settings.gripper_output + (16 if settings.gripper_io == "tool" else 0)
+    return bool(snap.digital_out >> bit & 1)
+
+
 class URLink:
     """Dashboard + RTDE receive/control/IO for one UR controller at `host`."""
 
