@@ -149,3 +149,19 @@ def test_local_control_is_refused_with_the_reason(emulator: EmulatorProcess) -> 
             URCobot("r", emulator.host, FAST).connect()
     finally:
         emulator("remote on")
+
+
+def test_a_gripper_still_closed_at_connect_reads_as_holding(rig: URRig) -> None:
+    from drivers.cobots.ur.driver import URCobot
+    from tests.execution.contract import TARGET
+
+    pick = rig.driver.start(Motion("pick", "stud_1", TARGET, 0.05))
+    assert rig.wait_for(lambda: rig.driver.poll(pick).state is not MotionState.RUNNING, 5.0)
+    rig.driver.close()  # the box goes (a restart): the gripper output stays high
+    assert rig.emu("state")["tool_out"][0] == 1
+    again = URCobot("r", rig.emu.host, FAST)
+    again.connect()
+    try:
+        assert again.status().holding == "member"  # closed before it came: it cannot say what
+    finally:
+        again.close()
