@@ -31,25 +31,28 @@ def _design():
 
 
 def _simulator_version() -> str:
-    """A digest of the simulator's source: a cached dataset from other code is not reused."""
+    """A digest of the renderer's source: a dataset cached by other code is not reused."""
     import appliance.sim
 
+    root = Path(appliance.sim.__file__).parent
     digest = hashlib.sha1()
-    for path in sorted(Path(appliance.sim.__file__).parent.rglob("*.py")):
+    for path in sorted([*root.glob("render/*.py"), *(root / f for f in (
+            "dataset.py", "scene.py", "buildorder.py"))]):
         digest.update(path.read_bytes())
     return digest.hexdigest()[:10]
 
 
-def dataset_dir(design) -> Path:  # noqa: ANN001
+def dataset_dir(design, indoor: int = INDOOR, outdoor: int = OUTDOOR,  # noqa: ANN001
+                seed: int = SEED) -> Path:
     """The cached bench dataset (rendered on first use, reused while the simulator is unchanged)."""
     from appliance.sim.dataset import make_dataset
 
     root = Path(os.environ.get("FRAMEWRIGHT_PERCEPTION_BENCH_DIR")
                 or Path(tempfile.gettempdir()) / "framewright-perception-bench")
-    name = f"{design.frame_id}-{INDOOR}-{OUTDOOR}-{SEED}-site-{_simulator_version()}"
+    name = f"{design.frame_id}-{indoor}-{outdoor}-{seed}-site-{_simulator_version()}"
     out = root / name.replace(" ", "_")
     if not (out / "dataset.json").exists():  # make_dataset writes it last: a complete set
-        make_dataset(design, out, indoor=INDOOR, outdoor=OUTDOOR, seed=SEED)
+        make_dataset(design, out, indoor=indoor, outdoor=outdoor, seed=seed)
     return out
 
 
@@ -69,7 +72,10 @@ def _timed(fn, *args, **kwargs):  # noqa: ANN001, ANN002, ANN003, ANN202
     return out, (time.process_time() - c) * 1000, (time.perf_counter() - w) * 1000
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
+    """The figures on the bench set (or, with --seed/--indoor/--outdoor, another set)."""
+    import argparse
+
     import cv2
 
     from appliance.camera.frame import read_frame_dir
@@ -80,10 +86,15 @@ def main() -> None:
     from appliance.perception.tracking import Tracker
     from appliance.workcell import load_workcell
 
+    ap = argparse.ArgumentParser(prog="bench_perception")
+    ap.add_argument("--seed", type=int, default=SEED, help="dataset seed (a held-out set)")
+    ap.add_argument("--indoor", type=int, default=INDOOR, help="indoor frames (half cluttered)")
+    ap.add_argument("--outdoor", type=int, default=OUTDOOR, help="outdoor frames")
+    args = ap.parse_args([] if argv is None else argv)
     cv2.setNumThreads(1)
     design = _design()
     workcell = load_workcell()
-    folder = dataset_dir(design)
+    folder = dataset_dir(design, args.indoor, args.outdoor, args.seed)
     scores: dict[str, Score] = {}
     cal_err, fast_cpu, fast_wall, paper_cpu, paper_wall, profiles = [], [], [], [], [], []
     paper_scores: dict[str, Score] = {}
@@ -155,4 +166,6 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    import sys
+
+    main(sys.argv[1:])
