@@ -158,10 +158,17 @@ def level_mask(material: np.ndarray, surf: Surface, level: float, angle_deg: flo
         return material & (d >= -below_m) & (d <= above_m)
 
 
+def _bins(t: np.ndarray) -> tuple[np.ndarray, float]:
+    """Cell positions along an axis as bins one cell wide from the first (counted from it,
+    so a grid offset by half a cell or a rounding error does not split a column)."""
+    t0 = float(t.min())
+    return np.round(t - t0).astype(int), t0
+
+
 def _extent(t: np.ndarray, share: float) -> tuple[float, float] | None:
-    """Where a profile of integer positions stays at ``share`` of its plateau (pixel edges)."""
-    t0 = int(t.min())
-    hist = np.bincount(t - t0).astype(float)
+    """Where a profile of cell positions stays at ``share`` of its plateau (pixel edges)."""
+    b, t0 = _bins(t)
+    hist = np.bincount(b).astype(float)
     on = np.flatnonzero(hist >= share * np.percentile(hist[hist > 0], 75))
     return (t0 + on[0] - 0.5, t0 + on[-1] + 0.5) if on.size else None
 
@@ -224,13 +231,13 @@ def fit_rectangles(cells: np.ndarray, share: float = 0.5, step_px: float = 24.0,
     d = np.array([np.cos(th), np.sin(th)])
     nrm = np.array([-d[1], d[0]])
     rel = cells - np.array([cx, cy], np.float32)
-    u, v = rel @ d, np.floor(rel @ nrm + 0.5).astype(int)  # not round: .5 goes to even
-    v0 = int(v.min())
-    counts = np.bincount(v - v0)
+    u = rel @ d
+    v, v0 = _bins(rel @ nrm)
+    counts = np.bincount(v)
     on = counts >= share * np.percentile(counts[counts > 0], 75)
     ends = np.zeros((counts.size, 2))
     for b in np.flatnonzero(on):
-        ends[b] = np.percentile(u[v - v0 == b], [2.0, 98.0])
+        ends[b] = np.percentile(u[v == b], [2.0, 98.0])
     parts = []
     for r0, r1 in _runs(on):
         parts += _split_run(ends[r0:r1 + 1], step_px, min_bins, r0)
@@ -239,8 +246,8 @@ def fit_rectangles(cells: np.ndarray, share: float = 0.5, step_px: float = 24.0,
     for b0, b1 in parts:
         if b1 - b0 + 1 < min_cols:
             continue
-        sel = (v - v0 >= b0) & (v - v0 <= b1)
-        ext = _extent(np.floor(u[sel] + 0.5).astype(int), share)
+        sel = (v >= b0) & (v <= b1)
+        ext = _extent(u[sel], share)
         if ext is None:
             continue
         (p0, p1), (q0, q1) = ext, (v0 + b0 - 0.5, v0 + b1 + 0.5)

@@ -1,8 +1,8 @@
 """The perception stage: RGB-D frame -> design-aligned rectangles + per-component evidence.
 
-Stages (each a pure function in its own module): geometry (pixels -> design raster with
-heights), segmentation (6-D K-means + cluster scoring), primitives (gradient, Canny, Hough,
-merging, minimum-area rectangles), refinement (topology-aware), tracking, evidence.
+Stages (each a pure function in its own module): geometry (pixels -> design raster),
+surface (true-position heights per member level), registration, partition, tracking,
+evidence.
 
 ``settings.fast`` (default) is the product pipeline (design-partition rectangles);
 ``fast=False`` is the paper's pipeline stage by stage (``paper.py``: 6-D K-means and cluster

@@ -1,4 +1,4 @@
-"""Topology-aware refinement (paper Sec. III-C-2): merge, split, filter, in design inches.
+"""Topology-aware refinement (paper Sec. III-C-2): merge, filter, de-duplicate, in design inches.
 
 Rectangles are (4, 2) corner arrays in design inches. ``coverage(corners)`` returns the share
 of a polygon that the lumber mask covers; the design gives the member footprints, widths and
@@ -94,66 +94,6 @@ def footprints(design: Design) -> list[tuple[str, np.ndarray]]:
     return out
 
 
-def split_by_design(rects: list[np.ndarray], design_polys: list[tuple[str, np.ndarray]],
-                    coverage: Coverage, min_coverage: float) -> list[np.ndarray]:
-    """Subdivide a rectangle that spans several adjacent design members at their boundaries."""
-    out: list[np.ndarray] = []
-    for r in rects:
-        area_r = polygon_area(r)
-        spanned: list[np.ndarray] = []
-        for _, poly in design_polys:
-            inter, piece = intersection(r, poly)
-            if piece is not None and (inter >= 0.3 * polygon_area(poly) or inter >= 0.3 * area_r):
-                spanned.append(piece)
-        if len(spanned) < 2:
-            out.append(r)
-            continue
-        for piece in spanned:
-            rect = min_area_rect(piece)
-            if coverage(rect) >= min_coverage:
-                out.append(rect)
-    return out
-
-
-def split_crossings(rects: list[np.ndarray], design_polys: list[tuple[str, np.ndarray]],
-                    min_length: float) -> list[np.ndarray]:
-    """Divide a vertical where it crosses a horizontal, unless one design member spans both."""
-    shapes = [shape_of(r) for r in rects]
-    horizontals = [(r, s) for r, s in zip(rects, shapes, strict=True) if _angle_gap(s.angle, 0) < 10]
-    out: list[np.ndarray] = []
-    for r, s in zip(rects, shapes, strict=True):
-        if _angle_gap(s.angle, 90) >= 10:
-            out.append(r)
-            continue
-        pieces = [r]
-        for h, hs in horizontals:
-            new: list[np.ndarray] = []
-            for p in pieces:
-                new.extend(_cut(p, h, hs, design_polys, min_length))
-            pieces = new
-        out.extend(pieces)
-    return out
-
-
-def _cut(v: np.ndarray, h: np.ndarray, hs: Shape, design_polys: list[tuple[str, np.ndarray]],
-         min_length: float) -> list[np.ndarray]:
-    x0, y0 = v.min(axis=0)
-    x1, y1 = v.max(axis=0)
-    hy0, hy1 = h[:, 1].min(), h[:, 1].max()
-    hx0, hx1 = h[:, 0].min(), h[:, 0].max()
-    cx = (x0 + x1) / 2
-    if not (hx0 <= cx <= hx1 and y0 + min_length <= hy0 and hy1 <= y1 - min_length):
-        return [v]
-    area_v = polygon_area(v)
-    for _, poly in design_polys:  # a design member that contains the vertical: keep it whole
-        inter, _ = intersection(v, poly)
-        if inter >= 0.7 * area_v:
-            return [v]
-    below = np.array([[x0, y0], [x1, y0], [x1, hy0], [x0, hy0]], dtype=float)
-    above = np.array([[x0, hy1], [x1, hy1], [x1, y1], [x0, y1]], dtype=float)
-    return [below, above]
-
-
 def merge_fragments(rects: list[np.ndarray], design_polys: list[tuple[str, np.ndarray]],
                     coverage: Coverage, width_tol: float, max_gap: float,
                     min_coverage: float = 0.6) -> list[np.ndarray]:
@@ -234,17 +174,3 @@ def dedupe(rects: list[np.ndarray], width_tol: float) -> list[np.ndarray]:
         if not dup:
             kept.append(r)
     return kept
-
-
-def refine(rects: list[np.ndarray], design: Design, coverage: Coverage, on_design: Coverage,
-           *, width_tol: float, min_length: float, max_gap: float, split_min_coverage: float,
-           min_on_design: float = 0.5) -> list[np.ndarray]:
-    """The whole refinement: split by design, split crossings, merge, filter, de-duplicate."""
-    polys = footprints(design)
-    out = split_by_design(rects, polys, coverage, split_min_coverage)
-    out = split_crossings(out, polys, min_length)
-    out = merge_fragments(out, polys, coverage, width_tol, max_gap)
-    sizes = member_sizes(design)
-    out = [r for r in out if plausible(r, sizes, width_tol, min_length)]
-    out = [r for r in out if on_design(r) >= min_on_design]
-    return dedupe(out, width_tol)

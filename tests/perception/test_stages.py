@@ -1,9 +1,9 @@
 import numpy as np
 
-from appliance.perception import primitives as prim
 from appliance.perception.geometry import DesignRaster, backproject, height_above_table
-from appliance.perception.refinement import plausible, shape_of, split_by_design
-from appliance.perception.segmentation import level_tolerances, lumber_like
+from appliance.perception.paper import fit_rectangles, split_side_by_side, strip_rectangles
+from appliance.perception.refinement import plausible, shape_of
+from appliance.perception.segmentation import lumber_like
 from appliance.perception.tracking import Tracker
 
 
@@ -25,43 +25,39 @@ def test_raster_round_trip_is_exact():
     assert np.allclose(r.to_design(r.to_px(pts)), pts)
 
 
-def test_header_levels_get_tolerances_that_do_not_overlap():
-    tols = level_tolerances([0.038, 0.076, 0.14], 0.04)
-    assert tols[0] < 0.038 / 2 and tols[1] < 0.019 and tols[2] <= 0.04
-
-
 def test_lumber_prior_accepts_wood_and_rejects_grey_and_blue():
     lab = np.array([[[70, 8, 30], [50, 0, 0], [45, 10, -40]]], np.float32)
     assert lumber_like(lab).tolist() == [[True, False, False]]
 
 
-def test_thin_member_gives_two_edges_and_one_rectangle():
+def test_thin_member_strip_gives_one_rectangle_on_pixel_edges():
     mask = np.zeros((80, 200), bool)
     mask[30:36, 20:180] = True  # a plate 6 px wide, 160 px long
-    edges = prim.edge_map(mask)
-    segs = prim.hough_segments(edges, 12, 10, 10, prim.edge_polarity(mask, edges))
-    lines = prim.merge_collinear(segs, 3, 3, 32, mask)
-    assert len(lines) == 2
-    rects = prim.pair_rectangles(lines, mask, 3, 40, 12)
+    mask[36, 60] = mask[29, 100] = True  # specks on its border do not widen it
+    rects = strip_rectangles(mask, 0.0, 40, 32, 12, 20, 5)
     assert len(rects) == 1
     s = shape_of(rects[0])
-    assert abs(s.width - 6) < 1 and abs(s.length - 160) < 3
+    assert abs(s.width - 6) < 0.01 and abs(s.length - 160) < 0.01 and s.angle % 180 < 1e-6
 
 
-def test_collinear_fragments_across_a_gap_merge_into_one_line():
-    segs = np.array([[0, 10, 50, 10], [56, 10.5, 120, 10.4]], float)
-    mask = np.zeros((30, 130), bool)
-    mask[10:20, :] = True
-    assert len(prim.merge_collinear(segs, 3, 2, 8, mask)) == 1
-    assert len(prim.merge_collinear(segs, 3, 2, 4, mask)) == 2
+def test_king_stud_beside_shorter_trimmers_splits_where_their_ends_step():
+    ys, xs = np.mgrid[0:370, 0:18]
+    keep = (xs >= 12) | (ys >= 130)  # columns 0-11 (two trimmers) end 130 px short
+    cells = np.column_stack([xs[keep], ys[keep]]).astype(np.float32)
+    rects = sorted(fit_rectangles(cells, min_bins=6), key=lambda r: r[:, 0].mean())
+    assert [round(shape_of(r).width) for r in rects] == [12, 6]
+    assert [round(shape_of(r).length) for r in rects] == [240, 370]
 
 
-def test_blob_of_king_and_trimmers_is_split_at_design_boundaries(design):
+def test_blob_of_king_and_trimmers_is_split_along_its_own_axis(design):
     polys = [(c.component_id, np.array(c.geometry.corners)) for c in design.components]
     blob = _box(100, 1.5, 104.5, 60.875)
-    pieces = split_by_design([blob], polys, lambda r: 1.0, 0.6)
+    pieces = split_side_by_side([blob], polys, 1.0)
     xs = sorted(round(shape_of(p).center[0], 2) for p in pieces)
     assert xs == [100.75, 102.25, 103.75]
+    turned = split_side_by_side([blob @ np.array([[1, 0.02], [-0.02, 1]])], polys, 1.0)
+    assert len(turned) == 3 and all(abs(shape_of(p).angle - shape_of(turned[0]).angle) < 1e-6
+                                    for p in turned)  # the pieces keep the blob's own turn
 
 
 def test_shape_no_member_has_is_implausible(design):
