@@ -45,7 +45,8 @@ def _fill(raster: DesignRaster, corners: np.ndarray) -> np.ndarray:
 
     m = np.zeros((raster.height, raster.width), np.uint8)
     px = raster.to_px(corners)
-    cv2.fillPoly(m, [np.round(px * 16).astype(np.int32)], 1, shift=4)
+    # fillPoly takes integer coordinates as pixel centres; the raster's cell c spans [c, c+1)
+    cv2.fillPoly(m, [np.round((px - 0.5) * 16).astype(np.int32)], 1, shift=4)
     return m
 
 

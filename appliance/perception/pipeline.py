@@ -23,6 +23,7 @@ from appliance.design.model import Design
 from appliance.perception import geometry as geo
 from appliance.perception import partition as part
 from appliance.perception import primitives as prim
+from appliance.perception.depth_shift import top_footprints
 from appliance.perception.evidence import component_evidence
 from appliance.perception.model import Perception, Rectangle
 from appliance.perception.paper import paper_rectangles
@@ -160,7 +161,7 @@ def perceive(frame: Frame, design: Design, settings: PerceptionSettings | None =
     K, T = frame.camera.K(), frame.camera.T()
     raster = geo.DesignRaster.around(design.extent(), settings.margin_in, settings.px_per_inch)
     tops = member_tops_m(design)
-    expected = part.level_mask(design, raster, max(tops)) if settings.depth_offset else None
+    expected = top_footprints(design, max(tops)) if settings.depth_offset else None
     decision = None
     if profile == "auto":
         decision = detect_profile(frame, settings.auto_profile)

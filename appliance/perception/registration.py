@@ -18,7 +18,7 @@ histogram of all window cells are cached per design and raster (fixed for a fixe
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -78,6 +78,7 @@ class Window:
     nbins: int
     all_hist: np.ndarray  # (angles, bins) counts of all strided unclaimed cells (lazy rows)
     done: np.ndarray  # which rows of all_hist are computed
+    slopes: dict = field(default_factory=dict)  # per camera pose: ray slope (u, v) per cell
 
 
 @dataclass(frozen=True)
@@ -101,6 +102,10 @@ class Params:
     on_design: float = 0.9  # design-pose coverage above which no other pose is searched
     table_gap: float = 0.85  # share of an uncovered end at table height to trust the gap
     min_end_gap_in: float = 3.0
+    empty_drop_in: float = 1.5  # a cell is seen empty at a level where the ray sees this far below
+    side_drop_in: float = 0.8  # a side face passes the level test this far below the top
+    near_best_side: float = 0.03  # shifts along a side face's run within this coverage
+    same_coverage: float = 0.1  # two claims this close in coverage: the nearer footprint wins
     conflict: float = 0.4  # two found boards overlapping this share of the smaller: one
     min_end_gap_moved_in: float = 2.0  # the same for a board also seen an inch sideways
     run_on: float = 0.8  # share past the other end at its level, covered or out of view  # an uncovered end shorter than this is depth-edge loss
@@ -128,7 +133,7 @@ def _fill(raster: DesignRaster, corners: np.ndarray, roi: tuple[int, int, int, i
 
     r0, r1, c0, c1 = roi
     m = np.zeros((r1 - r0, c1 - c0), np.uint8)
-    px = raster.to_px(corners) - [c0, r0]
+    px = raster.to_px(corners) - [c0 + 0.5, r0 + 0.5]  # fillPoly: integer = pixel centre
     cv2.fillPoly(m, [np.round(px * 16).astype(np.int32)], 1, shift=4)
     return m.astype(bool)
 
@@ -211,23 +216,24 @@ class Registration:
         w.done = np.zeros(len(angles), bool)
         return w
 
-    def _hist(self, w: Window, sel: np.ndarray, rows: np.ndarray) -> np.ndarray:
-        """(rows, bins) counts of the selected window cells within the member's length, in
-        the trial frames ``w.angles[rows]``."""
-        uu, vv = _rotated(w.u[sel], w.v[sel], w.angles[rows])
+    def _hist(self, w: Window, u: np.ndarray, v: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        """(rows, bins) counts of points (u, v) within the member's length, in the trial
+        frames ``w.angles[rows]``."""
+        uu, vv = _rotated(u, v, w.angles[rows])
         ok = (np.abs(uu) <= w.half - self.p.end_margin_in) & (np.abs(vv) < w.vmax)
         b = ((vv + w.vmax) * (1.0 / BIN_IN)).astype(np.int32)
         idx = (np.arange(len(rows), dtype=np.int32)[None, :] * w.nbins + b)[ok]
         return np.bincount(idx, minlength=len(rows) * w.nbins).reshape(
             len(rows), w.nbins).astype(np.float32)
 
-    def _coverage(self, w: Window, at: np.ndarray, rows: np.ndarray, nb: int) -> np.ndarray:
+    def _coverage(self, w: Window, at: tuple[np.ndarray, np.ndarray], rows: np.ndarray,
+                  nb: int) -> np.ndarray:
         """Share of each candidate band (trial turn x sideways shift) at the member's level;
         0 where the band lies mostly on other members' footprints or out of the window."""
-        hit = self._bands(self._hist(w, at, rows), nb)
+        hit = self._bands(self._hist(w, at[0], at[1], rows), nb)
         todo = rows[~w.done[rows]]
         if todo.size:  # the window's own histogram, per trial turn, computed once
-            w.all_hist[todo] = self._hist(w, np.ones(len(w.u), bool), todo)
+            w.all_hist[todo] = self._hist(w, w.u, w.v, todo)
             w.done[todo] = True
         tot = self._bands(w.all_hist[rows], nb)
         expected = max(2 * (w.half - self.p.end_margin_in), 1.0) * w.width * (
@@ -249,6 +255,24 @@ class Registration:
         ia, jd = np.unravel_index(int(np.argmin(np.where(near, cost, np.inf))), cov.shape)
         return int(ia), int(jd)
 
+    def _far_end(self, row: np.ndarray, d: np.ndarray, jd: int, side: float) -> int:
+        """Of the sideways shifts about as good as the chosen one, within a side face's
+        reach of it, the one whose band lies farthest from the camera: the level cells run
+        on towards the camera down the member's side face, so a band of the member's width
+        fits anywhere along that run; the far edge is where the top face really ends."""
+        if abs(side) < BIN_IN / 2:
+            return jd
+        ok = (row >= float(row[jd]) - self.p.near_best_side) & (np.abs(d) <= self.p.max_shift_in)
+        step = 1 if side > 0 else -1
+        reach = int(round(abs(side) / BIN_IN))
+        out = jd
+        for k in range(1, reach + 1):
+            j = jd + step * k
+            if j < 0 or j >= len(row) or not ok[j]:
+                break
+            out = j
+        return out
+
     def _bands(self, hist: np.ndarray, nb: int) -> np.ndarray:
         """Sums over every band of ``nb`` bins: (angles, bins - nb + 1)."""
         cs = np.concatenate([np.zeros((hist.shape[0], 1), np.float32), np.cumsum(hist, axis=1)], axis=1)
@@ -257,14 +281,60 @@ class Registration:
     def run(self, surf: Surface) -> dict[str, Placement]:
         """Every member's placement in this frame."""
         out = {}
-        at_table = surf.at[0.0].ravel()
+        empty: dict[float, np.ndarray] = {}
         inside = surf.inside.ravel()
         blocked = self.covered | ~inside  # where a board running on cannot be seen
         for w in self.windows:
             lv = min(surf.levels, key=lambda x: abs(x - w.level))
             level = surf.at[lv].ravel()
-            out[w.component_id] = self._one(w, level[w.cells], level, at_table, blocked, inside)
+            if lv not in empty:  # seen empty at the level: the ray passes it and goes on down
+                with np.errstate(invalid="ignore"):
+                    below = surf.heights[lv] < np.float32(lv - self.p.empty_drop_in * 0.0254)
+                empty[lv] = (below | surf.at[0.0]).ravel()
+            at = level[w.cells]
+            out[w.component_id] = self._one(w, at, self._seen(w, surf, lv, at), level,
+                                            empty[lv], blocked, inside, self._side(w, surf, lv))
         return self._resolve(out)
+
+    def _side(self, w: Window, surf: Surface, lv: float) -> float:
+        """How far a side face turned to the camera widens the member's top at its level
+        (in, signed: + when the camera is on the member's -v side, so the top face lies at
+        the +v end of what is seen). Only the face turned away from the camera is an edge
+        of the top face itself."""
+        if surf.eye_in is None:
+            return 0.0
+        ex, ey, ez = surf.eye_in
+        lv_in = lv / 0.0254
+        rv = ((w.center[0] - ex) * w.normal[0] + (w.center[1] - ey) * w.normal[1]) / max(
+            ez - lv_in, 1.0)
+        return float(self.p.side_drop_in * rv)
+
+    def _seen(self, w: Window, surf: Surface, lv: float,
+              at: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Where the level cells' surface points really lie (u, v): a cell at level L whose
+        height h is a little below L sees, along its ray, a point (L - h) * ray slope beyond
+        it (a member's side face turned to the camera, seen obliquely off the image centre,
+        passes the level test for half an inch or more beside the member; moved to where it
+        stands, it piles up on the member's edge instead of widening its top face)."""
+        u, v = w.u[at], w.v[at]
+        if surf.eye_in is None:
+            return u, v
+        key = (round(surf.eye_in[0], 1), round(surf.eye_in[1], 1), round(surf.eye_in[2], 1), lv)
+        slope = w.slopes.get(key)
+        if slope is None:
+            ex, ey, ez = surf.eye_in
+            lv_in = lv / 0.0254
+            x = w.center[0] + w.u * w.axis[0] + w.v * w.normal[0]
+            y = w.center[1] + w.u * w.axis[1] + w.v * w.normal[1]
+            k = 1.0 / max(ez - lv_in, 1.0)
+            sx, sy = (x - ex) * k, (y - ey) * k
+            slope = ((sx * w.axis[0] + sy * w.axis[1]).astype(np.float32),
+                     (sx * w.normal[0] + sy * w.normal[1]).astype(np.float32))
+            if len(w.slopes) > 4:
+                w.slopes.clear()
+            w.slopes[key] = slope
+        dz = (np.float32(lv) - surf.heights[lv].ravel()[w.cells[at]]) * np.float32(1 / 0.0254)
+        return u + dz * slope[0][at], v + dz * slope[1][at]
 
     def _resolve(self, out: dict[str, Placement]) -> dict[str, Placement]:
         """Two boards found on one place: the better explained keeps it, the other is not
@@ -290,18 +360,42 @@ class Registration:
                 inter, _ = cv2.intersectConvexConvex(pa, pb)
                 if inter <= self.p.conflict * min(area_a, float(cv2.contourArea(pb))):
                     continue
-                loser = a if a.coverage < b.coverage else b
+                loser = self._loser(a, b)
                 if loser.design_coverage >= self.p.found:
-                    continue  # it is seen on its own footprint as well: fit noise, not a clash
-                out[loser.component_id] = Placement(
-                    loser.component_id, "not_found", loser.coverage, loser.design_coverage,
-                    (0.0, 0.0), 0.0, self.design_corners[loser.component_id])
+                    if loser.status != "misplaced":
+                        continue  # it is seen on its own footprint as well: fit noise
+                    # seen on its own footprint: it lies there, the board beside it is the other's
+                    out[loser.component_id] = Placement(
+                        loser.component_id, "on_footprint", loser.design_coverage,
+                        loser.design_coverage, (0.0, 0.0), 0.0,
+                        self.design_corners[loser.component_id])
+                else:
+                    out[loser.component_id] = Placement(
+                        loser.component_id, "not_found", loser.coverage, loser.design_coverage,
+                        (0.0, 0.0), 0.0, self.design_corners[loser.component_id])
                 if loser is a:
                     break
         return out
 
-    def _one(self, w: Window, at: np.ndarray, level: np.ndarray, at_table: np.ndarray,
-             claimed: np.ndarray, inside: np.ndarray) -> Placement:
+    def _loser(self, a: Placement, b: Placement) -> Placement:
+        """Of two boards found on one place, the one that gives it up: the one also seen on
+        its own footprint (the board there left an empty mark: the other's), else the less
+        explained, or, explained about as well, the one that would have to lie farther from
+        its own footprint (a crew slides a board from the nearest mark, not past another)."""
+        p = self.p
+        if (a.design_coverage >= p.found) != (b.design_coverage >= p.found):
+            return a if a.design_coverage >= p.found else b  # the board left the empty mark
+        if abs(a.coverage - b.coverage) > p.same_coverage:
+            return a if a.coverage < b.coverage else b
+
+        def far(x: Placement) -> float:
+            return math.hypot(*x.offset_in) / p.tol_offset_in + abs(x.angle_deg) / p.tol_angle_deg
+
+        return a if far(a) > far(b) else b
+
+    def _one(self, w: Window, at: np.ndarray, seen: tuple[np.ndarray, np.ndarray],
+             level: np.ndarray, empty_at: np.ndarray, claimed: np.ndarray,
+             inside: np.ndarray, side: float = 0.0) -> Placement:
         p = self.p
         none = Placement(w.component_id, "not_found", 0.0, 0.0, (0.0, 0.0), 0.0, w.corners)
         if inside[w.cells[::16]].mean() < 0.5:
@@ -314,28 +408,49 @@ class Registration:
         d = -w.vmax + (np.arange(w.nbins - nb + 1) + nb / 2) * BIN_IN  # band centres
         j0 = int(np.argmin(np.abs(d)))
         zero = np.array([int(np.argmin(np.abs(w.angles)))])
-        cov0 = self._coverage(w, at, zero, nb)
+        cov0 = self._coverage(w, seen, zero, nb)
         design_cov = float(cov0[0, max(j0 - 1, 0):j0 + 2].max())
         if design_cov >= p.on_design:  # lies on its footprint: no turn or shift can be misplaced
-            along = self._along(w, at, level, at_table, claimed, 0.0, 0.0, p.min_end_gap_in)
+            along = self._along(w, seen, level, empty_at, claimed, 0.0, 0.0, p.min_end_gap_in)
             return self._placed(w, design_cov, design_cov, 0.0, 0.0, along)
         coarse = np.arange(0, len(w.angles), w.stride)
-        cov_c = self._coverage(w, at, coarse, nb)
+        cov_c = self._coverage(w, seen, coarse, nb)
         ic, _ = self._pick(w, cov_c, coarse, d, p.near_best)
         centre = int(coarse[ic])
         fine = np.arange(max(centre - w.stride + 1, 0), min(centre + w.stride, len(w.angles)))
-        cov = self._coverage(w, at, fine, nb)
+        cov = self._coverage(w, seen, fine, nb)
         ia, jd = self._pick(w, cov, fine, d, p.near_best_fine)
+        jd = self._far_end(cov[ia], d, jd, side)
         theta = float(w.angles[fine[ia]])
         best = float(cov[ia, jd])
         if best < p.found:
             return Placement(w.component_id, "not_found", best, design_cov, (0.0, 0.0), 0.0, w.corners)
         shift = float(d[jd])
+        if (abs(shift) > p.tol_offset_in or abs(theta) > p.tol_angle_deg) and not self._far(
+                w, best, design_cov, theta, shift):
+            # its own footprint is seen at its level: the board beyond the tolerance is a
+            # neighbour's (or another's lying off); this one is measured within tolerance
+            rows = np.nonzero(np.abs(w.angles) <= p.tol_angle_deg)[0]
+            cov = np.where((np.abs(d) <= p.tol_offset_in)[None, :],
+                           self._coverage(w, seen, rows, nb), 0.0)
+            ia, jd = self._pick(w, cov, rows, d, p.near_best_fine)
+            theta, best, shift = float(w.angles[rows[ia]]), float(cov[ia, jd]), float(d[jd])
         along = 0.0
         if abs(theta) <= p.tol_angle_deg:
             gap = p.min_end_gap_in if abs(shift) < 1.0 else p.min_end_gap_moved_in
-            along = self._along(w, at, level, at_table, claimed, theta, shift, gap)
+            along = self._along(w, seen, level, empty_at, claimed, theta, shift, gap)
         return self._placed(w, best, design_cov, theta, shift, along)
+
+    def _far(self, w: Window, best: float, design_cov: float, theta: float,
+             shift: float) -> bool:
+        """Beyond a crew's tolerance. Moved sideways: only if its own footprint is left
+        about as empty as a board moved by the tolerance leaves it (a board seen on its
+        footprint is there, whatever lies beside it). Turned: only if the turned pose
+        explains clearly more."""
+        p = self.p
+        left = max(p.found, 1.0 - p.tol_offset_in / max(w.width, 1e-6)) + 0.05
+        return (abs(shift) > p.tol_offset_in and design_cov <= left) or (
+            abs(theta) > p.tol_angle_deg and best >= design_cov + p.misplaced_gain)
 
     def _placed(self, w: Window, best: float, design_cov: float, theta: float, shift: float,
                 along: float) -> Placement:
@@ -348,13 +463,7 @@ class Registration:
         R = np.array([[math.cos(t), -math.sin(t)], [math.sin(t), math.cos(t)]])
         corners = w.center + (w.corners - w.center) @ R.T + offset
         off = (float(offset[0]), float(offset[1]))
-        # Moved sideways: only if its own footprint is left about as empty as a board moved
-        # by the tolerance leaves it (a board seen on its footprint is there, whatever lies
-        # beside it). Turned: only if the turned pose explains clearly more.
-        left = max(p.found, 1.0 - p.tol_offset_in / max(w.width, 1e-6)) + 0.05
-        far = (abs(shift) > p.tol_offset_in and design_cov <= left) or (
-            abs(theta) > p.tol_angle_deg and best >= design_cov + p.misplaced_gain)
-        far = far or (along != 0.0 and math.hypot(*off) > p.tol_offset_in)  # an end seen empty
+        far = self._far(w, best, design_cov, theta, shift) or (along != 0.0 and math.hypot(*off) > p.tol_offset_in)  # an end seen empty
         status = "misplaced" if far else "on_footprint"
         if not far and math.hypot(*off) < 0.2 and math.radians(abs(theta)) * w.half < 0.2:
             corners, off, theta = w.corners, (0.0, 0.0), 0.0
@@ -373,13 +482,16 @@ class Registration:
             px[:, 1] < self.raster.height)
         return px[ok, 1] * self.raster.width + px[ok, 0]
 
-    def _along(self, w: Window, at: np.ndarray, level: np.ndarray, at_table: np.ndarray,
-               claimed: np.ndarray, theta: float, shift: float, min_gap: float) -> float:
-        """Shift along the member, measured on its unturned band: one end seen empty (the
-        table) for at least ``min_end_gap_in`` and the other end running on (past the
-        design end at its level, into another member, or out of view)."""
+    def _along(self, w: Window, seen: tuple[np.ndarray, np.ndarray], level: np.ndarray,
+               empty_at: np.ndarray, claimed: np.ndarray, theta: float, shift: float,
+               min_gap: float) -> float:
+        """Shift along the member, measured on its unturned band: one end seen empty at
+        the member's level for at least ``min_gap`` and the other end running on (past the
+        design end at its level, into another member, or out of view). Seen empty: the ray
+        through the level there goes on down (to the table or a lower member's side), so
+        the empty end counts where the board's own shadow hides the table."""
         t = math.radians(theta)
-        u_at, v_at = w.u[at], w.v[at]
+        u_at, v_at = seen
         u2 = u_at * math.cos(t) + v_at * math.sin(t)
         u2 = u2[np.abs(-u_at * math.sin(t) + v_at * math.cos(t) - shift) <= w.width / 2 + 0.5]
         if u2.size < 8:
@@ -387,14 +499,14 @@ class Registration:
         lo_obs, hi_obs = np.percentile(u2, [1.0, 99.0])
         g_lo, g_hi = lo_obs + w.half, w.half - hi_obs  # uncovered length at either end
         if g_lo >= g_hi:  # starts late: shifted forward; check an inch off both ends
-            g, s, gap, run = g_lo, g_lo, (0.5 - w.half, lo_obs - 1.0), (w.half, w.half + g_lo)
+            g, s, gap, run = g_lo, g_lo, (0.25 - w.half, lo_obs - 0.5), (w.half, w.half + g_lo)
         else:
-            g, s, gap, run = g_hi, -g_hi, (hi_obs + 1.0, w.half - 0.5), (-w.half - g_hi, -w.half)
+            g, s, gap, run = g_hi, -g_hi, (hi_obs + 0.5, w.half - 0.25), (-w.half - g_hi, -w.half)
         if g < min_gap:
             return 0.0  # ends lose up to an inch or two to depth edges: not a measurable shift
         empty = self._samples(w, gap[0], gap[1], theta, shift)
-        if empty.size < 4 or at_table[empty].mean() < self.p.table_gap:
-            return 0.0  # the uncovered end is not seen empty (occluded, no depth)
+        if empty.size < 3 or empty_at[empty].mean() < self.p.table_gap:
+            return 0.0  # the uncovered end is not seen empty at the level (occluded, no depth)
         on = self._samples(w, run[0] + 0.5, run[1] - 0.5, theta, shift)
         if on.size >= 3 and (level[on] | claimed[on]).mean() < self.p.run_on:
             return 0.0  # the other end does not run on: a short or partly hidden board

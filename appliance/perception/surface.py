@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from appliance.perception.depth_shift import depth_shift, edge_model
 from appliance.perception.geometry import INCH, DesignRaster, height_above_table, project
 
 _MAPS: dict[tuple, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
@@ -82,7 +83,15 @@ class Surface:
     at: dict[float, np.ndarray]  # level -> bool "a surface stands at L here"
     surface: np.ndarray  # height of the highest consistent level, else the top-level sample
     inside: np.ndarray  # cells the camera sees at all
-    offset: tuple[int, int] = (0, 0)  # depth-to-design shift removed, raster cells
+    offset: tuple[int, int] = (0, 0)  # depth-to-colour shift removed, camera pixels
+    eye_in: tuple[float, float, float] | None = None  # camera centre, design inches
+
+
+def camera_centre_in(T: np.ndarray) -> tuple[float, float, float]:
+    """The camera's centre in design coordinates (inches) from T_camera_design."""
+    R, t = np.asarray(T, float)[:3, :3], np.asarray(T, float)[:3, 3]
+    c = -R.T @ t / INCH
+    return float(c[0]), float(c[1]), float(c[2])
 
 
 def level_tolerance(level: float, levels: list[float], tol_m: float) -> float:
@@ -103,34 +112,14 @@ def _shift(a: np.ndarray, dx: int, dy: int, fill: float) -> np.ndarray:
     return out
 
 
-def depth_offset(at_top: np.ndarray, expected: np.ndarray, reach: int = 3) -> tuple[int, int]:
-    """The raster shift (dx, dy) that best lays the observed top-level cells on the design.
-
-    Depth and colour are registered to within a pixel or two (and the pose comes from the
-    colour image); the design's top-level footprints are the reference. Absent members add
-    the same to every shift, so the maximum of the overlap is set by the installed ones.
-    """
-    import cv2
-
-    if expected.sum() < 50 or at_top.sum() < 50:
-        return 0, 0
-    img = at_top.astype(np.float32)
-    tpl = expected[reach:-reach, reach:-reach].astype(np.float32)
-    score = cv2.matchTemplate(img, tpl, cv2.TM_CCORR)  # (2r+1, 2r+1)
-    yy, xx = np.mgrid[-reach:reach + 1, -reach:reach + 1]
-    score = score - 1e-3 * score.max() * (np.abs(xx) + np.abs(yy))  # ties: the smallest shift
-    iy, ix = np.unravel_index(int(np.argmax(score)), score.shape)
-    return int(ix) - reach, int(iy) - reach
-
-
 def measure_surface(depth_m: np.ndarray, K: np.ndarray, T: np.ndarray, raster: DesignRaster,
-                    tops_m: list[float], tol_m: float, expected_top: np.ndarray | None = None,
+                    tops_m: list[float], tol_m: float, expected_top: list[np.ndarray] | None = None,
                     low_tol_m: float | None = None, consistency_m: float | None = None,
                     min_support: float = 0.0) -> Surface:
     """Sample the smoothed height image at every level and decide each cell's surface.
 
-    ``expected_top`` (the design's top-level footprints) lets the depth-to-design offset be
-    estimated and removed; ``low_tol_m`` caps the tolerance below a member level (a side
+    ``expected_top`` (the design's top-level footprints, inches) lets the depth-to-colour
+    shift be estimated and removed (:mod:`appliance.perception.depth_shift`); ``low_tol_m`` caps the tolerance below a member level (a side
     face seen obliquely stands just below the top, beside the member); ``consistency_m``
     and ``min_support`` mask inconsistent depth (see :func:`smoothed_height`).
     """
@@ -138,22 +127,31 @@ def measure_surface(depth_m: np.ndarray, K: np.ndarray, T: np.ndarray, raster: D
 
     h_cam = smoothed_height(depth_m, K, T, consistency_m, min_support)
     levels = sorted({0.0} | {round(t, 5) for t in tops_m})
+    eye = camera_centre_in(T)
+    top = levels[-1]
+    offset = (0, 0)
+    if expected_top is not None:
+        m1, m2, _ = level_maps(raster, K, T, top)
+        raw_top = cv2.remap(h_cam, m1, m2, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT,
+                            borderValue=float("nan"))
+        tol = level_tolerance(top, levels, tol_m)
+        with np.errstate(invalid="ignore"):
+            at_top = np.abs(raw_top - np.float32(top)) <= tol
+        offset = depth_shift(at_top, edge_model(expected_top, raster, K, T, top, eye))
+        h_cam = _shift(h_cam, offset[0], offset[1], float("nan"))
     raw = {}
     inside = None
     for lv in levels:
         m1, m2, ins = level_maps(raster, K, T, lv)
-        raw[lv] = cv2.remap(h_cam, m1, m2, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT,
-                            borderValue=float("nan"))
+        if lv == top and expected_top is not None and offset == (0, 0):
+            raw[lv] = raw_top
+        else:
+            raw[lv] = cv2.remap(h_cam, m1, m2, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT,
+                                borderValue=float("nan"))
         inside = ins if inside is None else inside | ins
-    offset = (0, 0)
-    if expected_top is not None:
-        top = levels[-1]
-        tol = level_tolerance(top, levels, tol_m)
-        with np.errstate(invalid="ignore"):
-            offset = depth_offset(np.abs(raw[top] - np.float32(top)) <= tol, expected_top)
     heights, at = {}, {}
     for lv in levels:
-        hl = _shift(raw[lv], offset[0], offset[1], float("nan"))
+        hl = raw[lv]
         tol = level_tolerance(lv, levels, tol_m)
         lo = tol if low_tol_m is None or lv == 0.0 else min(tol, low_tol_m)
         with np.errstate(invalid="ignore"):
@@ -165,4 +163,4 @@ def measure_surface(depth_m: np.ndarray, K: np.ndarray, T: np.ndarray, raster: D
     for lv in levels:
         np.copyto(surface, heights[lv], where=at[lv])
     assert inside is not None  # levels always hold 0.0
-    return Surface(levels, heights, at, surface, inside, offset)
+    return Surface(levels, heights, at, surface, inside, offset, eye)

@@ -5,12 +5,13 @@ import dataclasses
 import numpy as np
 import pytest
 
+from appliance.perception.depth_shift import top_footprints
 from appliance.perception.geometry import INCH, DesignRaster
 from appliance.perception.model import Perception, Rectangle
 from appliance.perception.partition import MemberShape, foreign_rectangles
-from appliance.perception.pipeline import perceive
+from appliance.perception.pipeline import member_tops_m, perceive
 from appliance.perception.scoring import score_frame
-from appliance.perception.surface import Surface, depth_offset
+from appliance.perception.surface import Surface, measure_surface
 from tests.perception.synth import camera_pose, render
 
 ALL_BUT_INNER_TRIMMERS = {"window_1_trimmer_left_2", "window_1_trimmer_right_2",
@@ -42,16 +43,21 @@ def test_depth_misregistered_by_two_pixels_is_realigned(design, partial):
     installed, frame = partial
     shifted = dataclasses.replace(frame, depth=np.roll(frame.depth, 2, axis=1))  # 2 px right
     p = perceive(shifted, design, profile="indoor")
-    assert p.model_extra["depth_offset_px"][0] != 0
+    assert p.model_extra["depth_offset_px"] == [2, 0]
     score, details = score_frame(design, p, _truth(design, installed))
     assert score.recall == 1.0 and score.precision == 1.0, details
 
 
-def test_depth_offset_finds_a_known_shift():
-    expected = np.zeros((60, 80), bool)
-    expected[10:50, 20:26] = expected[10:50, 50:56] = True
-    observed = np.roll(np.roll(expected, 2, axis=1), -1, axis=0)
-    assert depth_offset(observed, expected) == (2, -1)
+@pytest.mark.parametrize("shift", [(2, 0), (-2, 0), (0, 0)])
+def test_depth_shift_is_found_in_camera_pixels(design, partial, shift):
+    _, frame = partial
+    K, T = frame.camera.K(), frame.camera.T()
+    depth = np.roll(np.roll(frame.depth_m(), shift[0], axis=1), shift[1], axis=0)
+    raster = DesignRaster.around(design.extent(), 12.0, 4.0)
+    tops = member_tops_m(design)
+    surf = measure_surface(depth, K, T, raster, tops, 1.25 * INCH, top_footprints(design, max(tops)),
+                           0.8 * INCH)
+    assert surf.offset == shift  # camera pixels (the raster moves ~1.7 cells per 2 px here)
 
 
 def _surface(raster, heights):

@@ -1,0 +1,148 @@
+"""Depth-to-colour misregistration: the whole-pixel shift of the depth image, from the boards.
+
+A RealSense's depth is registered to its colour image to within a pixel or two, and the
+pose comes from the colour image (the markers). The shift is one of camera pixels, found
+on the design's top-level members and applied to the height image before it is resampled.
+
+The shift on each raster axis lays the most far edges on the observed ones: only the
+edges of faces turned away from the camera are used (a member left of the camera's nadir: its left
+edge), because a side face turned to the camera passes the level test for half an inch or
+more beside the member and moves its near edge. Boards lie up to half an inch off their
+footprints before nailing, so one board's vote is not the camera's shift: an axis takes
+the median vote of at least ``MIN_VOTES`` boards, else no shift (two plates cannot tell a
+misregistered camera from two boards a crew laid a little low). A board lying inches off
+has its edges beyond the reach and does not pull the shift.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from appliance.perception.geometry import INCH, DesignRaster, project
+
+REACH_CELLS = 4
+MIN_VOTES = 4
+
+
+@dataclass(frozen=True)
+class EdgeModel:
+    """The far edges of the top-level members, per member, and the pixel Jacobian."""
+
+    rows: np.ndarray  # (N,) raster row of each edge (diff index)
+    cols: np.ndarray  # (N,) raster column
+    axis: np.ndarray  # (N,) 1: between columns c and c+1, 0: between rows r and r+1
+    sign: np.ndarray  # (N,) +1 a member starts, -1 it ends (along increasing index)
+    member: np.ndarray  # (N,) index of the member the edge belongs to
+    members: int
+    px_per_cell: np.ndarray  # (2, 2) camera pixels (x, y) per raster (col, row) at the centre
+
+
+_MODELS: dict[tuple, EdgeModel] = {}
+
+
+def _fill(raster: DesignRaster, corners: np.ndarray) -> tuple[np.ndarray, int, int]:
+    import cv2
+
+    px = raster.to_px(corners)
+    c0, r0 = np.floor(px.min(axis=0)).astype(int) - 2
+    c1, r1 = np.ceil(px.max(axis=0)).astype(int) + 3
+    m = np.zeros((r1 - r0, c1 - c0), np.uint8)
+    # fillPoly takes integer coordinates as pixel centres; the raster's cell c spans [c, c+1)
+    cv2.fillPoly(m, [np.round((px - [c0 + 0.5, r0 + 0.5]) * 16).astype(np.int32)], 1, shift=4)
+    return m.astype(np.int8), int(r0), int(c0)
+
+
+def edge_model(footprints: list[np.ndarray], raster: DesignRaster, K: np.ndarray,
+               T: np.ndarray, top_m: float, eye_in: tuple[float, float, float]) -> EdgeModel:
+    """The far-edge model of the top-level footprints (design inches) for this pose
+    (cached: a cell's camera is fixed)."""
+    key = (raster, np.asarray(K, float).tobytes(), np.asarray(T, float).tobytes(),
+           round(top_m, 6), tuple(np.asarray(f, float).round(3).tobytes() for f in footprints))
+    hit = _MODELS.get(key)
+    if hit is not None:
+        return hit
+    eye_col, eye_row = raster.to_px(np.array([eye_in[:2]]))[0]
+    parts = []
+    for k, corners in enumerate(footprints):
+        m, r0, c0 = _fill(raster, np.asarray(corners, float))
+        for axis, eye in ((1, eye_col), (0, eye_row)):
+            d = np.diff(m, axis=axis)
+            r, c = np.nonzero(d)
+            s = d[r, c].astype(np.float32)
+            r, c = r + r0, c + c0
+            idx = (c if axis == 1 else r) + 0.5
+            # a rising edge is a face towards lower index: hidden from a camera beyond it
+            keep = np.where(s > 0, idx < eye, idx > eye)
+            ok = keep & (r >= 0) & (c >= 0) & (r < raster.height - 1) & (c < raster.width - 1)
+            parts.append((r[ok], c[ok], np.full(int(ok.sum()), axis, np.int8), s[ok],
+                          np.full(int(ok.sum()), k, np.int32)))
+    rows, cols, axes, signs, member = (np.concatenate(p) for p in zip(*parts, strict=True))
+    x0, y0, x1, y1 = (raster.x0, raster.y1 - raster.height / raster.px_per_inch,
+                      raster.x0 + raster.width / raster.px_per_inch, raster.y1)
+    centre = np.array([[(x0 + x1) / 2, (y0 + y1) / 2, top_m / INCH]])
+    step = 1.0 / raster.px_per_inch
+    base = project(centre * INCH, K, T)[0]
+    dcol = project((centre + [step, 0, 0]) * INCH, K, T)[0] - base
+    drow = project((centre - [0, step, 0]) * INCH, K, T)[0] - base
+    model = EdgeModel(rows.astype(np.int32), cols.astype(np.int32), axes, signs, member,
+                      len(footprints), np.stack([dcol, drow], axis=1))
+    if len(_MODELS) > 8:
+        _MODELS.clear()
+    _MODELS[key] = model
+    return model
+
+
+def _peak(total: np.ndarray, ks: np.ndarray) -> float:
+    """The best trial displacement, refined between its neighbours (a parabola)."""
+    total = total - 1e-3 * max(float(total.max()), 1.0) * np.abs(ks)  # ties: the smallest
+    best = int(total.argmax())
+    if 0 < best < len(ks) - 1:
+        y0, y1, y2 = (float(v) for v in total[best - 1:best + 2])
+        den = y0 - 2 * y1 + y2
+        if den < 0:
+            return float(ks[best]) + float(np.clip(0.5 * (y0 - y2) / den, -0.5, 0.5))
+    return float(ks[best])
+
+
+def _axis_shift(obs: np.ndarray, model: EdgeModel, axis: int, reach: int) -> float:
+    """The displacement (cells) on one raster axis that lays the most far edges on the
+    observed ones, or 0 when fewer than MIN_VOTES boards support it."""
+    sel = model.axis == axis
+    r, c, s, m = model.rows[sel], model.cols[sel], model.sign[sel], model.member[sel]
+    if r.size == 0:
+        return 0.0
+    ks = np.arange(-reach, reach + 1)
+    score = np.zeros((len(ks), model.members), np.float32)
+    for i, k in enumerate(ks):
+        rr = np.clip(r + (k if axis == 0 else 0), 0, obs.shape[0] - 1)
+        cc = np.clip(c + (k if axis == 1 else 0), 0, obs.shape[1] - 1)
+        score[i] = np.bincount(m, weights=s * obs[rr, cc], minlength=model.members)
+    total = score.sum(axis=1)
+    best = int(np.argmax(total - 1e-3 * max(float(total.max()), 1.0) * np.abs(ks)))
+    edges = np.bincount(m, minlength=model.members)
+    # a board supports the shift where a third of its far edge is seen there
+    if int((score[best] >= np.maximum(0.33 * edges, 3)).sum()) < MIN_VOTES:
+        return 0.0
+    return _peak(total, ks)
+
+
+def depth_shift(at_top: np.ndarray, model: EdgeModel,
+                reach: int = REACH_CELLS) -> tuple[int, int]:
+    """The camera-pixel shift (dx, dy) of the depth image: on each raster axis the
+    displacement that lays most far edges on the observed ones (none where fewer than
+    MIN_VOTES boards support it), converted to camera pixels at the raster centre."""
+    if model.rows.size < 50 or at_top.sum() < 50:
+        return 0, 0
+    a = at_top.astype(np.int8)
+    shift = [_axis_shift(np.diff(a, axis=axis).astype(np.float32), model, axis, reach)
+             for axis in (1, 0)]
+    px = model.px_per_cell @ np.array(shift)
+    return int(np.rint(px[0])), int(np.rint(px[1]))
+
+
+def top_footprints(design, top_m: float) -> list[np.ndarray]:  # noqa: ANN001
+    """The design footprints (inches) of the members whose top is at ``top_m``."""
+    return [np.asarray(c.geometry.corners, float) for c in design.components
+            if abs(c.geometry.z_range[1] * INCH - top_m) < 1e-4]
