@@ -2,8 +2,9 @@
 
 Accuracy is the share of design components whose installed/uninstalled status is right,
 per frame, averaged over frames; also the share of frames entirely right and the counts of
-false installed and false uninstalled. A back-end that cannot run is reported with the
-reason, never as a number. Each frame's pose is solved as a site would solve it
+false installed and false uninstalled (a misplaced board, in truth.json's `misplaced` and
+`status`, is scored as not installed; how many were reported `misplaced` is counted apart).
+A back-end that cannot run is reported with the reason, never as a number. Each frame's pose is solved as a site would solve it
 (:mod:`appliance.state.eval_pose`); a refused frame is counted as refused, not scored.
 """
 
@@ -89,11 +90,14 @@ class EvalResult:
     pose: PoseStats = field(default_factory=PoseStats)
     refused: dict[str, int] = field(default_factory=dict)
     flagged: dict[str, int] = field(default_factory=dict)
+    misplaced: dict[str, list[int]] = field(default_factory=dict)  # backend: [reported, truth]
 
     def as_dict(self) -> dict[str, Any]:
         """The whole table as one JSON document."""
         return {
             "frames": self.frames, "refused": self.refused, "flagged": self.flagged,
+            "misplaced": {k: {"reported_misplaced": v[0], "truth": v[1]}
+                          for k, v in self.misplaced.items()},
             "pose": self.pose.as_dict(),
             "backends": {
                 name: ({"not_run": self.not_run[name]} if name in self.not_run else {
@@ -102,6 +106,21 @@ class EvalResult:
                 for name in list(self.cells) + [n for n in self.not_run if n not in self.cells]
             },
         }
+
+
+def truth_set_all(truth: dict) -> set[str]:
+    """Every board on the table in a frame's truth (``installed``, misplaced ones included)."""
+    return set(truth.get("installed", []))
+
+
+def truth_installed(truth: dict) -> set[str]:
+    """The members a frame's truth scores as installed: on the table and on their marks (a
+    misplaced board is listed in ``installed`` and ``misplaced``; the product must not
+    report it installed, so it is scored as not installed)."""
+    status = truth.get("status")
+    if isinstance(status, dict):
+        return {c for c, s in status.items() if s == "installed"}
+    return truth_set_all(truth) - set(truth.get("misplaced", []))
 
 
 def dataset_frames(root: Path) -> list[Path]:
@@ -175,7 +194,8 @@ def evaluate(design: Design, dataset: Path, backends: list[str], config: AppConf
             setting = str(truth.get("setting", "indoor"))
             setting = setting if setting in SETTINGS else "indoor"
             result.frames[setting] = result.frames.get(setting, 0) + 1
-            truth_set = set(truth.get("installed", []))
+            truth_set = truth_installed(truth)
+            misplaced = set(truth.get("misplaced", [])) & truth_set_all(truth)
             unscored = set(truth.get("unscored", []))  # labelled unclear (or not labelled)
             scored = [c for c in ids if c not in unscored] if unscored else ids
             try:
@@ -207,6 +227,12 @@ def evaluate(design: Design, dataset: Path, backends: list[str], config: AppConf
                         continue
                     if name == "geometric" and col == "M+F":
                         result.synth_ms.append((time.perf_counter() - t1) * 1000)
+                    if col == "M+F" and misplaced:
+                        said = {c.component_id for c in state.components
+                                if c.match_status == "misplaced"}
+                        result.misplaced.setdefault(name, [0, 0])
+                        result.misplaced[name][0] += len(misplaced & said & set(scored))
+                        result.misplaced[name][1] += len(misplaced & set(scored))
                     cell.add(truth_set, set(state.installed) & set(scored), scored, path.name)
                     if setting == "indoor" and truth.get("clutter"):
                         result.cells[name][col]["indoor_cluttered"].add(
@@ -260,6 +286,9 @@ def format_table(result: EvalResult) -> str:
                 lines.append(f"{name} {sub.replace('_', ' ')} only ({cols['M+F'][sub].frames} "
                              f"frames): " + ", ".join(f"{c} {_pct(cols[c][sub])}"
                                                       for c, _, _ in COLUMNS))
+    for name, (said, total) in result.misplaced.items():
+        lines.append(f"{name} M+F misplaced boards: {said} of {total} reported misplaced "
+                     "(all scored as not installed)")
     lines += ["", "exact frames / false installed / false uninstalled:"]
     for name, cols in result.cells.items():
         for s in SETTINGS:

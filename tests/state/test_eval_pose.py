@@ -33,3 +33,22 @@ def test_eval_solves_every_pose_itself_and_counts_a_refused_frame(tmp_path):
     oracle = evaluate(design, tmp_path, ["geometric"], AppConfig(), pose="oracle")
     assert oracle.cells["geometric"]["M+F"]["indoor"].frames == 2
     assert "upper bound" in format_table(oracle)
+
+
+def test_a_misplaced_board_is_scored_not_installed_and_counted(tmp_path):
+    from appliance.sim.scene import MemberPlacement
+
+    design = reference_design()
+    ids = design.ids()
+    scene = random_scene(73, "indoor").model_copy(update={"placement": PlacementSpec(
+        overrides={"stud_5": MemberPlacement(offset_in=(3.0, 0.0))})})
+    frame = render_frame(design, ids, scene)
+    assert frame.truth["misplaced"] == ["stud_5"] and "stud_5" in frame.truth["installed"]
+    assert frame.truth["status"]["stud_5"] == "misplaced"
+    assert frame.truth["status"]["stud_1"] == "installed"
+    write_frame_dir(frame, tmp_path / "0000_indoor_clean")
+    result = evaluate(design, tmp_path, ["geometric"], AppConfig(), pose="oracle")
+    cell = result.cells["geometric"]["M+F"]["indoor"]
+    assert cell.false_installed == 0 and cell.accuracy_sum == 1.0
+    assert result.misplaced["geometric"] == [1, 1]
+    assert "misplaced boards: 1 of 1 reported misplaced" in format_table(result)

@@ -120,6 +120,10 @@ def render_frame(design: Design, installed: Iterable[str], scene: SceneSpec,
         "markers_covered": sorted({c.marker_id for c in scene.covers}),
         "placement": {cid: placed[cid].truth() for cid in truth_ids},
         "misplaced": [cid for cid in truth_ids if placed[cid].misplaced],
+        # every design member as the product should report it: a misplaced board lies on
+        # the table (so it is in `installed`) but is not installed where it belongs
+        "status": {cid: ("uninstalled" if cid not in installed_set else "misplaced"
+                         if placed[cid].misplaced else "installed") for cid in design.ids()},
     }
     shown = reported_pose(design, scene, workcell, cam.T())
     cam = cam.model_copy(update={"T_camera_design": shown.round(9).tolist()})
