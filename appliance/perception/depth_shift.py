@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from appliance.perception.geometry import INCH, DesignRaster, project
+from appliance.perception.geometry import INCH, DesignRaster, PoseCache, project
 
 REACH_CELLS = 4
 MIN_VOTES = 4
@@ -39,7 +39,7 @@ class EdgeModel:
     px_per_cell: np.ndarray  # (2, 2) camera pixels (x, y) per raster (col, row) at the centre
 
 
-_MODELS: dict[tuple, EdgeModel] = {}
+_MODELS = PoseCache(8)
 
 
 def _fill(raster: DesignRaster, corners: np.ndarray) -> tuple[np.ndarray, int, int]:
@@ -58,11 +58,11 @@ def edge_model(footprints: list[np.ndarray], raster: DesignRaster, K: np.ndarray
                T: np.ndarray, top_m: float, eye_in: tuple[float, float, float]) -> EdgeModel:
     """The far-edge model of the top-level footprints (design inches) for this pose
     (cached: a cell's camera is fixed)."""
-    key = (raster, np.asarray(K, float).tobytes(), np.asarray(T, float).tobytes(),
-           round(top_m, 6), tuple(np.asarray(f, float).round(3).tobytes() for f in footprints))
-    hit = _MODELS.get(key)
+    key = (raster, round(top_m, 6), tuple(np.asarray(f, float).round(3).tobytes()
+                                          for f in footprints))
+    hit = _MODELS.get(key, K, T)
     if hit is not None:
-        return hit
+        return hit  # type: ignore[return-value]
     eye_col, eye_row = raster.to_px(np.array([eye_in[:2]]))[0]
     parts = []
     for k, corners in enumerate(footprints):
@@ -88,9 +88,7 @@ def edge_model(footprints: list[np.ndarray], raster: DesignRaster, K: np.ndarray
     drow = project((centre - [0, step, 0]) * INCH, K, T)[0] - base
     model = EdgeModel(rows.astype(np.int32), cols.astype(np.int32), axes, signs, member,
                       len(footprints), np.stack([dcol, drow], axis=1))
-    if len(_MODELS) > 8:
-        _MODELS.clear()
-    _MODELS[key] = model
+    _MODELS.put(key, K, T, model)
     return model
 
 

@@ -103,24 +103,48 @@ class DesignRaster:
             ys[:, None], (self.height, self.width))
 
 
-_MAP_CACHE: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
+class PoseCache:
+    """A small cache of what a camera pose (K, T) determines (sampling maps, edge models):
+    a cell's camera is fixed, but a pose solved again for every frame differs from the last
+    in its last digits, so poses match within a tolerance (1e-5: micrometres on the table),
+    not by their bytes."""
+
+    def __init__(self, size: int = 32) -> None:
+        self.size = size
+        self.items: list[tuple[object, np.ndarray, np.ndarray, object]] = []
+
+    def get(self, key: object, K: np.ndarray, T: np.ndarray) -> object | None:
+        """The value stored for ``key`` under a pose within tolerance of (K, T), else None."""
+        K, T = np.asarray(K, float), np.asarray(T, float)
+        for k, k2, t2, value in self.items:
+            if k == key and np.allclose(t2, T, rtol=0, atol=1e-5) and np.allclose(
+                    k2, K, rtol=0, atol=1e-6):
+                return value
+        return None
+
+    def put(self, key: object, K: np.ndarray, T: np.ndarray, value: object) -> None:
+        """Store ``value`` (the oldest entry goes when full)."""
+        if len(self.items) >= self.size:
+            self.items.pop(0)
+        self.items.append((key, np.array(K, float), np.array(T, float), value))
+
+
+_MAP_CACHE = PoseCache(16)
 
 
 def raster_maps(raster: DesignRaster, K: np.ndarray, T: np.ndarray,
                 z_m: float) -> tuple[np.ndarray, np.ndarray]:
     """cv2.remap maps sampling the camera image at each raster cell lifted to plane z = z_m."""
-    key = (raster, K.tobytes(), np.asarray(T, dtype=float).tobytes(), round(z_m, 6))
-    hit = _MAP_CACHE.get(key)
+    key = (raster, round(z_m, 6))
+    hit = _MAP_CACHE.get(key, K, T)
     if hit is not None:
-        return hit
+        return hit  # type: ignore[return-value]
     xs, ys = raster.cell_centres_in()
     pts = np.stack([xs.ravel() * INCH, ys.ravel() * INCH, np.full(xs.size, z_m)], axis=1)
     uv = project(pts, K, T).astype(np.float32)
     maps = (uv[:, 0].reshape(raster.height, raster.width).copy(),
             uv[:, 1].reshape(raster.height, raster.width).copy())
-    if len(_MAP_CACHE) > 16:
-        _MAP_CACHE.clear()
-    _MAP_CACHE[key] = maps
+    _MAP_CACHE.put(key, K, T, maps)
     return maps
 
 

@@ -18,9 +18,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from appliance.perception.depth_shift import depth_shift, edge_model
-from appliance.perception.geometry import INCH, DesignRaster, height_above_table, project
+from appliance.perception.geometry import INCH, DesignRaster, PoseCache, height_above_table, project
 
-_MAPS: dict[tuple, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+_MAPS = PoseCache(32)
 
 
 def level_maps(raster: DesignRaster, K: np.ndarray, T: np.ndarray,
@@ -28,10 +28,10 @@ def level_maps(raster: DesignRaster, K: np.ndarray, T: np.ndarray,
     """Fixed-point cv2.remap maps (and the in-image mask) of the raster lifted to z = z_m."""
     import cv2
 
-    key = (raster, np.asarray(K, float).tobytes(), np.asarray(T, float).tobytes(), round(z_m, 6))
-    hit = _MAPS.get(key)
+    key = (raster, round(z_m, 6))
+    hit = _MAPS.get(key, K, T)
     if hit is not None:
-        return hit
+        return hit  # type: ignore[return-value]
     xs = raster.x0 + (np.arange(raster.width) + 0.5) / raster.px_per_inch
     ys = raster.y1 - (np.arange(raster.height) + 0.5) / raster.px_per_inch
     gx, gy = np.meshgrid(xs * INCH, ys * INCH)
@@ -42,10 +42,8 @@ def level_maps(raster: DesignRaster, K: np.ndarray, T: np.ndarray,
     w, h = int(round(2 * K[0, 2])), int(round(2 * K[1, 2]))
     inside = (mx >= 0) & (mx <= w - 1) & (my >= 0) & (my <= h - 1)
     m1, m2 = cv2.convertMaps(mx, my, cv2.CV_16SC2, nninterpolation=True)
-    if len(_MAPS) > 32:
-        _MAPS.clear()
-    _MAPS[key] = (m1, m2, inside)
-    return _MAPS[key]
+    _MAPS.put(key, K, T, (m1, m2, inside))
+    return m1, m2, inside
 
 
 def smoothed_height(depth_m: np.ndarray, K: np.ndarray, T: np.ndarray,
