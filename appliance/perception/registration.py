@@ -96,6 +96,7 @@ class Params:
     near_best_fine: float = 0.01  # the same among the fine turns
     tol_offset_in: float = 1.25  # a crew's tolerance: beyond it the member is misplaced
     tol_angle_deg: float = 3.5
+    misplaced_seen: float = 0.55  # band coverage a board needs to be called misplaced
     misplaced_gain: float = 0.15  # the off pose must explain this much more than the design
     min_candidate: float = 0.5  # unclaimed share a candidate band needs
     seen_floor: float = 0.9  # a band's coverage is over at least this share of its cells
@@ -446,8 +447,11 @@ class Registration:
         """Beyond a crew's tolerance. Moved sideways: only if its own footprint is left
         about as empty as a board moved by the tolerance leaves it (a board seen on its
         footprint is there, whatever lies beside it). Turned: only if the turned pose
-        explains clearly more."""
+        explains clearly more. Either only for a board clearly seen where it lies (a board
+        barely found, at the image border or half hidden, is not called misplaced)."""
         p = self.p
+        if best < p.misplaced_seen:
+            return False
         left = max(p.found, 1.0 - p.tol_offset_in / max(w.width, 1e-6)) + 0.05
         return (abs(shift) > p.tol_offset_in and design_cov <= left) or (
             abs(theta) > p.tol_angle_deg and best >= design_cov + p.misplaced_gain)
