@@ -51,7 +51,10 @@ def main() -> None:
         from appliance.workcell import load_workcell
 
         solver = PoseSolver(load_workcell(), cache=CalibrationCache(), design=design)
-        times, synth, check, cpu = [], [], [], []
+        from appliance.perception.calibration import CalibrationError, calibrate
+
+        workcell = load_workcell()
+        times, synth, check, cpu, scratch = [], [], [], [], []
         for path in dataset_frames(Path(tmp)):
             frame = read_frame_dir(path)
             # a cell's camera is fixed: it is calibrated once (and its pose's sampling maps
@@ -65,6 +68,12 @@ def main() -> None:
             frame.camera = nominal.model_copy(update={"T_camera_design": decision.T.tolist()})
             perceive(frame, design)
             frame.camera = nominal
+            c0 = time.process_time()
+            try:
+                calibrate(frame, workcell)  # from scratch: markers + table plane, no cache
+                scratch.append((time.process_time() - c0) * 1000)
+            except CalibrationError:
+                pass
             t0, c0 = time.perf_counter(), time.process_time()
             decision = solver.solve(frame)
             frame.camera = nominal.model_copy(update={"T_camera_design": decision.T.tolist()})
@@ -83,6 +92,8 @@ def main() -> None:
               "run pinned to one core: taskset -c 1)")
         print(f"state_pose_check_p50: {np.percentile(check, 50):.1f} ms (target none; cached "
               "calibration checked against its markers and the table plane)")
+        print(f"state_calibration_cpu_p50: {np.percentile(scratch, 50):.1f} ms (target < 300 ms; "
+              f"calibration from scratch, max {max(scratch):.1f} ms, {len(scratch)} frames)")
         print(f"state_frame_p90: {np.percentile(times, 90):.1f} ms (target none)")
         print(f"state_agents_reconcile_p50: {np.percentile(synth, 50):.1f} ms (target none; "
               f"filter + match + reconciliation only)")

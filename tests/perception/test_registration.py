@@ -66,3 +66,27 @@ def test_an_empty_slot_is_not_found_on_its_neighbour(design):
     ev = {e.component_id: e.model_extra for e in p.evidence}
     for cid in ("window_1_trimmer_left_2", "window_1_trimmer_right_2"):
         assert ev[cid]["placement"] == "not_found", (cid, ev[cid])
+
+
+#: boards pushed outward at the frame's edges, where the side face turned to the camera
+#: widens what is seen at their top level towards the frame (measured short before; the
+#: left end stud is not here: past the image's left border the depth has its stereo band)
+EDGE = {"stud_9": MemberPlacement(offset_in=(1.8, 0.0)),
+        "top_plate_layer_2": MemberPlacement(offset_in=(0.0, 1.8))}
+
+
+def test_boards_pushed_outward_at_the_frame_edge_are_misplaced(design):
+    scene = random_scene(37, "indoor").model_copy(update={
+        "placement": PlacementSpec(crew=True, overrides=EDGE), "reported_pose": "true"})
+    frame = render_frame(design, set(design.ids()), scene)
+    p = perceive(frame, design)
+    state = synthesize(design, frame, p, AgentChain([GeometricBackend()]))
+    by = {c.component_id: c for c in state.components}
+    for cid in EDGE:
+        assert by[cid].match_status == "misplaced", (cid, by[cid].reason)
+    # top_plate_layer_1 lies on its mark beside the moved layer 2: never given its board
+    assert by["top_plate_layer_1"].status == "installed"
+    assert by["top_plate_layer_1"].match_status != "misplaced"
+    wrong = [c.component_id for c in state.components if c.component_id not in EDGE
+             and c.match_status == "misplaced"]
+    assert not wrong
