@@ -119,9 +119,9 @@ def _axis_shift(obs: np.ndarray, model: EdgeModel, axis: int, reach: int) -> flo
         score[i] = np.bincount(m, weights=s * obs[rr, cc], minlength=model.members)
     total = score.sum(axis=1)
     best = int(np.argmax(total - 1e-3 * max(float(total.max()), 1.0) * np.abs(ks)))
-    edges = np.bincount(m, minlength=model.members)
-    # a board supports the shift where a third of its far edge is seen there
-    if int((score[best] >= np.maximum(0.33 * edges, 3)).sum()) < MIN_VOTES:
+    # a board supports the shift where its own far edge fits about as well as anywhere
+    agree = (score[best] >= 3) & (score[best] >= 0.8 * score.max(axis=0))
+    if int(agree.sum()) < MIN_VOTES:
         return 0.0
     return _peak(total, ks)
 
