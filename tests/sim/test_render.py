@@ -198,3 +198,21 @@ def test_outdoor_scene_has_tarp_and_no_clutter(design):
 def test_unknown_component_is_rejected(design):
     with pytest.raises(ValueError):
         render_frame(design, ["no_such_member"], SceneSpec())
+
+
+def _footprint(prim) -> tuple:
+    pts = prim.verts if prim.verts is not None else prim.center[None, :]
+    return prim.material, tuple(np.round(pts[:, :2], 4).ravel())
+
+
+def test_clutter_stays_put_while_the_side_stack_shrinks(design):
+    from appliance.sim.render.clutter import scene_clutter
+
+    workcell = load_workcell()
+    ids = design.ids()
+    first = scene_clutter(design, set(), workcell, 21, 0.0)
+    later = scene_clutter(design, set(ids[: len(ids) // 2]), workcell, 21, 0.0)
+    assert len(later[0]) < len(first[0])  # members went from the stack onto the table
+    assert sorted(map(_footprint, later[1])) == sorted(map(_footprint, first[1]))
+    other = scene_clutter(design, set(), workcell, 22, 0.0)
+    assert sorted(map(_footprint, other[1])) != sorted(map(_footprint, first[1]))

@@ -39,6 +39,20 @@ def _board(cx: float, cy: float, z0: float, length: float, ang: float, rng: np.r
                  long_axis=np.r_[np.cos(ang), np.sin(ang), 0.0])
 
 
+def scene_clutter(design: Design, installed: set[str], workcell: Workcell, seed: int,
+                  tone: float) -> tuple[list[Prim], list[Prim]]:
+    """The side stack of members still to install, and the clutter that stays where it is.
+
+    Each group draws from its own stream, so the stack shrinking as members go in does not
+    move the tools, offcuts, leaning boards and parked cobots from one frame to the next.
+    """
+    uninstalled = [c for c in design.components if c.component_id not in installed]
+    stack = side_stack(uninstalled, workcell, np.random.default_rng([seed, 3]), tone)
+    fixed = tools_and_offcuts(design, installed, workcell, np.random.default_rng([seed, 10]), tone)
+    fixed += cobots(workcell, np.random.default_rng([seed, 11]))
+    return stack, fixed
+
+
 def side_stack(uninstalled: list[Component], workcell: Workcell, rng: np.random.Generator,
                tone: float) -> list[Prim]:
     """Members not yet installed, stacked flat on the floor beside the table."""

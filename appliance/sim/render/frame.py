@@ -76,12 +76,9 @@ def render_frame(design: Design, installed: Iterable[str], scene: SceneSpec,
     cover_rng = np.random.default_rng([scene.seed, 8])
     for cover in scene.covers:
         prims += objects.marker_cover(workcell, cover.marker_id, cover.share, cover.kind, cover_rng)
-    crng = np.random.default_rng([scene.seed, 3])
     if scene.clutter:
-        uninstalled = [c for c in design.components if c.component_id not in installed_set]
-        prims += clutter.side_stack(uninstalled, workcell, crng, tone)
-        prims += clutter.tools_and_offcuts(design, installed_set, workcell, crng, tone)
-        prims += clutter.cobots(workcell, crng)
+        stack, fixed = clutter.scene_clutter(design, installed_set, workcell, scene.seed, tone)
+        prims += stack + fixed
     people = clutter.people(scene.people, design, workcell, np.random.default_rng([scene.seed, 4]))
     prims += people
     prims += clutter.visitors(scene.visitors, workcell, np.random.default_rng([scene.seed, 9]))
