@@ -159,6 +159,6 @@ def test_pin_session_survives_a_restart_but_only_its_digest_is_stored(tmp_path):
     after = Authenticator(None, PIN)  # the service restarted
     after.keeper = SessionKeeper(tmp_path / "fw.db")
     assert after.check("10.0.0.5", session=session).who == "pin session 1 (10.0.0.5)"
-    assert not after.check("10.0.0.5", session=session[:-1] + "x").ok
+    assert not after.check("10.0.0.5", session=session[:-1] + ("y" if session.endswith("x") else "x")).ok
     stored = sqlite3.connect(tmp_path / "fw.db").execute("SELECT * FROM crew_sessions").fetchall()
     assert session not in str(stored)
