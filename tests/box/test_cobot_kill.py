@@ -6,7 +6,9 @@ with it every ur-rtde link process it started (as systemd kills the unit's whole
 so nothing of the box can stop the arms. On the robots' side: each arm that moved stands
 still within its own timeout (CANopen 1016h consumer: EMCY 8130h; UR: the RTDE watchdog),
 the partner does not carry on, and the gripper still holds what it held (nothing dropped).
-CANopen twins outlive the box like real arms: started again on its store, the service has
+CANopen twins outlive the box like real arms, and so do UR emulators the test starts as
+processes of their own ("ur-standalone": the site points each robot's `host` at one; the
+service's own UR twins exit 10 s after it): started again on its store, the service has
 each robot that still grips put its member back where it picked it before anything else,
 and its first plan gives the task out again.
 """
@@ -15,8 +17,11 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import socket
+import subprocess
+import sys
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -27,6 +32,7 @@ import pytest
 from appliance.execution.settings import CanopenSettings
 from drivers.cobots.canopen.twins import runtime_dir, stop_twins
 from tests.box.test_boot import Boot
+from tests.conftest import REPO
 
 pytestmark = pytest.mark.skipif(not os.environ.get("FRAMEWRIGHT_BOX_TESTS"),
                                 reason="whole-service SIGKILL tests run in make test-box")
@@ -52,6 +58,7 @@ class CanopenPeers:
     """The twins' own event logs (one JSON line per event, wall-clock times)."""
 
     kind = "canopen"
+    same_pose = 1e-5  # the set-point targets themselves
 
     def __init__(self) -> None:
         with socket.socket() as s:
@@ -104,12 +111,26 @@ class URPeers:
     """The emulators' control ports (state, event log); they are the robots' controllers."""
 
     kind = "ur"
+    same_pose = 0.005  # the TCP the controller had when the tool output changed, m
+    GRIP = re.compile(r"tool_digital_output mask (0x[0-9a-f]+) value (0x[0-9a-f]+) at \[(.*)\]")
 
-    def __init__(self) -> None:
+    def __init__(self, standalone: bool = False) -> None:
         from drivers.cobots.ur.twins import twin_host
 
         self.hosts = {r: twin_host(r) for r in ROBOTS}
         self.line = "execution: {driver: ur, ur: {twins: true, speed_l: 1.5, speed_j: 2.0}}"
+        self.own: list[subprocess.Popen[str]] = []
+        if standalone:  # controllers of their own that outlive the box, as real arms do
+            self.kind = "ur-standalone"
+            for host in self.hosts.values():
+                self.own.append(subprocess.Popen(
+                    [sys.executable, "-m", "drivers.cobots.ur.emulator", "--host", host, "--reach-any"],
+                    cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True))
+            for proc in self.own:
+                assert proc.stdout is not None and proc.stdout.readline().startswith("ready")
+            robots = ", ".join(f"{r}: {{host: '{h}'}}" for r, h in self.hosts.items())
+            self.line = (f"execution: {{driver: ur, ur: {{speed_l: 1.5, speed_j: 2.0}}, "
+                         f"robots: {{{robots}}}}}")
         from appliance.execution.settings import URSettings
 
         self.stops_within_s = 1 / URSettings().watchdog_hz + 0.5 + SLACK_S  # period + ramp-down
@@ -146,19 +167,33 @@ class URPeers:
     def moved_after(self, robot: str, t: float) -> bool:
         return self.moving(robot)
 
+    def grips(self, robot: str) -> list[tuple[float, bool, list[float]]]:
+        """(controller time, closes, TCP) of every change of the gripper's tool output
+        (the controller's recent events)."""
+        state = self._state(robot)
+        found = []
+        for e in state["events"] if state else []:
+            m = self.GRIP.fullmatch(e["detail"]) if e["what"] == "digital output" else None
+            if m and int(m[1], 16) & 1:
+                found.append((e["t"], bool(int(m[2], 16) & 1), [float(v) for v in m[3].split(",")]))
+        return found
+
     def close(self) -> None:
         for client in self.clients.values():
             client.close()
+        for proc in self.own:
+            proc.terminate()
+            proc.wait(timeout=10)
         for host in self.hosts.values():
             for pid in _procs("drivers.cobots.ur.emulator", host):
                 os.kill(pid, signal.SIGTERM)
 
 
-@pytest.fixture(params=["canopen", "ur"])
+@pytest.fixture(params=["canopen", "ur", "ur-standalone"])
 def peers(request: pytest.FixtureRequest) -> Iterator[Any]:
-    if request.param == "ur":
+    if request.param != "canopen":
         pytest.importorskip("rtde_control")
-    made = CanopenPeers() if request.param == "canopen" else URPeers()
+    made = CanopenPeers() if request.param == "canopen" else URPeers(request.param == "ur-standalone")
     yield made
     made.close()
 
@@ -199,16 +234,15 @@ def test_sigkill_of_the_service_mid_motion_and_every_robot_stops_by_itself(tmp_p
         assert not any(peers.moved_after(r, settle) for r in ROBOTS)
         assert {r: peers.gripping(r) for r in ROBOTS} == held
         assert not _procs("drivers.cobots.ur.linkproc", str(boot.proc.pid))
-        if isinstance(peers, CanopenPeers):  # these twins outlive the box, like real arms
-            _restart_puts_the_member_back(tmp_path, peers, [r for r in ROBOTS if held[r]], killed)
+        if peers.kind != "ur":  # these robots outlive the box, like real arms
+            _restart_puts_the_member_back(tmp_path, peers, [r for r in ROBOTS if held[r]])
     finally:
         if boot.proc.poll() is None:
             boot.proc.kill()
         boot.proc.wait(timeout=30)
 
 
-def _restart_puts_the_member_back(tmp_path: Path, peers: CanopenPeers, holding: list[str],
-                                  killed: float) -> None:
+def _restart_puts_the_member_back(tmp_path: Path, peers: Any, holding: list[str]) -> None:
     """The service started again on its store: each robot still gripping puts its member back
     where it picked it before anything else, and the first plan gives that task out again."""
     import sqlite3
@@ -220,6 +254,7 @@ def _restart_puts_the_member_back(tmp_path: Path, peers: CanopenPeers, holding: 
         plans_before = db.execute("SELECT COUNT(*) FROM plans").fetchone()[0]
         last = json.loads(db.execute("SELECT plan_json FROM plans ORDER BY id DESC LIMIT 1").fetchone()[0])
     tasks = {r: [a["component_id"] for a in last["assignments"] if r in a["robots"]] for r in holding}
+    picked = {r: peers.grips(r)[-1] for r in holding}  # its last gripper change before the kill
     again = Boot(tmp_path, {"extra": peers.line, "top": True, "part": "cobots"})
     try:
         again.url()
@@ -228,14 +263,16 @@ def _restart_puts_the_member_back(tmp_path: Path, peers: CanopenPeers, holding: 
         while len(first) < len(holding):
             assert time.monotonic() < end, f"not put back: {first}, {again.log.read_text()[-2000:]}"
             for robot in holding:
-                after = [g for g in peers.grips(robot) if g[0] > killed]
+                after = [g for g in peers.grips(robot) if g[0] > picked[robot][0]]
                 if after:
                     first[robot] = after[0]
             time.sleep(0.05)
-        for robot, (_, closes, target) in first.items():
-            picked = [g for g in peers.grips(robot) if g[0] < killed][-1]
-            assert picked[1] and not closes, (robot, picked, first[robot])  # an open, first
-            assert max(abs(a - b) for a, b in zip(target, picked[2], strict=True)) < 1e-5
+        for robot, (_, closes, pose) in first.items():
+            assert picked[robot][1] and not closes, (robot, picked[robot], first[robot])  # an open, first
+            assert max(abs(a - b) for a, b in zip(pose, picked[robot][2], strict=True)) < peers.same_pose, \
+                (robot, picked[robot], first[robot])
+        print(f"{peers.kind}: after the restart, put back where picked: " + ", ".join(
+            f"{r} at {[round(v, 4) for v in first[r][2]]}" for r in holding))
         again.stop()
     finally:
         if again.proc.poll() is None:
