@@ -57,7 +57,8 @@ def design_mask(design: Design, raster: geo.DesignRaster, grow_in: float = 1.0) 
 
     m = np.zeros((raster.height, raster.width), np.uint8)
     for c in design.components:
-        cv2.fillPoly(m, [np.round(raster.to_px(np.asarray(c.geometry.corners))).astype(np.int32)], 1)
+        px = raster.to_px(np.asarray(c.geometry.corners)) - 0.5  # fillPoly: integer = cell centre
+        cv2.fillPoly(m, [np.round(px * 16).astype(np.int32)], 1, shift=4)
     k = max(int(round(grow_in * raster.px_per_inch)), 0) * 2 + 1
     return cv2.dilate(m, np.ones((k, k), np.uint8)).astype(bool)
 
@@ -78,7 +79,7 @@ def _rect_stats(corners: np.ndarray, obs: Observation) -> dict:
     if x1 <= x0 or y1 <= y0:
         return {"height_in": None, "depth_coverage": 0.0, "color": {}}
     roi = np.zeros((y1 - y0, x1 - x0), np.uint8)
-    cv2.fillPoly(roi, [np.round(px - [x0, y0]).astype(np.int32)], 1)
+    cv2.fillPoly(roi, [np.round((px - [x0 + 0.5, y0 + 0.5]) * 16).astype(np.int32)], 1, shift=4)
     sel = roi.astype(bool)
     hv = obs.height[y0:y1, x0:x1][sel]
     lab = obs.lab[y0:y1, x0:x1][sel]

@@ -17,7 +17,9 @@ def polygon_coverage(mask: np.ndarray, corners: np.ndarray) -> float:
     if x1c <= x0c or y1c <= y0c:
         return 0.0
     roi = np.zeros((y1c - y0c, x1c - x0c), np.uint8)
-    cv2.fillPoly(roi, [np.round(corners - [x0c, y0c]).astype(np.int32)], 1)
+    # fillPoly takes integer coordinates as pixel centres; the raster's cell c spans [c, c+1)
+    cv2.fillPoly(roi, [np.round((corners - [x0c + 0.5, y0c + 0.5]) * 16).astype(np.int32)], 1,
+                 shift=4)
     n = int(roi.sum())
     return float(mask[y0c:y1c, x0c:x1c][roi.astype(bool)].sum()) / n if n else 0.0
 

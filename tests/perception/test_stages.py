@@ -2,6 +2,7 @@ import numpy as np
 
 from appliance.perception.geometry import DesignRaster, backproject, height_above_table
 from appliance.perception.paper import fit_rectangles, split_side_by_side, strip_rectangles
+from appliance.perception.primitives import polygon_coverage
 from appliance.perception.refinement import plausible, shape_of
 from appliance.perception.segmentation import lumber_like
 from appliance.perception.tracking import Tracker
@@ -38,6 +39,16 @@ def test_thin_member_strip_gives_one_rectangle_on_pixel_edges():
     assert len(rects) == 1
     s = shape_of(rects[0])
     assert abs(s.width - 6) < 0.01 and abs(s.length - 160) < 0.01 and s.angle % 180 < 1e-6
+
+
+def test_polygon_coverage_follows_the_raster_cell_convention():
+    # cell c spans [c, c+1) in raster coordinates (DesignRaster.to_px / cell_centres_in)
+    mask = np.zeros((80, 200), bool)
+    mask[30:36, 20:180] = True  # rows 30-35, columns 20-179
+    box = _box(20.2, 30.2, 179.8, 35.8)  # holds the centres of exactly the strip's cells
+    # (fillPoly at integer vertices would also take column 180 and row 36)
+    assert polygon_coverage(mask, box) == 1.0
+    assert polygon_coverage(~mask, box) == 0.0
 
 
 def test_king_stud_beside_shorter_trimmers_splits_where_their_ends_step():
