@@ -186,7 +186,7 @@ def _split_run(ends: np.ndarray, step_px: float, k: int, offset: int) -> list[tu
     diff = np.zeros(n)
     for b in range(k, n - k + 1):
         diff[b] = np.abs(np.median(ends[b - k:b], axis=0) - np.median(ends[b:b + k], axis=0)).max()
-    cuts = []
+    cuts: list[int] = []
     for b in np.argsort(-diff):
         if diff[b] <= step_px:
             break
