@@ -23,16 +23,29 @@ WALLS = {
 }
 
 
-@pytest.fixture(scope="module", params=sorted(WALLS))
-def wall(request, tmp_path_factory):
-    spec, depth = WALLS[request.param]
-    tmp = tmp_path_factory.mktemp(request.param)
-    lumber = {5.5: "2x6", 3.5: "2x4"}[depth]
-    files = {"btlx": write_btlx(spec, depth, tmp / "wall.btlx"),
-             "ifc": write_ifc(spec, depth, tmp / "wall.ifc")}
-    if spec.blocking_y is None:
-        files["lying.btlx"] = write_btlx(spec, depth, tmp / "lying.btlx", lying=True)
-    return spec, depth, import_design(draw(tmp, spec), lumber=lumber), files
+#: (wall, file) pairs: every wall as BTLx and IFC; the reference also as BTLx lying flat
+MODEL_FILES = [(w, f) for w in sorted(WALLS) for f in ("btlx", "ifc")] + [("reference_2x6",
+                                                                           "lying.btlx")]
+
+
+@pytest.fixture(scope="module")
+def walls(tmp_path_factory):
+    """Each wall's spec, depth, DXF import and model files, written once per module."""
+    made: dict = {}
+
+    def get(name: str):
+        if name not in made:
+            spec, depth = WALLS[name]
+            tmp = tmp_path_factory.mktemp(name)
+            lumber = {5.5: "2x6", 3.5: "2x4"}[depth]
+            files = {"btlx": write_btlx(spec, depth, tmp / "wall.btlx"),
+                     "ifc": write_ifc(spec, depth, tmp / "wall.ifc")}
+            if (name, "lying.btlx") in MODEL_FILES:
+                files["lying.btlx"] = write_btlx(spec, depth, tmp / "lying.btlx", lying=True)
+            made[name] = spec, depth, import_design(draw(tmp, spec), lumber=lumber), files
+        return made[name]
+
+    return get
 
 
 def assert_same_components(got, want, brace_tol: float = 0.01) -> None:
@@ -53,11 +66,9 @@ def assert_same_components(got, want, brace_tol: float = 0.01) -> None:
         assert set(c.prerequisites) == set(r.prerequisites), c.component_id
 
 
-@pytest.mark.parametrize("suffix", ["btlx", "ifc", "lying.btlx"])
-def test_model_imports_to_the_same_components_as_the_dxf(wall, suffix):
-    spec, depth, dxf, files = wall
-    if suffix not in files:
-        pytest.skip("written once")
+@pytest.mark.parametrize("name, suffix", MODEL_FILES)
+def test_model_imports_to_the_same_components_as_the_dxf(walls, name, suffix):
+    spec, depth, dxf, files = walls(name)
     design = import_design(files[suffix])
     assert_same_components(design, dxf, 0.02 if suffix.endswith("btlx") else 0.01)
     assert design.construction_constants["lumber_source"] == "model"
@@ -66,10 +77,9 @@ def test_model_imports_to_the_same_components_as_the_dxf(wall, suffix):
     assert "WALL_PLANE" in codes and "PLY_OUTLINES" in codes
 
 
-def test_blocking_and_double_studs_are_typed_with_their_prerequisites(wall):
-    spec, depth, dxf, _ = wall
-    if spec.blocking_y is None:
-        pytest.skip("no blocking in this wall")
+@pytest.mark.parametrize("name", [n for n in sorted(WALLS) if WALLS[n][0].blocking_y is not None])
+def test_blocking_and_double_studs_are_typed_with_their_prerequisites(walls, name):
+    spec, depth, dxf, _ = walls(name)
     blocks = [c for c in dxf.components if c.type == "blocking"]
     assert [c.component_id for c in blocks] == [f"blocking_{i}" for i in range(1, len(blocks) + 1)]
     drawn = [m for m in build_wall(spec) if m.role == "blocking"]
@@ -89,8 +99,9 @@ def test_blocking_and_double_studs_are_typed_with_their_prerequisites(wall):
     assert {"BLOCKING", "DOUBLE_STUD"} <= set(codes)
 
 
-def test_lumber_on_the_command_line_overrides_the_model_depths(wall):
-    design = import_design(wall[3]["btlx"], lumber="2x8")
+@pytest.mark.parametrize("name", sorted(WALLS))
+def test_lumber_on_the_command_line_overrides_the_model_depths(walls, name):
+    design = import_design(walls(name)[3]["btlx"], lumber="2x8")
     stud = next(c for c in design.components if c.type == "stud")
     assert stud.geometry.z_range == [0.0, 7.25]
     assert stud.model_extra["lumber"]["source"] == "command_line"
