@@ -96,12 +96,18 @@ def test_near_coincident_ply_outlines_are_one_member(tmp_path):
     assert "NEAR_COINCIDENT" in codes(design)
 
 
-def test_single_outline_labelled_plies_and_member_label_sizes_only_its_member(tmp_path):
+def _one_header_outline(tmp_path):
+    """The reference drawn quietly with its second header ply's outline taken out."""
     path = draw(tmp_path, reference_wall(), DrawingStyle(**QUIET))
     doc = ezdxf.readfile(path)
     msp = doc.modelspace()
     for e in list(msp.query("LWPOLYLINE[layer=='HEADER_PLY2']")):
         msp.delete_entity(e)
+    return path, doc, msp
+
+
+def test_single_outline_labelled_plies_and_member_label_sizes_only_its_member(tmp_path):
+    path, doc, msp = _one_header_outline(tmp_path)
     msp.add_text("(2) 2x10 HDR", height=1.2).set_placement((130, 71.5))  # beside the header
     msp.add_text("2x4", height=1.2).set_placement((24, 40))  # on stud_2
     msp.add_text("2x6 STUDS @ 24 O.C.", height=3).set_placement((0, -40))
@@ -207,11 +213,7 @@ def test_a_row_of_blocking_is_typed_and_does_not_turn_the_wall(tmp_path, rotatio
 
 
 def test_dbl_label_on_a_plate_drawn_as_two_bands_agrees_and_2_2x10_is_two_plies(tmp_path):
-    path = draw(tmp_path, reference_wall(), DrawingStyle(**QUIET))
-    doc = ezdxf.readfile(path)
-    msp = doc.modelspace()
-    for e in list(msp.query("LWPOLYLINE[layer=='HEADER_PLY2']")):
-        msp.delete_entity(e)
+    path, doc, msp = _one_header_outline(tmp_path)
     msp.add_text("2-2x10 HDR", height=1.2).set_placement((130, 65.5))
     msp.add_text("DBL TOP PL", height=1.2).set_placement((60, 96.4))
     doc.saveas(path)
