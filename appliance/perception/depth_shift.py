@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from appliance.perception.geometry import INCH, DesignRaster, PoseCache, project
+from appliance.perception.geometry import INCH, DesignRaster, PoseCache, fill_cells, project
 
 REACH_CELLS = 4
 MIN_VOTES = 4
@@ -43,14 +43,12 @@ _MODELS = PoseCache(8)
 
 
 def _fill(raster: DesignRaster, corners: np.ndarray) -> tuple[np.ndarray, int, int]:
-    import cv2
 
     px = raster.to_px(corners)
     c0, r0 = np.floor(px.min(axis=0)).astype(int) - 2
     c1, r1 = np.ceil(px.max(axis=0)).astype(int) + 3
     m = np.zeros((r1 - r0, c1 - c0), np.uint8)
-    # fillPoly takes integer coordinates as pixel centres; the raster's cell c spans [c, c+1)
-    cv2.fillPoly(m, [np.round((px - [c0 + 0.5, r0 + 0.5]) * 16).astype(np.int32)], 1, shift=4)
+    fill_cells(m, px, (c0, r0))
     return m.astype(np.int8), int(r0), int(c0)
 
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from appliance.design.model import Design
-from appliance.perception.geometry import INCH, DesignRaster
+from appliance.perception.geometry import INCH, DesignRaster, fill_cells
 from appliance.perception.model import ComponentEvidence
 from appliance.perception.registration import Placement, Registration, placed_pixels
 from appliance.perception.segmentation import lumber_like
@@ -26,8 +26,7 @@ def _fill(poly_px: np.ndarray, raster: DesignRaster, erode_px: int = 0) -> np.nd
     import cv2
 
     m: np.ndarray = np.zeros((raster.height, raster.width), np.uint8)
-    # fillPoly takes integer coordinates as pixel centres; the raster's cell c spans [c, c+1)
-    cv2.fillPoly(m, [np.round((poly_px - 0.5) * 16).astype(np.int32)], 1, shift=4)
+    fill_cells(m, poly_px)
     if erode_px > 0:
         eroded = cv2.erode(m, np.ones((2 * erode_px + 1, 2 * erode_px + 1), np.uint8))
         if eroded.sum() >= 0.3 * m.sum():

@@ -103,6 +103,21 @@ class DesignRaster:
             ys[:, None], (self.height, self.width))
 
 
+def fill_cells(mask: np.ndarray, px: np.ndarray, origin: tuple[float, float] = (0, 0),
+               value: int = 1) -> np.ndarray:
+    """Fill the polygon ``px`` (raster cells: cell c spans [c, c+1)) into ``mask``, whose
+    element (0, 0) is cell ``origin`` (column, row); returns ``mask``.
+
+    fillPoly takes integer coordinates as pixel centres, so the polygon moves by half a cell;
+    vertices at 1/16 cell.
+    """
+    import cv2
+
+    pts = np.round((np.asarray(px, float) - [origin[0] + 0.5, origin[1] + 0.5]) * 16)
+    cv2.fillPoly(mask, [pts.astype(np.int32)], value, shift=4)
+    return mask
+
+
 class PoseCache:
     """A small cache of what a camera pose (K, T) determines (sampling maps, edge models):
     a cell's camera is fixed, but a pose solved again for every frame differs from the last

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from appliance.design.model import Design
-from appliance.perception.geometry import INCH, DesignRaster
+from appliance.perception.geometry import INCH, DesignRaster, fill_cells
 from appliance.perception.refinement import shape_of
 from appliance.perception.surface import Surface, level_tolerance
 
@@ -41,13 +41,9 @@ _CACHE: dict[tuple, list[Footprint]] = {}
 
 
 def _fill(raster: DesignRaster, corners: np.ndarray) -> np.ndarray:
-    import cv2
 
     m = np.zeros((raster.height, raster.width), np.uint8)
-    px = raster.to_px(corners)
-    # fillPoly takes integer coordinates as pixel centres; the raster's cell c spans [c, c+1)
-    cv2.fillPoly(m, [np.round((px - 0.5) * 16).astype(np.int32)], 1, shift=4)
-    return m
+    return fill_cells(m, raster.to_px(corners))
 
 
 def footprints(design: Design, raster: DesignRaster, core_in: float = 0.5) -> list[Footprint]:

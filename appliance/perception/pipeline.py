@@ -57,8 +57,7 @@ def design_mask(design: Design, raster: geo.DesignRaster, grow_in: float = 1.0) 
 
     m = np.zeros((raster.height, raster.width), np.uint8)
     for c in design.components:
-        px = raster.to_px(np.asarray(c.geometry.corners)) - 0.5  # fillPoly: integer = cell centre
-        cv2.fillPoly(m, [np.round(px * 16).astype(np.int32)], 1, shift=4)
+        geo.fill_cells(m, raster.to_px(np.asarray(c.geometry.corners)))
     k = max(int(round(grow_in * raster.px_per_inch)), 0) * 2 + 1
     return cv2.dilate(m, np.ones((k, k), np.uint8)).astype(bool)
 
@@ -70,7 +69,6 @@ def member_tops_m(design: Design) -> list[float]:
 
 def _rect_stats(corners: np.ndarray, obs: Observation) -> dict:
     """Height, depth coverage and Lab colour statistics inside one rectangle."""
-    import cv2
 
     px = obs.raster.to_px(corners)
     x0, y0 = np.maximum(np.floor(px.min(axis=0)).astype(int), 0)
@@ -79,7 +77,7 @@ def _rect_stats(corners: np.ndarray, obs: Observation) -> dict:
     if x1 <= x0 or y1 <= y0:
         return {"height_in": None, "depth_coverage": 0.0, "color": {}}
     roi = np.zeros((y1 - y0, x1 - x0), np.uint8)
-    cv2.fillPoly(roi, [np.round((px - [x0 + 0.5, y0 + 0.5]) * 16).astype(np.int32)], 1, shift=4)
+    geo.fill_cells(roi, px, (x0, y0))
     sel = roi.astype(bool)
     hv = obs.height[y0:y1, x0:x1][sel]
     lab = obs.lab[y0:y1, x0:x1][sel]

@@ -5,10 +5,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from appliance.perception.geometry import fill_cells
+
 
 def polygon_coverage(mask: np.ndarray, corners: np.ndarray) -> float:
     """Share of the pixels inside a polygon (raster px) that are set in the mask."""
-    import cv2
 
     h, w = mask.shape
     x0, y0 = np.floor(corners.min(axis=0)).astype(int)
@@ -17,9 +18,7 @@ def polygon_coverage(mask: np.ndarray, corners: np.ndarray) -> float:
     if x1c <= x0c or y1c <= y0c:
         return 0.0
     roi = np.zeros((y1c - y0c, x1c - x0c), np.uint8)
-    # fillPoly takes integer coordinates as pixel centres; the raster's cell c spans [c, c+1)
-    cv2.fillPoly(roi, [np.round((corners - [x0c + 0.5, y0c + 0.5]) * 16).astype(np.int32)], 1,
-                 shift=4)
+    fill_cells(roi, corners, (x0c, y0c))
     n = int(roi.sum())
     return float(mask[y0c:y1c, x0c:x1c][roi.astype(bool)].sum()) / n if n else 0.0
 

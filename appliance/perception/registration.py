@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from appliance.design.model import Design
-from appliance.perception.geometry import DesignRaster
+from appliance.perception.geometry import DesignRaster, fill_cells
 from appliance.perception.refinement import shape_of
 from appliance.perception.surface import Surface
 
@@ -130,13 +130,10 @@ def _rotated(u: np.ndarray, v: np.ndarray, angles: np.ndarray) -> tuple[np.ndarr
 
 
 def _fill(raster: DesignRaster, corners: np.ndarray, roi: tuple[int, int, int, int]) -> np.ndarray:
-    import cv2
 
     r0, r1, c0, c1 = roi
     m = np.zeros((r1 - r0, c1 - c0), np.uint8)
-    px = raster.to_px(corners) - [c0 + 0.5, r0 + 0.5]  # fillPoly: integer = pixel centre
-    cv2.fillPoly(m, [np.round(px * 16).astype(np.int32)], 1, shift=4)
-    return m.astype(bool)
+    return fill_cells(m, raster.to_px(corners), (c0, r0)).astype(bool)
 
 
 def _crossing(comps: list) -> set[tuple[str, str]]:
