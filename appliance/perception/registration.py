@@ -10,8 +10,8 @@ pose that lies mostly on another member's footprint is not a candidate at all.
 
 The turn and the sideways shift come from one histogram per trial angle (every level cell
 rotated into the trial frame, binned across the width; a band sum is a difference of
-cumulative sums); the shift along the member from the ends of the level cells in the band,
-trusted only where the uncovered end shows the table. The window geometry and the
+cumulative sums); the shift along the member from where its whole extent fits both its
+ends (:mod:`appliance.perception.ends`). The window geometry and the
 histogram of all window cells are cached per design and raster (fixed for a fixed camera).
 """
 
@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from appliance.design.model import Design
+from appliance.perception.ends import Seen, along_fit
 from appliance.perception.geometry import DesignRaster, fill_cells
 from appliance.perception.refinement import shape_of
 from appliance.perception.surface import Surface
@@ -101,15 +102,13 @@ class Params:
     min_candidate: float = 0.5  # unclaimed share a candidate band needs
     seen_floor: float = 0.9  # a band's coverage is over at least this share of its cells
     on_design: float = 0.9  # design-pose coverage above which no other pose is searched
-    table_gap: float = 0.85  # share of an uncovered end at table height to trust the gap
-    min_end_gap_in: float = 3.0
+    along_evidence_in: float = 1.5  # a shift along needs this much more band explained
+    min_along_in: float = 1.0  # shorter shifts along are end noise (depth edges, lumber)
     empty_drop_in: float = 1.5  # a cell is seen empty at a level where the ray sees this far below
     side_drop_in: float = 0.8  # a side face passes the level test this far below the top
     near_best_side: float = 0.03  # shifts along a side face's run within this coverage
     same_coverage: float = 0.1  # two claims this close in coverage: the nearer footprint wins
     conflict: float = 0.4  # two found boards overlapping this share of the smaller: one
-    min_end_gap_moved_in: float = 2.0  # the same for a board also seen an inch sideways
-    run_on: float = 0.8  # share past the other end at its level, covered or out of view  # an uncovered end shorter than this is depth-edge loss
 
 
 def _angles(p: Params, half: float) -> tuple[np.ndarray, int]:
@@ -163,11 +162,6 @@ class Registration:
         self.design_corners = {w.component_id: w.corners for w in self.windows}
         self.by_id = {w.component_id: w for w in self.windows}
         self.crossing = _crossing(comps)
-        full = (0, raster.height, 0, raster.width)
-        covered = np.zeros((raster.height, raster.width), bool)
-        for c in comps:
-            covered |= _fill(raster, np.asarray(c.geometry.corners, float), full)
-        self.covered = covered.ravel()
 
     def _window(self, comp, comps, boxes) -> Window:
         p, r = self.p, self.raster
@@ -281,17 +275,17 @@ class Registration:
         out = {}
         empty: dict[float, np.ndarray] = {}
         inside = surf.inside.ravel()
-        blocked = self.covered | ~inside  # where a board running on cannot be seen
         for w in self.windows:
             lv = min(surf.levels, key=lambda x: abs(x - w.level))
             level = surf.at[lv].ravel()
-            if lv not in empty:  # seen empty at the level: the ray passes it and goes on down
+            if lv not in empty:  # seen empty at the level: the ray through it goes on down
                 with np.errstate(invalid="ignore"):
                     below = surf.heights[lv] < np.float32(lv - self.p.empty_drop_in * 0.0254)
-                empty[lv] = (below | surf.at[0.0]).ravel()
+                empty[lv] = below.ravel()
             at = level[w.cells]
-            out[w.component_id] = self._one(w, at, self._seen(w, surf, lv, at), level,
-                                            empty[lv], blocked, inside, self._side(w, surf, lv))
+            out[w.component_id] = self._one(w, at, self._seen(w, surf, lv, at),
+                                            Seen(self.raster, level, empty[lv], w.claimed, w.roi),
+                                            inside, self._side(w, surf, lv))
         return self._resolve(out)
 
     def _side(self, w: Window, surf: Surface, lv: float) -> float:
@@ -392,8 +386,7 @@ class Registration:
         return a if far(a) > far(b) else b
 
     def _one(self, w: Window, at: np.ndarray, seen: tuple[np.ndarray, np.ndarray],
-             level: np.ndarray, empty_at: np.ndarray, claimed: np.ndarray,
-             inside: np.ndarray, side: float = 0.0) -> Placement:
+             ends: Seen, inside: np.ndarray, side: float = 0.0) -> Placement:
         p = self.p
         none = Placement(w.component_id, "not_found", 0.0, 0.0, (0.0, 0.0), 0.0, w.corners)
         if inside[w.cells[::16]].mean() < 0.5:
@@ -409,7 +402,7 @@ class Registration:
         cov0 = self._coverage(w, seen, zero, nb)
         design_cov = float(cov0[0, max(j0 - 1, 0):j0 + 2].max())
         if design_cov >= p.on_design:  # lies on its footprint: no turn or shift can be misplaced
-            along = self._along(w, seen, level, empty_at, claimed, 0.0, 0.0, p.min_end_gap_in)
+            along = self._along(w, ends, 0.0, 0.0)
             return self._placed(w, design_cov, design_cov, 0.0, 0.0, along)
         coarse = np.arange(0, len(w.angles), w.stride)
         cov_c = self._coverage(w, seen, coarse, nb)
@@ -435,9 +428,16 @@ class Registration:
             theta, best, shift = float(w.angles[rows[ia]]), float(cov[ia, jd]), float(d[jd])
         along = 0.0
         if abs(theta) <= p.tol_angle_deg:
-            gap = p.min_end_gap_in if abs(shift) < 1.0 else p.min_end_gap_moved_in
-            along = self._along(w, seen, level, empty_at, claimed, theta, shift, gap)
+            along = self._along(w, ends, theta, shift)
         return self._placed(w, best, design_cov, theta, shift, along)
+
+    def _along(self, w: Window, ends: Seen, theta: float, shift: float) -> float:
+        """The shift along the member where its whole extent fits its ends clearly better
+        than on its footprint (:mod:`appliance.perception.ends`), else 0."""
+        p = self.p
+        s, gain = along_fit(ends, w.center, w.axis, w.normal, w.half, w.width, theta, shift,
+                            p.along_search_in, 2 * BIN_IN)
+        return s if abs(s) >= p.min_along_in and gain >= p.along_evidence_in else 0.0
 
     def _far(self, w: Window, best: float, design_cov: float, theta: float,
              shift: float) -> bool:
@@ -469,49 +469,6 @@ class Registration:
         if not far and math.hypot(*off) < 0.2 and math.radians(abs(theta)) * w.half < 0.2:
             corners, off, theta = w.corners, (0.0, 0.0), 0.0
         return Placement(w.component_id, status, best, design_cov, off, theta, corners)
-
-    def _samples(self, w: Window, lo: float, hi: float, theta: float,
-                 shift: float) -> np.ndarray:
-        """Flat raster indices of points along the band centre (and +-0.35 width), lo..hi."""
-        t = math.radians(theta)
-        a2 = math.cos(t) * w.axis + math.sin(t) * w.normal
-        n2 = -math.sin(t) * w.axis + math.cos(t) * w.normal
-        uu, vv = np.meshgrid(np.arange(lo, hi, 0.5), np.linspace(-0.35, 0.35, 3) * w.width + shift)
-        pts = w.center + uu.reshape(-1, 1) * a2 + vv.reshape(-1, 1) * n2
-        px = np.round(self.raster.to_px(pts) - 0.5).astype(int)
-        ok = (px[:, 0] >= 0) & (px[:, 0] < self.raster.width) & (px[:, 1] >= 0) & (
-            px[:, 1] < self.raster.height)
-        return px[ok, 1] * self.raster.width + px[ok, 0]
-
-    def _along(self, w: Window, seen: tuple[np.ndarray, np.ndarray], level: np.ndarray,
-               empty_at: np.ndarray, claimed: np.ndarray, theta: float, shift: float,
-               min_gap: float) -> float:
-        """Shift along the member, measured on its unturned band: one end seen empty at
-        the member's level for at least ``min_gap`` and the other end running on (past the
-        design end at its level, into another member, or out of view). Seen empty: the ray
-        through the level there goes on down (to the table or a lower member's side), so
-        the empty end counts where the board's own shadow hides the table."""
-        t = math.radians(theta)
-        u_at, v_at = seen
-        u2 = u_at * math.cos(t) + v_at * math.sin(t)
-        u2 = u2[np.abs(-u_at * math.sin(t) + v_at * math.cos(t) - shift) <= w.width / 2 + 0.5]
-        if u2.size < 8:
-            return 0.0
-        lo_obs, hi_obs = np.percentile(u2, [1.0, 99.0])
-        g_lo, g_hi = lo_obs + w.half, w.half - hi_obs  # uncovered length at either end
-        if g_lo >= g_hi:  # starts late: shifted forward; check an inch off both ends
-            g, s, gap, run = g_lo, g_lo, (0.25 - w.half, lo_obs - 0.5), (w.half, w.half + g_lo)
-        else:
-            g, s, gap, run = g_hi, -g_hi, (hi_obs + 0.5, w.half - 0.25), (-w.half - g_hi, -w.half)
-        if g < min_gap:
-            return 0.0  # ends lose up to an inch or two to depth edges: not a measurable shift
-        empty = self._samples(w, gap[0], gap[1], theta, shift)
-        if empty.size < 3 or empty_at[empty].mean() < self.p.table_gap:
-            return 0.0  # the uncovered end is not seen empty at the level (occluded, no depth)
-        on = self._samples(w, run[0] + 0.5, run[1] - 0.5, theta, shift)
-        if on.size >= 3 and (level[on] | claimed[on]).mean() < self.p.run_on:
-            return 0.0  # the other end does not run on: a short or partly hidden board
-        return float(s)
 
 
 _CACHE: dict[tuple, Registration] = {}

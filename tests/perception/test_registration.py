@@ -75,18 +75,41 @@ EDGE = {"stud_9": MemberPlacement(offset_in=(1.8, 0.0)),
         "top_plate_layer_2": MemberPlacement(offset_in=(0.0, 1.8))}
 
 
-def test_boards_pushed_outward_at_the_frame_edge_are_misplaced(design):
-    scene = random_scene(37, "indoor").model_copy(update={
-        "placement": PlacementSpec(crew=True, overrides=EDGE), "reported_pose": "true"})
+def _overridden(design, seed: int, overrides: dict):
+    """Perception and state of a frame with these members moved (true pose)."""
+    scene = random_scene(seed, "indoor").model_copy(update={
+        "placement": PlacementSpec(crew=True, overrides=overrides), "reported_pose": "true"})
     frame = render_frame(design, set(design.ids()), scene)
     p = perceive(frame, design)
     state = synthesize(design, frame, p, AgentChain([GeometricBackend()]))
     by = {c.component_id: c for c in state.components}
-    for cid in EDGE:
+    for cid in overrides:
         assert by[cid].match_status == "misplaced", (cid, by[cid].reason)
+    return p, state, by
+
+
+def test_boards_pushed_outward_at_the_frame_edge_are_misplaced(design):
+    _, state, by = _overridden(design, 37, EDGE)
     # top_plate_layer_1 lies on its mark beside the moved layer 2: never given its board
     assert by["top_plate_layer_1"].status == "installed"
     assert by["top_plate_layer_1"].match_status != "misplaced"
     wrong = [c.component_id for c in state.components if c.component_id not in EDGE
+             and c.match_status == "misplaced"]
+    assert not wrong
+
+
+#: boards slid mostly along their length at the frame's edges (an end stud past a plate's
+#: end, a plate past the frame's end): the sideways part alone is within a crew's tolerance
+ALONG = {"stud_9": MemberPlacement(offset_in=(0.7, -2.3)),
+         "top_plate_layer_2": MemberPlacement(offset_in=(2.4, 0.6))}
+
+
+def test_boards_slid_along_their_length_are_misplaced(design):
+    p, state, _ = _overridden(design, 41, ALONG)
+    ev = {e.component_id: e.model_extra for e in p.evidence}
+    for cid, m in ALONG.items():
+        got = ev[cid]["offset_in"]
+        assert math.hypot(got[0] - m.offset_in[0], got[1] - m.offset_in[1]) <= 1.0, (cid, got)
+    wrong = [c.component_id for c in state.components if c.component_id not in ALONG
              and c.match_status == "misplaced"]
     assert not wrong
