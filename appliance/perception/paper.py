@@ -41,6 +41,7 @@ from appliance.perception import primitives as prim
 from appliance.perception import refinement as ref
 from appliance.perception.evidence import lumber_model, lumber_pixels
 from appliance.perception.geometry import INCH, DesignRaster
+from appliance.perception.paper_align import Realign, robust_shift, strip_offsets
 from appliance.perception.refinement import intersection, polygon_area, shape_of
 from appliance.perception.segmentation import (
     assign,
@@ -266,7 +267,8 @@ def strip_rectangles(mask: np.ndarray, a: float, shortest_px: float, length_px: 
                      ) -> list[np.ndarray]:
     """Stages 4-5: a closing and an opening with a line along raster angle ``a`` (holes of
     depth noise bridged along the member, specks and crossing members cut off), then
-    contours and the rectangle of each strip lying along ``a``, at least ``shortest_px``."""
+    contours and the rectangle of each strip lying along ``a``, at least ``shortest_px``
+    (raster coordinates: a cell c spans [c, c+1), as ``DesignRaster.to_px``)."""
     import cv2
 
     m = mask.astype(np.uint8)
@@ -279,7 +281,8 @@ def strip_rectangles(mask: np.ndarray, a: float, shortest_px: float, length_px: 
             continue
         x, y, bw, bh = stats[i, :4]
         ys, xs = np.nonzero(labels[y:y + bh, x:x + bw] == i)
-        cells = np.column_stack([xs + x, ys + y]).astype(np.float32)
+        # cell centres in the raster's coordinates (cell c spans [c, c+1), see DesignRaster)
+        cells = (np.column_stack([xs + x, ys + y]) + 0.5).astype(np.float32)
         for rect in fit_rectangles(cells, min_bins=part_px, min_cols=max(2, part_px * 2 // 3)):
             s = shape_of(rect)
             if (s.length >= max(shortest_px, 1.5 * s.width)
@@ -340,13 +343,10 @@ def split_side_by_side(rects: list[np.ndarray], polys: list[tuple[str, np.ndarra
     return out
 
 
-def paper_rectangles(design: Design, surf: Surface, lab: np.ndarray, raster: DesignRaster,
-                     region: np.ndarray, on_design: np.ndarray, settings: PerceptionSettings,
-                     profile: str, camera_m: np.ndarray) -> PaperResult:
-    """The whole paper pipeline for one frame: rectangles in design inches.
-
-    ``camera_m``: the camera centre in the design frame (metres), from the solved pose.
-    """
+def _strips(design: Design, surf: Surface, lab: np.ndarray, raster: DesignRaster,
+            region: np.ndarray, on_design: np.ndarray, settings: PerceptionSettings,
+            profile: str, camera_m: np.ndarray) -> PaperResult:
+    """Stages 1-5 on one surface: the strips' rectangles (design inches), before refinement."""
     w = settings.weights(profile)
     material, selected = segment_material(lab, surf, region, on_design, w, settings.clusters)
     ppi = raster.px_per_inch
@@ -357,7 +357,6 @@ def paper_rectangles(design: Design, surf: Surface, lab: np.ndarray, raster: Des
     part_px = max(int(np.ceil(0.9 * min(widths) * ppi)), 2)  # a split leaves whole members
     kinds = strip_kinds(design, surf.levels[1:], settings.paper_min_share, settings.min_member_in)
     rects: list[np.ndarray] = []
-    union = np.zeros(region.shape, bool)
     levels = {}
     for lv in surf.levels[1:]:
         above = level_tolerance(lv, surf.levels, settings.height_tol_in * INCH)
@@ -369,7 +368,35 @@ def paper_rectangles(design: Design, surf: Surface, lab: np.ndarray, raster: Des
             rects += [parallax_trim(raster.to_design(r), lv, below, camera_m) for r in
                       strip_rectangles(m, a, shortest * ppi, length_px, close_px, min_area,
                                        part_px)]
-        union |= levels[lv]
+    return PaperResult(rects, material, levels, selected)
+
+
+def paper_rectangles(design: Design, surf: Surface, lab: np.ndarray, raster: DesignRaster,
+                     region: np.ndarray, on_design: np.ndarray, settings: PerceptionSettings,
+                     profile: str, camera_m: np.ndarray,
+                     realign: Realign | None = None) -> PaperResult:
+    """The whole paper pipeline for one frame: rectangles in design inches.
+
+    ``camera_m``: the camera centre in the design frame (metres), from the solved pose.
+    ``realign`` (``paper_align.Realign``): where the strips show a depth-to-colour shift
+    of a camera pixel or more, the surface is measured again with it removed and stages
+    1-5 run again (:mod:`appliance.perception.paper_align`).
+    """
+    polys = ref.footprints(design)
+    design_polys = [p for _, p in polys]
+    res = _strips(design, surf, lab, raster, region, on_design, settings, profile, camera_m)
+    shift = np.zeros(2)
+    if realign is not None:
+        shift = robust_shift(*strip_offsets(res.rectangles, design_polys))
+        again = realign(shift, surf)
+        if again is not None:
+            res = _strips(design, again, lab, raster, region, on_design, settings, profile,
+                          camera_m)
+            shift = robust_shift(*strip_offsets(res.rectangles, design_polys))
+    rects = [r - shift for r in res.rectangles]
+    union = np.zeros(region.shape, bool)
+    for m in res.levels.values():
+        union |= m
 
     def coverage(corners_in: np.ndarray) -> float:
         return prim.polygon_coverage(union, raster.to_px(corners_in))
@@ -377,11 +404,10 @@ def paper_rectangles(design: Design, surf: Surface, lab: np.ndarray, raster: Des
     def on_footprints(corners_in: np.ndarray) -> float:
         return prim.polygon_coverage(on_design, raster.to_px(corners_in))
 
-    polys = ref.footprints(design)
     out = split_side_by_side(rects, polys, settings.width_tol_in)
     out = ref.merge_fragments(out, polys, coverage, settings.width_tol_in, settings.merge_gap_in)
     sizes = ref.member_sizes(design)
     out = [r for r in out if ref.plausible(r, sizes, settings.width_tol_in, settings.min_member_in)
            and on_footprints(r) >= 0.5]
     out = ref.dedupe(out, settings.width_tol_in)
-    return PaperResult(out, material, levels, selected)
+    return PaperResult(out, res.mask, res.levels, res.selected)

@@ -27,6 +27,7 @@ from appliance.perception.depth_shift import top_footprints
 from appliance.perception.evidence import component_evidence
 from appliance.perception.model import Perception, Rectangle
 from appliance.perception.paper import paper_rectangles
+from appliance.perception.paper_align import Realign
 from appliance.perception.profile import detect_profile
 from appliance.perception.refinement import shape_of
 from appliance.perception.registration import Placement, registration
@@ -170,10 +171,14 @@ def perceive(frame: Frame, design: Design, settings: PerceptionSettings | None =
 
         raise BadInputError(None, f"unknown perception profile {profile!r} (auto|indoor|outdoor)")
     w = settings.weights(profile)
-    surf = measure_surface(frame.depth_m(), K, T, raster, tops, settings.height_tol_in * INCH,
-                           expected, settings.low_tol_in * INCH,
-                           None if w.depth_consistency_in is None else w.depth_consistency_in * INCH,
-                           w.depth_min_support)
+
+    def measure(depth_m: np.ndarray, expected: list[np.ndarray] | None = None) -> Surface:
+        return measure_surface(depth_m, K, T, raster, tops, settings.height_tol_in * INCH,
+                               expected, settings.low_tol_in * INCH, None if
+                               w.depth_consistency_in is None else w.depth_consistency_in * INCH,
+                               w.depth_min_support)
+
+    surf = measure(frame.depth_m(), expected)
     m1, m2, _ = level_maps(raster, K, T, max(tops))
     rgb = cv2.remap(frame.color, m1, m2, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT)
     lab = lab_image(rgb)
@@ -196,8 +201,11 @@ def perceive(frame: Frame, design: Design, settings: PerceptionSettings | None =
         times["segmentation_rectangles"] = (time.perf_counter() - t) * 1000
     else:  # the paper's pipeline (appliance/perception/paper.py)
         centre = -T[:3, :3].T @ T[:3, 3]  # the camera in the design frame (the solved pose)
+        x0, y0, x1, y1 = design.extent()
+        realign = (Realign(frame.depth_m(), K, T, measure, ((x0 + x1) / 2, (y0 + y1) / 2))
+                   if settings.depth_offset else None)  # the paper's own depth alignment
         paper = paper_rectangles(design, surf, lab, raster, region, on_design, settings, profile,
-                                 centre)
+                                 centre, realign)
         rects = paper.rectangles
         mask_share = float(paper.mask.mean())
         times["paper_pipeline"] = (time.perf_counter() - t) * 1000

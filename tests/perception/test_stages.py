@@ -41,6 +41,17 @@ def test_thin_member_strip_gives_one_rectangle_on_pixel_edges():
     assert abs(s.width - 6) < 0.01 and abs(s.length - 160) < 0.01 and s.angle % 180 < 1e-6
 
 
+def test_strip_rectangle_follows_the_raster_cell_convention():
+    # cell c spans [c, c+1) in raster coordinates (DesignRaster.to_px / cell_centres_in)
+    r = DesignRaster.around((0, 0, 50, 20), 0, 4.0)
+    mask = np.zeros((r.height, r.width), bool)
+    mask[30:36, 20:180] = True  # rows 30-35, columns 20-179
+    rect = strip_rectangles(mask, 0.0, 40, 32, 12, 20, 5)[0]
+    inches = r.to_design(rect)
+    assert np.allclose(np.sort(inches[:, 0])[[0, -1]], [5, 45], atol=0.01)
+    assert np.allclose(np.sort(inches[:, 1])[[0, -1]], [11, 12.5], atol=0.01)
+
+
 def test_polygon_coverage_follows_the_raster_cell_convention():
     # cell c spans [c, c+1) in raster coordinates (DesignRaster.to_px / cell_centres_in)
     mask = np.zeros((80, 200), bool)
