@@ -7,6 +7,7 @@ filters / align / CameraInfo code the USB camera uses). T_camera_design comes fr
 
 from __future__ import annotations
 
+import threading
 from pathlib import Path
 from typing import Any
 
@@ -31,6 +32,7 @@ class RealSensePlaybackCamera(Camera):
         self._pipeline: Any = None
         self._reader: FramesetReader | None = None
         self._playback: Any = None
+        self._resume: threading.Thread | None = None
         self._sidecar: Sidecar | None = None
 
     def _open(self, timeout_s: float) -> None:
@@ -56,7 +58,10 @@ class RealSensePlaybackCamera(Camera):
         except RuntimeError as exc:
             raise CorruptRecordingError(self.path, _short(str(exc))) from None
         playback = profile.get_device().as_playback()
-        playback.resume()
+        # resume() waits for the reading thread, which (not real time) waits for us to take
+        # frames: resumed from the caller's thread this stalled 10 s on some opens.
+        self._resume = threading.Thread(target=playback.resume, name="playback-resume", daemon=True)
+        self._resume.start()
         streams = {s.stream_type() for s in profile.get_streams()}
         if not {rs.stream.depth, rs.stream.color} <= streams:
             pipeline.stop()
@@ -94,7 +99,9 @@ class RealSensePlaybackCamera(Camera):
     def _stop(self) -> None:
         if self._pipeline is not None:
             self._pipeline.stop()
-        self._pipeline = self._reader = self._playback = None
+        if self._resume is not None:
+            self._resume.join(timeout=1.0)
+        self._pipeline = self._reader = self._playback = self._resume = None
 
     def _close(self) -> None:
         self._stop()
