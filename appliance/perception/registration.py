@@ -18,7 +18,7 @@ histogram of all window cells are cached per design and raster (fixed for a fixe
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -43,6 +43,7 @@ class Placement:
     offset_in: tuple[float, float]  # centre shift (design x, y)
     angle_deg: float  # turn about the footprint centre, counter-clockwise
     corners: np.ndarray  # (4, 2) the footprint as the member lies
+    footprint_empty: float = 0.0  # share of its own footprint seen empty at its level
 
     @property
     def moved(self) -> bool:
@@ -79,6 +80,7 @@ class Window:
     nbins: int
     all_hist: np.ndarray  # (angles, bins) counts of all strided unclaimed cells (lazy rows)
     done: np.ndarray  # which rows of all_hist are computed
+    own: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))  # cells on its footprint
     slopes: dict = field(default_factory=dict)  # per camera pose: ray slope (u, v) per cell
 
 
@@ -108,6 +110,7 @@ class Params:
     side_drop_in: float = 0.8  # a side face passes the level test this far below the top
     near_best_side: float = 0.03  # shifts along a side face's run within this coverage
     same_coverage: float = 0.1  # two claims this close in coverage: the nearer footprint wins
+    seen_empty: float = 0.5  # share of a footprint seen empty for its mark to count as empty
     conflict: float = 0.4  # two found boards overlapping this share of the smaller: one
 
 
@@ -205,6 +208,7 @@ class Registration:
                    v.astype(np.float32), angles, stride, vmax, int(math.ceil(2 * vmax / BIN_IN)),
                    np.zeros(0), np.zeros(0, bool))
         w.all_hist = np.zeros((len(angles), w.nbins), np.float32)
+        w.own = (np.abs(w.u) <= half - p.end_margin_in) & (np.abs(w.v) <= max(s.width / 2 - 0.25, 0.25))
         w.done = np.zeros(len(angles), bool)
         return w
 
@@ -283,9 +287,11 @@ class Registration:
                     below = surf.heights[lv] < np.float32(lv - self.p.empty_drop_in * 0.0254)
                 empty[lv] = below.ravel()
             at = level[w.cells]
-            out[w.component_id] = self._one(w, at, self._seen(w, surf, lv, at),
-                                            Seen(self.raster, level, empty[lv], w.claimed, w.roi),
-                                            inside, self._side(w, surf, lv))
+            pl = self._one(w, at, self._seen(w, surf, lv, at),
+                           Seen(self.raster, level, empty[lv], w.claimed, w.roi), inside,
+                           self._side(w, surf, lv))
+            own = empty[lv][w.cells[w.own]]
+            out[w.component_id] = replace(pl, footprint_empty=float(own.mean()) if own.size else 0.0)
         return self._resolve(out)
 
     def _side(self, w: Window, surf: Surface, lv: float) -> float:
@@ -352,6 +358,8 @@ class Registration:
                 inter, _ = cv2.intersectConvexConvex(pa, pb)
                 if inter <= self.p.conflict * min(area_a, float(cv2.contourArea(pb))):
                     continue
+                if self._shared(a, b):
+                    continue
                 loser = self._loser(a, b)
                 if loser.design_coverage >= self.p.found:
                     if loser.status != "misplaced":
@@ -368,6 +376,19 @@ class Registration:
                 if loser is a:
                     break
         return out
+
+    def _shared(self, a: Placement, b: Placement) -> bool:
+        """One board between two empty marks of members alike (same length and width),
+        explained about as well by either: it is misplaced, but whose board it is cannot be
+        seen; both members are reported misplaced (neither is installed, a board lies off
+        both marks) rather than one of them silently absent."""
+        p = self.p
+        wa, wb = self.by_id[a.component_id], self.by_id[b.component_id]
+        return (a.status == b.status == "misplaced"
+                and max(a.design_coverage, b.design_coverage) < p.found
+                and min(a.footprint_empty, b.footprint_empty) >= p.seen_empty
+                and abs(wa.half - wb.half) < 0.25 and abs(wa.width - wb.width) < 0.25
+                and abs(a.coverage - b.coverage) <= p.same_coverage)
 
     def _loser(self, a: Placement, b: Placement) -> Placement:
         """Of two boards found on one place, the one that gives it up: the one also seen on

@@ -34,10 +34,11 @@ def _moved(comp, m) -> np.ndarray:  # noqa: ANN001
     return c + (corners - c) @ R.T + np.asarray(m.offset_in)
 
 
-def _physical(design, cid: str, m, installed: set[str]) -> bool:  # noqa: ANN001
-    """A crew can lay the board so: on the table, not on another board's footprint and not
-    a lower layer hidden under its upper layer (a board lying in another member's empty
-    slot is that member; a stud between plates cannot slide along its length)."""
+def _physical(design, cid: str, m, installed: set[str], moved_boards: list) -> bool:  # noqa: ANN001
+    """A crew can lay the board so: on the table, not on another board's footprint, not
+    through another misplaced board, and not a lower layer hidden under its upper layer (a
+    board lying in another member's empty slot is that member; a stud between plates
+    cannot slide along its length)."""
     import cv2
 
     by = design.by_id()
@@ -48,6 +49,10 @@ def _physical(design, cid: str, m, installed: set[str]) -> bool:  # noqa: ANN001
             or moved[:, 1].max() > y1 + 2:
         return False
     area = comp.geometry.length * comp.geometry.width
+    for other in moved_boards:  # two boards cannot lie in one place
+        inter, _ = cv2.intersectConvexConvex(moved, other)
+        if inter > min(1.5, 0.1 * area):
+            return False
     for o in design.components:
         if o.component_id == cid:
             continue
@@ -70,7 +75,8 @@ def _scene(seed: int, kind: str, design, installed: list[str], rng: np.random.Ge
     for cid in rng.permutation(installed):
         for _ in range(20):
             m = misplacement(rng)
-            if _physical(design, str(cid), m, set(installed)):
+            boards = [_moved(design.by_id()[k], o).astype(np.float32) for k, o in overrides.items()]
+            if _physical(design, str(cid), m, set(installed), boards):
                 overrides[str(cid)] = m
                 break
         if len(overrides) == 2:

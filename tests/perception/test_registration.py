@@ -75,11 +75,11 @@ EDGE = {"stud_9": MemberPlacement(offset_in=(1.8, 0.0)),
         "top_plate_layer_2": MemberPlacement(offset_in=(0.0, 1.8))}
 
 
-def _overridden(design, seed: int, overrides: dict):
+def _overridden(design, seed: int, overrides: dict, absent: frozenset = frozenset()):
     """Perception and state of a frame with these members moved (true pose)."""
     scene = random_scene(seed, "indoor").model_copy(update={
         "placement": PlacementSpec(crew=True, overrides=overrides), "reported_pose": "true"})
-    frame = render_frame(design, set(design.ids()), scene)
+    frame = render_frame(design, set(design.ids()) - absent, scene)
     p = perceive(frame, design)
     state = synthesize(design, frame, p, AgentChain([GeometricBackend()]))
     by = {c.component_id: c for c in state.components}
@@ -112,4 +112,16 @@ def test_boards_slid_along_their_length_are_misplaced(design):
         assert math.hypot(got[0] - m.offset_in[0], got[1] - m.offset_in[1]) <= 1.0, (cid, got)
     wrong = [c.component_id for c in state.components if c.component_id not in ALONG
              and c.match_status == "misplaced"]
+    assert not wrong
+
+
+def test_a_board_between_two_empty_marks_of_alike_members_is_misplaced_for_both(design):
+    # the left king stud slid 3 in towards the empty mark of stud_5 (same length and
+    # width): the board lies off both marks, nearer stud_5's; whose it is cannot be seen
+    moved = {"window_1_king_stud_left": MemberPlacement(offset_in=(-3.0, 0.2))}
+    _, state, by = _overridden(design, 43, moved, frozenset({"stud_5"}))
+    assert by["stud_5"].match_status == "misplaced", by["stud_5"].reason
+    assert by["stud_5"].status == "uninstalled"
+    wrong = [c.component_id for c in state.components
+             if c.component_id not in ("stud_5", *moved) and c.match_status == "misplaced"]
     assert not wrong
