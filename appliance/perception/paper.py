@@ -32,7 +32,9 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from functools import partial
 
 import numpy as np
 
@@ -57,6 +59,7 @@ FIT_SAMPLES = 20000  # cells K-means is fitted on (every kept cell is then assig
 #: share of the side-face band taken back from a member's nadir side (set on the tuning seeds
 #: and on the ray-cast test scene of tests/perception: depth blur keeps part of the band out)
 TRIM = 0.75
+Span = Callable[[np.ndarray], 'tuple[float, float] | None']
 
 
 @dataclass
@@ -67,6 +70,7 @@ class PaperResult:
     mask: np.ndarray  # the selected material region (bool, raster)
     levels: dict[float, np.ndarray]  # per member-top level: the depth-consistent mask
     selected: list[int]
+    rect_levels: list[float] = field(default_factory=list)  # the level of each rectangle
 
 
 def _line_kernel(length_px: int, angle_deg: float) -> np.ndarray:
@@ -315,12 +319,49 @@ def parallax_trim(rect: np.ndarray, level_m: float, below_m: float,
     return moved
 
 
+def covered_span(corners: np.ndarray, mask: np.ndarray, raster: DesignRaster,
+                 gap_in: float = 4.0) -> tuple[float, float] | None:
+    """Along a rectangle's axis (inches from its centre): the longest span where at least
+    half of its width is in ``mask``, gaps up to ``gap_in`` bridged; None if there is none."""
+    s = shape_of(corners)
+    th = np.radians(s.angle)
+    d, n = np.array([np.cos(th), np.sin(th)]), np.array([-np.sin(th), np.cos(th)])
+    step = 1.0 / raster.px_per_inch
+    u = np.arange(-s.length / 2 + step / 2, s.length / 2, step)
+    q = np.arange(-s.width / 2 + step / 2, s.width / 2, step)
+    if u.size == 0 or q.size == 0:
+        return None
+    pts = np.asarray(s.center) + u[:, None, None] * d + q[None, :, None] * n
+    px = np.floor(raster.to_px(pts.reshape(-1, 2))).astype(int)
+    ok = (px[:, 0] >= 0) & (px[:, 1] >= 0) & (px[:, 0] < raster.width) & (px[:, 1] < raster.height)
+    hit = np.zeros(len(px), bool)
+    hit[ok] = mask[px[ok, 1], px[ok, 0]]
+    on = hit.reshape(u.size, q.size).mean(axis=1) >= 0.5
+    gap = int(round(gap_in / step))
+    runs, best = _runs(on), None
+    merged: list[list[int]] = []
+    for a, b in runs:
+        if merged and a - merged[-1][1] - 1 <= gap:
+            merged[-1][1] = b
+        else:
+            merged.append([a, b])
+    for a, b in merged:
+        if best is None or b - a > best[1] - best[0]:
+            best = (a, b)
+    if best is None:
+        return None
+    return float(u[best[0]] - step / 2), float(u[best[1]] + step / 2)
+
+
 def split_side_by_side(rects: list[np.ndarray], polys: list[tuple[str, np.ndarray]],
-                       width_tol: float) -> list[np.ndarray]:
+                       width_tol: float, spans: list[Span] | None = None) -> list[np.ndarray]:
     """Subdivide a rectangle lying over several parallel design members side by side (a
-    doubled plate, a trimmer pair) along its own axis, in the members' width proportions."""
+    doubled plate, a trimmer pair) along its own axis, in the members' width proportions;
+    ``spans[i](part)`` (the span of a part of rectangle i its own level's cells cover, see
+    ``covered_span``) gives each part its own ends (a king stud beside its shorter trimmer)."""
     out = []
-    for r in rects:
+    for i, r in enumerate(rects):
+        span = spans[i] if spans is not None else None
         s = shape_of(r)
         th = np.radians(s.angle)
         d, nrm = np.array([np.cos(th), np.sin(th)]), np.array([-np.sin(th), np.cos(th)])
@@ -337,10 +378,20 @@ def split_side_by_side(rects: list[np.ndarray], polys: list[tuple[str, np.ndarra
         q = -s.width / 2
         for _, w in sorted(under):
             q1 = q + w * s.width / total
-            out.append(np.array([c - s.length / 2 * d + q * nrm, c + s.length / 2 * d + q * nrm,
-                                 c + s.length / 2 * d + q1 * nrm, c - s.length / 2 * d + q1 * nrm]))
+            part = _band(c, d, nrm, -s.length / 2, s.length / 2, q, q1)
+            ends = span(part) if span is not None else None
+            if ends is not None and ends[1] - ends[0] >= 0.3 * s.length:
+                part = _band(c, d, nrm, ends[0], ends[1], q, q1)
+            out.append(part)
             q = q1
     return out
+
+
+def _band(c: np.ndarray, d: np.ndarray, nrm: np.ndarray, u0: float, u1: float, q0: float,
+          q1: float) -> np.ndarray:
+    """The rectangle [u0, u1] along ``d`` by [q0, q1] along ``nrm`` about ``c``."""
+    return np.array([c + u0 * d + q0 * nrm, c + u1 * d + q0 * nrm, c + u1 * d + q1 * nrm,
+                     c + u0 * d + q1 * nrm])
 
 
 def _strips(design: Design, surf: Surface, lab: np.ndarray, raster: DesignRaster,
@@ -357,6 +408,7 @@ def _strips(design: Design, surf: Surface, lab: np.ndarray, raster: DesignRaster
     part_px = max(int(np.ceil(0.9 * min(widths) * ppi)), 2)  # a split leaves whole members
     kinds = strip_kinds(design, surf.levels[1:], settings.paper_min_share, settings.min_member_in)
     rects: list[np.ndarray] = []
+    rect_levels: list[float] = []
     levels = {}
     for lv in surf.levels[1:]:
         above = level_tolerance(lv, surf.levels, settings.height_tol_in * INCH)
@@ -368,7 +420,8 @@ def _strips(design: Design, surf: Surface, lab: np.ndarray, raster: DesignRaster
             rects += [parallax_trim(raster.to_design(r), lv, below, camera_m) for r in
                       strip_rectangles(m, a, shortest * ppi, length_px, close_px, min_area,
                                        part_px)]
-    return PaperResult(rects, material, levels, selected)
+            rect_levels += [lv] * (len(rects) - len(rect_levels))
+    return PaperResult(rects, material, levels, selected, rect_levels)
 
 
 def paper_rectangles(design: Design, surf: Surface, lab: np.ndarray, raster: DesignRaster,
@@ -404,7 +457,8 @@ def paper_rectangles(design: Design, surf: Surface, lab: np.ndarray, raster: Des
     def on_footprints(corners_in: np.ndarray) -> float:
         return prim.polygon_coverage(on_design, raster.to_px(corners_in))
 
-    out = split_side_by_side(rects, polys, settings.width_tol_in)
+    spans = [partial(covered_span, mask=res.levels[lv], raster=raster) for lv in res.rect_levels]
+    out = split_side_by_side(rects, polys, settings.width_tol_in, spans)
     out = ref.merge_fragments(out, polys, coverage, settings.width_tol_in, settings.merge_gap_in)
     sizes = ref.member_sizes(design)
     out = [r for r in out if ref.plausible(r, sizes, settings.width_tol_in, settings.min_member_in)

@@ -1,7 +1,12 @@
 import numpy as np
 
 from appliance.perception.geometry import DesignRaster, backproject, height_above_table
-from appliance.perception.paper import fit_rectangles, split_side_by_side, strip_rectangles
+from appliance.perception.paper import (
+    covered_span,
+    fit_rectangles,
+    split_side_by_side,
+    strip_rectangles,
+)
 from appliance.perception.primitives import polygon_coverage
 from appliance.perception.refinement import plausible, shape_of
 from appliance.perception.segmentation import lumber_like
@@ -80,6 +85,24 @@ def test_blob_of_king_and_trimmers_is_split_along_its_own_axis(design):
     turned = split_side_by_side([blob @ np.array([[1, 0.02], [-0.02, 1]])], polys, 1.0)
     assert len(turned) == 3 and all(abs(shape_of(p).angle - shape_of(turned[0]).angle) < 1e-6
                                     for p in turned)  # the pieces keep the blob's own turn
+
+
+def test_king_and_trimmer_read_as_one_strip_get_their_own_lengths(design):
+    # one strip over the king stud (x 100-101.5, full height) and a trimmer (x 101.5-103,
+    # up to y 60.9): each part keeps the span its own cells cover
+    polys = [(c.component_id, np.array(c.geometry.corners)) for c in design.components
+             if c.component_id in ("window_1_king_stud_left", "window_1_trimmer_left_1")]
+    r = DesignRaster.around((90, 0, 110, 97), 0, 4.0)
+    mask = np.zeros((r.height, r.width), bool)
+    xs, ys = r.cell_centres_in()
+    mask[(xs >= 100) & (xs < 101.5) & (ys >= 1.5) & (ys < 94.125)] = True
+    mask[(xs >= 101.5) & (xs < 103) & (ys >= 1.5) & (ys < 60.875)] = True
+    strip = _box(100, 1.5, 103, 94.125)
+    spans = [lambda part: covered_span(part, mask, r)]
+    pieces = sorted(split_side_by_side([strip], polys, 1.0, spans),
+                    key=lambda p: shape_of(p).center[0])
+    assert np.allclose([shape_of(p).length for p in pieces], [92.625, 59.375], atol=0.25)
+    assert abs(pieces[1][:, 1].min() - 1.5) <= 0.25 and abs(pieces[1][:, 1].max() - 60.875) <= 0.25
 
 
 def test_shape_no_member_has_is_implausible(design):
