@@ -440,12 +440,12 @@ def paper_rectangles(design: Design, surf: Surface, lab: np.ndarray, raster: Des
     res = _strips(design, surf, lab, raster, region, on_design, settings, profile, camera_m)
     shift = np.zeros(2)
     if realign is not None:
-        shift = robust_shift(*strip_offsets(res.rectangles, design_polys))
-        again = realign(shift, surf)
+        shift, told = robust_shift(*strip_offsets(res.rectangles, design_polys))
+        again = realign(shift, told, surf)
         if again is not None:
             res = _strips(design, again, lab, raster, region, on_design, settings, profile,
                           camera_m)
-            shift = robust_shift(*strip_offsets(res.rectangles, design_polys))
+            shift, _ = robust_shift(*strip_offsets(res.rectangles, design_polys))
     rects = [r - shift for r in res.rectangles]
     union = np.zeros(region.shape, bool)
     for m in res.levels.values():

@@ -63,14 +63,16 @@ def strip_offsets(rects: list[np.ndarray], polys: list[np.ndarray],
 
 
 def robust_shift(normals: np.ndarray, offsets: np.ndarray, min_strips: int = MIN_STRIPS,
-                 iterations: int = 20) -> np.ndarray:
+                 iterations: int = 20) -> tuple[np.ndarray, np.ndarray]:
     """The shift s (inches) minimising sum |n_i . s - d_i| (iteratively reweighted least
-    squares); an axis that fewer than ``min_strips`` strips constrain stays 0."""
+    squares), and per design axis whether at least ``min_strips`` strips tell it (an axis
+    they do not tell stays 0)."""
+    out = np.zeros(2)
     if len(offsets) == 0:
-        return np.zeros(2)
+        return out, np.zeros(2, bool)
     seen = (np.abs(normals) > 0.5).sum(axis=0) >= min_strips  # strips across x, across y
     if not seen.any():
-        return np.zeros(2)
+        return out, seen
     A = normals[:, seen]
     s = np.zeros(int(seen.sum()))
     w = np.ones(len(offsets))
@@ -82,9 +84,8 @@ def robust_shift(normals: np.ndarray, offsets: np.ndarray, min_strips: int = MIN
             break
         s = s_new
         w = 1.0 / np.maximum(np.abs(A @ s - offsets), 0.02)
-    out = np.zeros(2)
     out[seen] = s
-    return out
+    return out, seen
 
 
 def shifted_depth(depth_m: np.ndarray, dx: int, dy: int) -> np.ndarray:
@@ -110,7 +111,10 @@ def px_per_inch(K: np.ndarray, T: np.ndarray, at_in: tuple[float, float], z_m: f
 @dataclass
 class Realign:
     """Measures the surface again with the strips' shift removed (in whole camera pixels,
-    as the depth image is registered), when that shift is a pixel or more."""
+    as the depth image is registered), when that shift is a pixel or more. On a camera
+    axis the strips cannot tell (fewer than ``MIN_STRIPS`` across it: an early build's
+    one plate), the surface's own estimate is dropped too: one board's crew offset is not
+    the camera's shift."""
 
     depth_m: np.ndarray
     K: np.ndarray
@@ -118,10 +122,13 @@ class Realign:
     measure: Callable[[np.ndarray], Surface]  # depth image (m) -> surface, no shift estimate
     centre_in: tuple[float, float]
 
-    def __call__(self, shift_in: np.ndarray, surf: Surface) -> Surface | None:
-        """The new surface, or None where the shift rounds to no whole pixel."""
-        top = surf.levels[-1]
-        d = np.rint(px_per_inch(self.K, self.T, self.centre_in, top) @ shift_in).astype(int)
+    def __call__(self, shift_in: np.ndarray, told: np.ndarray, surf: Surface) -> Surface | None:
+        """The new surface, or None where nothing changes by a whole pixel."""
+        J = px_per_inch(self.K, self.T, self.centre_in, surf.levels[-1])
+        d = np.rint(J @ shift_in).astype(int)
+        # camera axes mostly moved by a design axis the strips do not tell: no shift there
+        untold = np.abs(J[:, ~told]).sum(axis=1) > 0.5 * np.abs(J).sum(axis=1)
+        d[untold] = -np.asarray(surf.offset)[untold]
         if not d.any():
             return None
         dx, dy = surf.offset[0] + int(d[0]), surf.offset[1] + int(d[1])

@@ -6,10 +6,11 @@ import copy
 import numpy as np
 import pytest
 
-from appliance.perception.paper_align import robust_shift, strip_offsets
+from appliance.perception.paper_align import Realign, robust_shift, strip_offsets
 from appliance.perception.pipeline import perceive
 from appliance.perception.scoring import score_frame
 from appliance.perception.settings import PerceptionSettings
+from appliance.perception.surface import Surface
 from appliance.sim.render import render_frame
 from appliance.sim.scene import PlacementSpec, random_scene
 
@@ -52,6 +53,24 @@ def test_strip_shift_is_the_common_part_of_the_boards_offsets():
     rects[0] = rects[0] + [0.45, 0]  # one board a crew laid well off its mark
     normals, offsets = strip_offsets(rects, studs + plates)
     assert len(offsets) >= len(rects) - 1  # a board 0.9 in off is beyond the reach
-    assert np.allclose(robust_shift(normals, offsets), common, atol=0.08)
+    shift, told = robust_shift(normals, offsets)
+    assert np.allclose(shift, common, atol=0.08) and told.all()
     n2, o2 = strip_offsets(rects[:len(studs) + 2], studs + plates)  # two plates: y not told
-    assert robust_shift(n2, o2)[1] == 0.0
+    shift, told = robust_shift(n2, o2)
+    assert shift[1] == 0.0 and told.tolist() == [True, False]
+
+
+def test_realign_drops_the_surface_shift_on_an_axis_the_strips_cannot_tell(frame):
+    seen = []
+
+    def measure(depth_m):
+        seen.append(depth_m)
+        return Surface([0.0, 0.14], {}, {}, np.zeros(1), np.zeros(1, bool))
+
+    surf = Surface([0.0, 0.14], {}, {}, np.zeros(1), np.zeros(1, bool), offset=(1, 2))
+    depth = frame.depth_m()
+    realign = Realign(depth, frame.camera.K(), frame.camera.T(), measure, (120.0, 48.0))
+    again = realign(np.zeros(2), np.array([True, False]), surf)  # one plate: y not told
+    assert again is not None and again.offset == (1, 0)
+    assert np.array_equal(seen[0][:, :-1], depth[:, 1:])  # x keeps the surface's own shift
+    assert realign(np.zeros(2), np.array([True, True]), surf) is None  # nothing to change
