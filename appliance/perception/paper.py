@@ -460,6 +460,7 @@ def paper_rectangles(design: Design, surf: Surface, lab: np.ndarray, raster: Des
     spans = [partial(covered_span, mask=res.levels[lv], raster=raster) for lv in res.rect_levels]
     out = split_side_by_side(rects, polys, settings.width_tol_in, spans)
     out = ref.merge_fragments(out, polys, coverage, settings.width_tol_in, settings.merge_gap_in)
+    out = ref.merge_side_by_side(out, polys, settings.width_tol_in)
     sizes = ref.member_sizes(design)
     out = [r for r in out if ref.plausible(r, sizes, settings.width_tol_in, settings.min_member_in)
            and on_footprints(r) >= 0.5]

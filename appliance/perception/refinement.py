@@ -140,6 +140,28 @@ def _mergeable(a: np.ndarray, b: np.ndarray, sa: Shape, sb: Shape,
     return False
 
 
+def merge_side_by_side(rects: list[np.ndarray], design_polys: list[tuple[str, np.ndarray]],
+                       width_tol: float) -> list[np.ndarray]:
+    """Merge parallel pieces lying side by side on one design member, each narrower than
+    it, into one rectangle where together they are its width (a wide header read as two
+    strips); pieces that together are not that wide stay as they are."""
+    rects = list(rects)
+    for _, poly in design_polys:
+        ps = shape_of(poly)
+        group = [i for i, r in enumerate(rects)
+                 if _angle_gap(shape_of(r).angle, ps.angle) <= 5
+                 and shape_of(r).width < ps.width - width_tol
+                 and intersection(r, poly)[0] >= 0.7 * polygon_area(r)]
+        if len(group) < 2:
+            continue
+        merged = min_area_rect(np.concatenate([rects[i] for i in group]))
+        ms = shape_of(merged)
+        if (abs(ms.width - ps.width) <= width_tol and _angle_gap(ms.angle, ps.angle) <= 5
+                and ms.length <= ps.length + 2 * width_tol + ps.width):
+            rects = [r for i, r in enumerate(rects) if i not in group] + [merged]
+    return rects
+
+
 def member_sizes(design: Design) -> list[tuple[float, float]]:
     """(width, length) of every design member, inches (width = area / length)."""
     return [(shape_of(np.asarray(c.geometry.corners)).width,

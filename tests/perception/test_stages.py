@@ -8,7 +8,7 @@ from appliance.perception.paper import (
     strip_rectangles,
 )
 from appliance.perception.primitives import polygon_coverage
-from appliance.perception.refinement import plausible, shape_of
+from appliance.perception.refinement import merge_side_by_side, plausible, shape_of
 from appliance.perception.segmentation import lumber_like
 from appliance.perception.tracking import Tracker
 
@@ -103,6 +103,20 @@ def test_king_and_trimmer_read_as_one_strip_get_their_own_lengths(design):
                     key=lambda p: shape_of(p).center[0])
     assert np.allclose([shape_of(p).length for p in pieces], [92.625, 59.375], atol=0.25)
     assert abs(pieces[1][:, 1].min() - 1.5) <= 0.25 and abs(pieces[1][:, 1].max() - 60.875) <= 0.25
+
+
+def test_a_header_read_as_two_strips_side_by_side_is_one_rectangle(design):
+    polys = [(c.component_id, np.array(c.geometry.corners)) for c in design.components]
+    header = next(np.array(c.geometry.corners) for c in design.components
+                  if c.component_id == "window_1_header_layer_2")
+    hs = shape_of(header)
+    y0, y1 = header[:, 1].min(), header[:, 1].max()
+    x0, x1 = header[:, 0].min(), header[:, 0].max()
+    halves = [_box(x0 + 0.5, y0, x1 - 0.5, y0 + 4.5), _box(x0, y0 + 4.7, x1, y1)]
+    merged = merge_side_by_side(halves, polys, 1.0)
+    assert len(merged) == 1 and abs(shape_of(merged[0]).width - hs.width) < 0.05
+    studs = [_box(0, 1.5, 1.5, 94), _box(24 - 0.75, 1.5, 24.75, 94)]  # two members: kept
+    assert len(merge_side_by_side(studs, polys, 1.0)) == 2
 
 
 def test_shape_no_member_has_is_implausible(design):
