@@ -105,6 +105,7 @@ class Params:
     seen_floor: float = 0.9  # a band's coverage is over at least this share of its cells
     on_design: float = 0.9  # design-pose coverage above which no other pose is searched
     along_evidence_in: float = 1.5  # a shift along needs this much more band explained
+    along_left: float = 0.2  # the end it leaves seen empty over this share of the slide
     min_along_in: float = 1.0  # shorter shifts along are end noise (depth edges, lumber)
     empty_drop_in: float = 1.5  # a cell is seen empty at a level where the ray sees this far below
     side_drop_in: float = 0.8  # a side face passes the level test this far below the top
@@ -456,9 +457,10 @@ class Registration:
         """The shift along the member where its whole extent fits its ends clearly better
         than on its footprint (:mod:`appliance.perception.ends`), else 0."""
         p = self.p
-        s, gain = along_fit(ends, w.center, w.axis, w.normal, w.half, w.width, theta, shift,
-                            p.along_search_in, 2 * BIN_IN)
-        return s if abs(s) >= p.min_along_in and gain >= p.along_evidence_in else 0.0
+        s, gain, left = along_fit(ends, w.center, w.axis, w.normal, w.half, w.width, theta,
+                                  shift, p.along_search_in, BIN_IN)
+        clear = gain >= p.along_evidence_in and left >= p.along_left * abs(s)
+        return s if abs(s) >= p.min_along_in and clear else 0.0
 
     def _far(self, w: Window, best: float, design_cov: float, theta: float,
              shift: float) -> bool:
