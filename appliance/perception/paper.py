@@ -24,10 +24,16 @@
    trimmers), and the side facing the camera's nadir is moved back by the part of the side
    face that passed the level test (from the solved pose). The raster is the design plane
    seen with the solved pose, so rectangles come out in design inches.
-6. Topology-aware refinement (``refinement``): a rectangle over several parallel design
-   members side by side is split along its own axis, verticals are divided where they cross
-   horizontals, fragments of one member merge, rectangles no design member could be are
-   dropped, duplicates removed. Temporal consistency is the tracker's (``perceive``).
+   The cells are taken at their centres (a cell c spans [c, c+1)).
+6. The pipeline's own depth-to-colour alignment (``paper_align``): the strips' robust common
+   offset from the design members they lie along is the depth image's misregistration
+   against the colour image (and so against the marker pose); where it is a camera pixel or
+   more, the surface is measured again without it and stages 1-5 run again.
+7. Topology-aware refinement (``refinement``): a rectangle over several parallel design
+   members side by side is split along its own axis (each part with the span its own cells
+   cover), side-by-side pieces of one member merge, fragments of one member merge,
+   rectangles no design member could be are dropped, duplicates removed. Temporal
+   consistency is the tracker's (``perceive``).
 """
 
 from __future__ import annotations
@@ -59,6 +65,7 @@ FIT_SAMPLES = 20000  # cells K-means is fitted on (every kept cell is then assig
 #: share of the side-face band taken back from a member's nadir side (set on the tuning seeds
 #: and on the ray-cast test scene of tests/perception: depth blur keeps part of the band out)
 TRIM = 0.75
+#: the span (inches along its axis, from its centre) a part of a rectangle covers, or None
 Span = Callable[[np.ndarray], 'tuple[float, float] | None']
 
 
@@ -457,7 +464,8 @@ def paper_rectangles(design: Design, surf: Surface, lab: np.ndarray, raster: Des
     def on_footprints(corners_in: np.ndarray) -> float:
         return prim.polygon_coverage(on_design, raster.to_px(corners_in))
 
-    spans = [partial(covered_span, mask=res.levels[lv], raster=raster) for lv in res.rect_levels]
+    spans: list[Span] = [partial(covered_span, mask=res.levels[lv], raster=raster)
+                         for lv in res.rect_levels]
     out = split_side_by_side(rects, polys, settings.width_tol_in, spans)
     out = ref.merge_fragments(out, polys, coverage, settings.width_tol_in, settings.merge_gap_in)
     out = ref.merge_side_by_side(out, polys, settings.width_tol_in)
