@@ -23,6 +23,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from appliance.design.model import Design
+from appliance.perception.claims import crossing, resolve
 from appliance.perception.ends import Seen, along_fit
 from appliance.perception.geometry import DesignRaster, fill_cells
 from appliance.perception.refinement import shape_of
@@ -139,21 +140,6 @@ def _fill(raster: DesignRaster, corners: np.ndarray, roi: tuple[int, int, int, i
     return fill_cells(m, raster.to_px(corners), (c0, r0)).astype(bool)
 
 
-def _crossing(comps: list) -> set[tuple[str, str]]:
-    """Pairs of members whose design footprints overlap (crossing or stacked): both may be
-    found on shared cells."""
-    import cv2
-
-    out = set()
-    polys = [(c.component_id, np.asarray(c.geometry.corners, np.float32)) for c in comps]
-    for i, (ia, pa) in enumerate(polys):
-        for ib, pb in polys[i + 1:]:
-            inter, _ = cv2.intersectConvexConvex(pa, pb)
-            if inter > 0.05:
-                out |= {(ia, ib), (ib, ia)}
-    return out
-
-
 class Registration:
     """Per design and raster: the windows; per frame: :meth:`run`."""
 
@@ -165,7 +151,7 @@ class Registration:
         self.windows = [self._window(c, comps, boxes) for c in comps]
         self.design_corners = {w.component_id: w.corners for w in self.windows}
         self.by_id = {w.component_id: w for w in self.windows}
-        self.crossing = _crossing(comps)
+        self.crossing = crossing(comps)
 
     def _window(self, comp, comps, boxes) -> Window:
         p, r = self.p, self.raster
@@ -293,7 +279,7 @@ class Registration:
                            self._side(w, surf, lv))
             own = empty[lv][w.cells[w.own]]
             out[w.component_id] = replace(pl, footprint_empty=float(own.mean()) if own.size else 0.0)
-        return self._resolve(out)
+        return resolve(self, out)
 
     def _side(self, w: Window, surf: Surface, lv: float) -> float:
         """How far a side face turned to the camera widens the member's top at its level
@@ -334,78 +320,6 @@ class Registration:
             w.slopes[key] = slope
         dz = (np.float32(lv) - surf.heights[lv].ravel()[w.cells[at]]) * np.float32(1 / 0.0254)
         return u + dz * slope[0][at], v + dz * slope[1][at]
-
-    def _resolve(self, out: dict[str, Placement]) -> dict[str, Placement]:
-        """Two boards found on one place: the better explained keeps it, the other is not
-        found (a neighbour turned or shifted into an empty slot is not that slot's board)."""
-        import cv2
-
-        found = [p for p in out.values() if p.status in ("on_footprint", "misplaced") and (
-            p.moved or p.status == "misplaced")]
-        found += [p for p in out.values() if p.status == "on_footprint" and not p.moved]
-        for i, a in enumerate(found):
-            if out[a.component_id].status == "not_found":
-                continue
-            pa = a.corners.astype(np.float32)
-            area_a = float(cv2.contourArea(pa))
-            for b in found[i + 1:]:
-                if out[b.component_id].status == "not_found" or (
-                        a.component_id, b.component_id) in self.crossing:
-                    continue
-                pb = b.corners.astype(np.float32)
-                if pa[:, 0].max() < pb[:, 0].min() or pb[:, 0].max() < pa[:, 0].min() or \
-                        pa[:, 1].max() < pb[:, 1].min() or pb[:, 1].max() < pa[:, 1].min():
-                    continue
-                inter, _ = cv2.intersectConvexConvex(pa, pb)
-                if inter <= self.p.conflict * min(area_a, float(cv2.contourArea(pb))):
-                    continue
-                if self._shared(a, b):
-                    continue
-                loser = self._loser(a, b)
-                if loser.design_coverage >= self.p.found:
-                    if loser.status != "misplaced":
-                        continue  # it is seen on its own footprint as well: fit noise
-                    # seen on its own footprint: it lies there, the board beside it is the other's
-                    out[loser.component_id] = Placement(
-                        loser.component_id, "on_footprint", loser.design_coverage,
-                        loser.design_coverage, (0.0, 0.0), 0.0,
-                        self.design_corners[loser.component_id])
-                else:
-                    out[loser.component_id] = Placement(
-                        loser.component_id, "not_found", loser.coverage, loser.design_coverage,
-                        (0.0, 0.0), 0.0, self.design_corners[loser.component_id])
-                if loser is a:
-                    break
-        return out
-
-    def _shared(self, a: Placement, b: Placement) -> bool:
-        """One board between two empty marks of members alike (same length and width),
-        explained about as well by either: it is misplaced, but whose board it is cannot be
-        seen; both members are reported misplaced (neither is installed, a board lies off
-        both marks) rather than one of them silently absent."""
-        p = self.p
-        wa, wb = self.by_id[a.component_id], self.by_id[b.component_id]
-        return (a.status == b.status == "misplaced"
-                and max(a.design_coverage, b.design_coverage) < p.found
-                and min(a.footprint_empty, b.footprint_empty) >= p.seen_empty
-                and abs(wa.half - wb.half) < 0.25 and abs(wa.width - wb.width) < 0.25
-                and abs(a.coverage - b.coverage) <= p.same_coverage)
-
-    def _loser(self, a: Placement, b: Placement) -> Placement:
-        """Of two boards found on one place, the one that gives it up: the one also seen on
-        its own footprint (the board there left an empty mark: the other's), else the less
-        explained, or, explained about as well, the one that would have to lie farther from
-        its own footprint (a crew slides a board from the nearest mark, not past another)."""
-        p = self.p
-        if (a.design_coverage >= p.found) != (b.design_coverage >= p.found):
-            return a if a.design_coverage >= p.found else b  # the board left the empty mark
-        if abs(a.coverage - b.coverage) > p.same_coverage:
-            return a if a.coverage < b.coverage else b
-
-        def far(x: Placement) -> float:
-            return math.hypot(*x.offset_in) / p.tol_offset_in + abs(x.angle_deg) / p.tol_angle_deg
-
-        return a if far(a) > far(b) else b
 
     def _one(self, w: Window, at: np.ndarray, seen: tuple[np.ndarray, np.ndarray],
              ends: Seen, inside: np.ndarray, side: float = 0.0) -> Placement:
