@@ -11,7 +11,9 @@ pose that lies mostly on another member's footprint is not a candidate at all.
 The turn and the sideways shift come from one histogram per trial angle (every level cell
 rotated into the trial frame, binned across the width; a band sum is a difference of
 cumulative sums); the shift along the member from where its whole extent fits both its
-ends (:mod:`appliance.perception.ends`). The window geometry and the
+ends (:mod:`appliance.perception.ends`). A member found misplaced is registered again
+without the cells a neighbour seen on its footprint covers as it lies, a little turned or
+off (:mod:`appliance.perception.lay`). The window geometry and the
 histogram of all window cells are cached per design and raster (fixed for a fixed camera).
 """
 
@@ -26,6 +28,7 @@ from appliance.design.model import Design
 from appliance.perception.claims import crossing, resolve
 from appliance.perception.ends import Seen, along_fit
 from appliance.perception.geometry import DesignRaster, fill_cells
+from appliance.perception.lay import Frame, explained
 from appliance.perception.refinement import shape_of
 from appliance.perception.surface import Surface
 
@@ -82,6 +85,7 @@ class Window:
     all_hist: np.ndarray  # (angles, bins) counts of all strided unclaimed cells (lazy rows)
     done: np.ndarray  # which rows of all_hist are computed
     own: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))  # cells on its footprint
+    near: list = field(default_factory=list)  # members whose footprints lie in the window
     slopes: dict = field(default_factory=dict)  # per camera pose: ray slope (u, v) per cell
 
 
@@ -114,6 +118,9 @@ class Params:
     same_coverage: float = 0.1  # two claims this close in coverage: the nearer footprint wins
     seen_empty: float = 0.5  # share of a footprint seen empty for its mark to count as empty
     conflict: float = 0.4  # two found boards overlapping this share of the smaller: one
+    lay_turn_deg: float = 2.0  # a neighbour seen on its footprint is measured within a crew's
+    lay_shift_in: float = 0.5  # lay (turn, sideways shift) when it may explain another's band
+    lay_end_in: float = 1.0  # a long neighbour's lay turns its ends at most this
 
 
 def _angles(p: Params, half: float) -> tuple[np.ndarray, int]:
@@ -172,6 +179,7 @@ class Registration:
         r1 = min(int(np.ceil(px[:, 1].max())) + 1, r.height)
         roi = (int(r0), int(max(r1, r0 + 1)), int(c0), int(max(c1, c0 + 1)))
         claimed = np.zeros((roi[1] - roi[0], roi[3] - roi[2]), bool)
+        near = []
         for o in comps:
             if o is comp or boxes[o.component_id] == boxes[comp.component_id]:
                 continue  # itself, or a stacked layer sharing its footprint
@@ -180,6 +188,7 @@ class Registration:
             if ob[0] > bb[2] + lon or ob[2] < bb[0] - lon or ob[1] > bb[3] + lon or ob[3] < bb[1] - lon:
                 continue
             claimed |= _fill(r, np.asarray(o.geometry.corners, float), roi)
+            near.append(o.component_id)
         # One cell in STRIDE**2, on diagonals: every row and every column is sampled, so a
         # shift across an axis-aligned member is resolved to one cell, not STRIDE cells.
         rr, cc = np.meshgrid(np.arange(roi[0], roi[1]), np.arange(roi[2], roi[3]), indexing="ij")
@@ -197,6 +206,7 @@ class Registration:
         w.all_hist = np.zeros((len(angles), w.nbins), np.float32)
         w.own = (np.abs(w.u) <= half - p.end_margin_in) & (np.abs(w.v) <= max(s.width / 2 - 0.25, 0.25))
         w.done = np.zeros(len(angles), bool)
+        w.near = near
         return w
 
     def _hist(self, w: Window, u: np.ndarray, v: np.ndarray, rows: np.ndarray) -> np.ndarray:
@@ -210,15 +220,18 @@ class Registration:
             len(rows), w.nbins).astype(np.float32)
 
     def _coverage(self, w: Window, at: tuple[np.ndarray, np.ndarray], rows: np.ndarray,
-                  nb: int) -> np.ndarray:
+                  nb: int, ex: np.ndarray | None = None) -> np.ndarray:
         """Share of each candidate band (trial turn x sideways shift) at the member's level;
-        0 where the band lies mostly on other members' footprints or out of the window."""
+        0 where the band lies mostly on other members' footprints or out of the window.
+        Window cells ``ex`` (a neighbour's board as it lies) count as claimed too."""
         hit = self._bands(self._hist(w, at[0], at[1], rows), nb)
         todo = rows[~w.done[rows]]
         if todo.size:  # the window's own histogram, per trial turn, computed once
             w.all_hist[todo] = self._hist(w, w.u, w.v, todo)
             w.done[todo] = True
         tot = self._bands(w.all_hist[rows], nb)
+        if ex is not None and ex.any():
+            tot = tot - self._bands(self._hist(w, w.u[ex], w.v[ex], rows), nb)
         expected = max(2 * (w.half - self.p.end_margin_in), 1.0) * w.width * (
             self.raster.px_per_inch / STRIDE) ** 2
         # Over other members' footprints a band is not seen: those cells count as missing
@@ -266,6 +279,7 @@ class Registration:
         out = {}
         empty: dict[float, np.ndarray] = {}
         inside = surf.inside.ravel()
+        ctx: dict[str, Frame] = {}
         for w in self.windows:
             lv = min(surf.levels, key=lambda x: abs(x - w.level))
             level = surf.at[lv].ravel()
@@ -274,12 +288,17 @@ class Registration:
                     below = surf.heights[lv] < np.float32(lv - self.p.empty_drop_in * 0.0254)
                 empty[lv] = below.ravel()
             at = level[w.cells]
-            pl = self._one(w, at, self._seen(w, surf, lv, at),
-                           Seen(self.raster, level, empty[lv], w.claimed, w.roi), inside,
-                           self._side(w, surf, lv))
+            f = ctx[w.component_id] = Frame(surf, lv, at, Seen(
+                self.raster, level, empty[lv], w.claimed, w.roi), inside, self._side(w, surf, lv))
+            pl = self.one(w, f)
             own = empty[lv][w.cells[w.own]]
             out[w.component_id] = replace(pl, footprint_empty=float(own.mean()) if own.size else 0.0)
-        return resolve(self, out)
+        return resolve(self, explained(self, out, ctx))
+
+    def one(self, w: Window, f: Frame, ex: np.ndarray | None = None) -> Placement:
+        """One member's placement in this frame, window cells ``ex`` left out."""
+        at = f.at if ex is None else f.at & ~ex
+        return self._one(w, at, self._seen(w, f.surf, f.lv, at), f.ends, f.inside, f.side, ex)
 
     def _side(self, w: Window, surf: Surface, lv: float) -> float:
         """How far a side face turned to the camera widens the member's top at its level
@@ -322,7 +341,8 @@ class Registration:
         return u + dz * slope[0][at], v + dz * slope[1][at]
 
     def _one(self, w: Window, at: np.ndarray, seen: tuple[np.ndarray, np.ndarray],
-             ends: Seen, inside: np.ndarray, side: float = 0.0) -> Placement:
+             ends: Seen, inside: np.ndarray, side: float = 0.0,
+             ex: np.ndarray | None = None) -> Placement:
         p = self.p
         none = Placement(w.component_id, "not_found", 0.0, 0.0, (0.0, 0.0), 0.0, w.corners)
         if inside[w.cells[::16]].mean() < 0.5:
@@ -335,17 +355,17 @@ class Registration:
         d = -w.vmax + (np.arange(w.nbins - nb + 1) + nb / 2) * BIN_IN  # band centres
         j0 = int(np.argmin(np.abs(d)))
         zero = np.array([int(np.argmin(np.abs(w.angles)))])
-        cov0 = self._coverage(w, seen, zero, nb)
+        cov0 = self._coverage(w, seen, zero, nb, ex)
         design_cov = float(cov0[0, max(j0 - 1, 0):j0 + 2].max())
         if design_cov >= p.on_design:  # lies on its footprint: no turn or shift can be misplaced
             along = self._along(w, ends, 0.0, 0.0)
             return self._placed(w, design_cov, design_cov, 0.0, 0.0, along)
         coarse = np.arange(0, len(w.angles), w.stride)
-        cov_c = self._coverage(w, seen, coarse, nb)
+        cov_c = self._coverage(w, seen, coarse, nb, ex)
         ic, _ = self._pick(w, cov_c, coarse, d, p.near_best)
         centre = int(coarse[ic])
         fine = np.arange(max(centre - w.stride + 1, 0), min(centre + w.stride, len(w.angles)))
-        cov = self._coverage(w, seen, fine, nb)
+        cov = self._coverage(w, seen, fine, nb, ex)
         ia, jd = self._pick(w, cov, fine, d, p.near_best_fine)
         jd = self._far_end(cov[ia], d, jd, side)
         theta = float(w.angles[fine[ia]])
@@ -359,7 +379,7 @@ class Registration:
             # neighbour's (or another's lying off); this one is measured within tolerance
             rows = np.nonzero(np.abs(w.angles) <= p.tol_angle_deg)[0]
             cov = np.where((np.abs(d) <= p.tol_offset_in)[None, :],
-                           self._coverage(w, seen, rows, nb), 0.0)
+                           self._coverage(w, seen, rows, nb, ex), 0.0)
             ia, jd = self._pick(w, cov, rows, d, p.near_best_fine)
             theta, best, shift = float(w.angles[rows[ia]]), float(cov[ia, jd]), float(d[jd])
         along = 0.0

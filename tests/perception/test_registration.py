@@ -125,3 +125,31 @@ def test_a_board_between_two_empty_marks_of_alike_members_is_misplaced_for_both(
     wrong = [c.component_id for c in state.components
              if c.component_id not in ("stud_5", *moved) and c.match_status == "misplaced"]
     assert not wrong
+
+
+def test_a_board_beside_a_neighbours_turned_lay_is_not_misplaced(design):
+    # outdoor, calibrated pose: the right trimmers lie 1.2 deg turned (crew lay), so the
+    # inner one's top shows a strip beside its own mark; with the sill slid up, a band of
+    # trimmer_right_1's width beside trimmer_right_2 was half full (0.56) and read as
+    # trimmer_right_1 lying 2.75 in off. That strip is trimmer_right_2's board as it lies.
+    import numpy as np
+
+    from appliance.perception.calibration import calibrate
+    from appliance.workcell import load_workcell
+
+    ids = design.ids()
+    rng = np.random.default_rng([21011, 11])
+    installed = sorted(ids) if rng.random() < 0.5 else sorted(
+        rng.choice(ids, size=int(rng.integers(8, len(ids))), replace=False).tolist())
+    moved = {"window_1_sill_plate": MemberPlacement(offset_in=(-0.234, 2.452)),
+             "window_1_cripple_down_1": MemberPlacement(angle_deg=9.31)}
+    scene = random_scene(21011, "outdoor").model_copy(update={
+        "reported_pose": "nominal", "placement": PlacementSpec(crew=True, overrides=moved)})
+    wc = load_workcell()
+    frame = render_frame(design, installed, scene, wc)
+    frame.camera.T_camera_design = calibrate(frame, wc).T_camera_design.tolist()
+    lay = frame.truth["placement"]["window_1_trimmer_right_2"]
+    assert abs(lay["angle_deg"]) > 1.0 and "window_1_king_stud_right" not in installed
+    ev = {e.component_id: e.model_extra for e in perceive(frame, design).evidence}
+    assert ev["window_1_trimmer_right_1"]["placement"] != "misplaced", ev["window_1_trimmer_right_1"]
+    assert {k for k, v in ev.items() if v.get("placement") == "misplaced"} == set(moved)
