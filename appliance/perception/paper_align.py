@@ -23,7 +23,7 @@ import numpy as np
 
 from appliance.perception.geometry import INCH, project
 from appliance.perception.refinement import intersection, polygon_area, shape_of
-from appliance.perception.surface import Surface
+from appliance.perception.surface import Surface, shift_image
 
 MIN_STRIPS = 3
 REACH_IN = 0.6  # a strip farther than this off a member's axis (across it) is not its own
@@ -88,18 +88,6 @@ def robust_shift(normals: np.ndarray, offsets: np.ndarray, min_strips: int = MIN
     return out, seen
 
 
-def shifted_depth(depth_m: np.ndarray, dx: int, dy: int) -> np.ndarray:
-    """out[y, x] = depth[y + dy, x + dx] (no depth, 0, outside): the depth image with a
-    misregistration of (dx, dy) camera pixels removed."""
-    if dx == 0 and dy == 0:
-        return depth_m
-    out = np.zeros_like(depth_m)
-    h, w = depth_m.shape
-    out[max(-dy, 0):h - max(dy, 0), max(-dx, 0):w - max(dx, 0)] = \
-        depth_m[max(dy, 0):h - max(-dy, 0), max(dx, 0):w - max(-dx, 0)]
-    return out
-
-
 def px_per_inch(K: np.ndarray, T: np.ndarray, at_in: tuple[float, float], z_m: float) -> np.ndarray:
     """The camera-pixel displacement (2x2: columns per design x, y inch) at a design point."""
     p = np.array([[at_in[0], at_in[1], z_m / INCH], [at_in[0] + 1, at_in[1], z_m / INCH],
@@ -132,6 +120,6 @@ class Realign:
         if not d.any():
             return None
         dx, dy = surf.offset[0] + int(d[0]), surf.offset[1] + int(d[1])
-        again = self.measure(shifted_depth(self.depth_m, dx, dy))
+        again = self.measure(shift_image(self.depth_m, dx, dy, 0.0))
         again.offset = (dx, dy)
         return again

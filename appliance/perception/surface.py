@@ -98,8 +98,8 @@ def level_tolerance(level: float, levels: list[float], tol_m: float) -> float:
     return min(tol_m, 0.5 * min(gaps)) if gaps else tol_m
 
 
-def _shift(a: np.ndarray, dx: int, dy: int, fill: float) -> np.ndarray:
-    """out[y, x] = a[y + dy, x + dx] (fill outside)."""
+def shift_image(a: np.ndarray, dx: int, dy: int, fill: float) -> np.ndarray:
+    """out[y, x] = a[y + dy, x + dx] (fill outside): a misregistration of (dx, dy) pixels removed."""
     if dx == 0 and dy == 0:
         return a
     out = np.full_like(a, fill)
@@ -136,7 +136,7 @@ def measure_surface(depth_m: np.ndarray, K: np.ndarray, T: np.ndarray, raster: D
         with np.errstate(invalid="ignore"):
             at_top = np.abs(raw_top - np.float32(top)) <= tol
         offset = depth_shift(at_top, edge_model(expected_top, raster, K, T, top, eye))
-        h_cam = _shift(h_cam, offset[0], offset[1], float("nan"))
+        h_cam = shift_image(h_cam, offset[0], offset[1], float("nan"))
     raw = {}
     inside = None
     for lv in levels:
