@@ -20,10 +20,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from appliance.perception.geometry import INCH, DesignRaster, PoseCache, fill_cells, project
+from appliance.perception.geometry import INCH, DesignRaster, PoseCache, centres_inside, project
 
 REACH_CELLS = 4
 MIN_VOTES = 4
+MIN_EDGE = 6  # far-edge cells a board needs on an axis to vote there
+SEEN = 0.5  # share of its far edge a board must show to vote
 
 
 @dataclass(frozen=True)
@@ -47,9 +49,17 @@ def _fill(raster: DesignRaster, corners: np.ndarray) -> tuple[np.ndarray, int, i
     px = raster.to_px(corners)
     c0, r0 = np.floor(px.min(axis=0)).astype(int) - 2
     c1, r1 = np.ceil(px.max(axis=0)).astype(int) + 3
-    m = np.zeros((r1 - r0, c1 - c0), np.uint8)
-    fill_cells(m, px, (c0, r0))
+    m = centres_inside((int(r1 - r0), int(c1 - c0)), px, (c0, r0))
     return m.astype(np.int8), int(r0), int(c0)
+
+
+def _stamp(cover: np.ndarray, m: np.ndarray, r0: int, c0: int) -> None:
+    """Add a member's local mask into the raster-wide cover count (clipped to the raster)."""
+    h, w = cover.shape
+    rs, cs = max(r0, 0), max(c0, 0)
+    re, ce = min(r0 + m.shape[0], h), min(c0 + m.shape[1], w)
+    if rs < re and cs < ce:
+        cover[rs:re, cs:ce] += m[rs - r0:re - r0, cs - c0:ce - c0]
 
 
 def edge_model(footprints: list[np.ndarray], raster: DesignRaster, K: np.ndarray,
@@ -62,9 +72,15 @@ def edge_model(footprints: list[np.ndarray], raster: DesignRaster, K: np.ndarray
     if hit is not None:
         return hit  # type: ignore[return-value]
     eye_col, eye_row = raster.to_px(np.array([eye_in[:2]]))[0]
+    fills = [_fill(raster, np.asarray(corners, float)) for corners in footprints]
+    cover = np.zeros((raster.height + 1, raster.width + 1), np.int16)
+    for m, r0, c0 in fills:
+        _stamp(cover, m, r0, c0)
     parts = []
-    for k, corners in enumerate(footprints):
-        m, r0, c0 = _fill(raster, np.asarray(corners, float))
+    for k, (m, r0, c0) in enumerate(fills):
+        own = np.zeros_like(cover)
+        _stamp(own, m, r0, c0)
+        others = (cover - own) > 0  # an edge against another member's top shows no step
         for axis, eye in ((1, eye_col), (0, eye_row)):
             d = np.diff(m, axis=axis)
             r, c = np.nonzero(d)
@@ -74,6 +90,9 @@ def edge_model(footprints: list[np.ndarray], raster: DesignRaster, K: np.ndarray
             # a rising edge is a face towards lower index: hidden from a camera beyond it
             keep = np.where(s > 0, idx < eye, idx > eye)
             ok = keep & (r >= 0) & (c >= 0) & (r < raster.height - 1) & (c < raster.width - 1)
+            out_r = np.clip(np.where((s < 0) & (axis == 0), r + 1, r), 0, raster.height)
+            out_c = np.clip(np.where((s < 0) & (axis == 1), c + 1, c), 0, raster.width)
+            ok &= ~others[out_r, out_c]
             parts.append((r[ok], c[ok], np.full(int(ok.sum()), axis, np.int8), s[ok],
                           np.full(int(ok.sum()), k, np.int32)))
     rows, cols, axes, signs, member = (np.concatenate(p) for p in zip(*parts, strict=True))
@@ -90,38 +109,50 @@ def edge_model(footprints: list[np.ndarray], raster: DesignRaster, K: np.ndarray
     return model
 
 
-def _peak(total: np.ndarray, ks: np.ndarray) -> float:
-    """The best trial displacement, refined between its neighbours (a parabola)."""
-    total = total - 1e-3 * max(float(total.max()), 1.0) * np.abs(ks)  # ties: the smallest
-    best = int(total.argmax())
-    if 0 < best < len(ks) - 1:
-        y0, y1, y2 = (float(v) for v in total[best - 1:best + 2])
-        den = y0 - 2 * y1 + y2
-        if den < 0:
-            return float(ks[best]) + float(np.clip(0.5 * (y0 - y2) / den, -0.5, 0.5))
-    return float(ks[best])
-
-
-def _axis_shift(obs: np.ndarray, model: EdgeModel, axis: int, reach: int) -> float:
-    """The displacement (cells) on one raster axis that lays the most far edges on the
-    observed ones, or 0 when fewer than MIN_VOTES boards support it."""
+def _member_shifts(obs: np.ndarray, model: EdgeModel, axis: int,
+                   reach: int) -> tuple[np.ndarray, np.ndarray]:
+    """Each seen board's own displacement (cells) on one raster axis: the median of the
+    displacements at which its far-edge cells meet an observed edge. A board is counted
+    when at least ``SEEN`` of its far edge is met within the reach, and a board turned a
+    little still counts at its centre (the median of its spread)."""
     sel = model.axis == axis
     r, c, s, m = model.rows[sel], model.cols[sel], model.sign[sel], model.member[sel]
     if r.size == 0:
-        return 0.0
+        return np.zeros(0), np.zeros(0)
     ks = np.arange(-reach, reach + 1)
     score = np.zeros((len(ks), model.members), np.float32)
     for i, k in enumerate(ks):
         rr = np.clip(r + (k if axis == 0 else 0), 0, obs.shape[0] - 1)
         cc = np.clip(c + (k if axis == 1 else 0), 0, obs.shape[1] - 1)
         score[i] = np.bincount(m, weights=s * obs[rr, cc], minlength=model.members)
-    total = score.sum(axis=1)
-    best = int(np.argmax(total - 1e-3 * max(float(total.max()), 1.0) * np.abs(ks)))
-    # a board supports the shift where its own far edge fits about as well as anywhere
-    agree = (score[best] >= 3) & (score[best] >= 0.8 * score.max(axis=0))
-    if int(agree.sum()) < MIN_VOTES:
+    edges = np.bincount(m, minlength=model.members)
+    side = np.sign(np.bincount(m, weights=s, minlength=model.members))
+    hits = np.clip(score, 0, None)
+    total = hits.sum(axis=0)
+    ok = (edges >= MIN_EDGE) & (total >= SEEN * edges)
+    if not ok.any():
+        return np.zeros(0), np.zeros(0)
+    cum = np.cumsum(hits[:, ok], axis=0) / total[ok]
+    below = (cum < 0.5).sum(axis=0)  # first trial displacement reaching half the hits
+    prev = np.where(below > 0, cum[np.maximum(below - 1, 0), np.arange(cum.shape[1])], 0.0)
+    here = cum[below, np.arange(cum.shape[1])]
+    frac = (0.5 - prev) / np.maximum(here - prev, 1e-6)  # within that cell
+    return ks[below] - 0.5 + frac, side[ok]
+
+
+def _axis_shift(obs: np.ndarray, model: EdgeModel, axis: int, reach: int) -> float:
+    """The displacement (cells) on one raster axis common to the seen boards, or 0 when
+    fewer than MIN_VOTES boards are seen. Depth edges read a little inside a board on
+    both sides (smoothing, flying pixels), so the boards whose far edge is a start and
+    those whose far edge is an end are taken apart and their medians averaged: the
+    erosion cancels. With one side only, the median of all."""
+    votes, side = _member_shifts(obs, model, axis, reach)
+    if votes.size < MIN_VOTES:
         return 0.0
-    return _peak(total, ks)
+    starts, ends = votes[side > 0], votes[side < 0]
+    if min(starts.size, ends.size) >= 2:
+        return 0.5 * float(np.median(starts) + np.median(ends))
+    return float(np.median(votes))
 
 
 def depth_shift(at_top: np.ndarray, model: EdgeModel,

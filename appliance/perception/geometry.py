@@ -118,6 +118,28 @@ def fill_cells(mask: np.ndarray, px: np.ndarray, origin: tuple[float, float] = (
     return mask
 
 
+def centres_inside(shape: tuple[int, int], px: np.ndarray,
+                   origin: tuple[float, float] = (0, 0)) -> np.ndarray:
+    """(rows, cols) bool: the cells whose centre lies inside the polygon ``px`` (raster
+    cells, cell c spans [c, c+1)); element (0, 0) is cell ``origin`` (column, row).
+
+    Unlike :func:`fill_cells` (fillPoly also takes the cells its outline passes through,
+    a cell more on the right and bottom), a polygon n cells wide gives n cells: an edge
+    lies where the boards' edges lie.
+    """
+    poly = np.asarray(px, float) - [origin[0], origin[1]]
+    y = np.arange(shape[0], dtype=float)[:, None] + 0.5
+    x = np.arange(shape[1], dtype=float)[None, :] + 0.5
+    inside = np.zeros(shape, bool)
+    for (x1, y1), (x2, y2) in zip(poly, np.roll(poly, -1, axis=0), strict=True):
+        if y1 == y2:
+            continue
+        spans = (y1 <= y) != (y2 <= y)  # even-odd crossing of a ray towards +x
+        xc = x1 + (y - y1) * (x2 - x1) / (y2 - y1)
+        inside ^= spans & (x < xc)
+    return inside
+
+
 class PoseCache:
     """A small cache of what a camera pose (K, T) determines (sampling maps, edge models):
     a cell's camera is fixed, but a pose solved again for every frame differs from the last
