@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from appliance.perception.depth_shift import top_footprints
-from appliance.perception.geometry import INCH, DesignRaster
+from appliance.perception.geometry import INCH, DesignRaster, centres_inside
 from appliance.perception.model import Perception, Rectangle
 from appliance.perception.partition import MemberShape, foreign_rectangles
 from appliance.perception.pipeline import member_tops_m, perceive
@@ -65,6 +65,40 @@ def _surface(raster, heights):
     at = {lv: np.abs(heights - lv) <= 0.7 * INCH for lv in levels}
     return Surface(levels, dict.fromkeys(levels, heights), at, heights,
                    np.ones(heights.shape, bool))
+
+
+def test_a_polygon_n_cells_wide_covers_n_cells():
+    # the far-edge model lies where the boards' edges lie (fillPoly takes a cell more on
+    # the right and bottom, which read as a one-cell erosion of every such far edge)
+    for x0, y0 in ((48.0, 2.0), (48.2, 2.2), (47.6, 1.6)):
+        m = centres_inside((12, 70), np.array([[x0, y0], [x0 + 6, y0], [x0 + 6, y0 + 6],
+                                                [x0, y0 + 6]]))
+        assert m.any(axis=0).sum() == 6 and m.any(axis=1).sum() == 6 and m.sum() == 36
+
+
+def test_depth_shift_is_found_under_a_crews_lay(design):
+    # every board laid up to 0.5 in and 2 deg off its mark, a 2 px / -1 px misregistration:
+    # the boards' own offsets do not pull the shift (the old length-weighted vote was 2 px
+    # or more off on 89 of 446 bench_placement-style dev frames, this one on 7)
+    from appliance.sim.render.frame import render_frame
+    from appliance.sim.scene import PlacementSpec, random_scene
+
+    tops = member_tops_m(design)
+    raster = DesignRaster.around(design.extent(), 12.0, 4.0)
+    got = []
+    for seed in (3, 4, 5):
+        scene = random_scene(seed, "indoor").model_copy(update={
+            "placement": PlacementSpec(crew=True), "reported_pose": "true"})
+        frame = render_frame(design, set(design.ids()), scene)
+        K, T = frame.camera.K(), frame.camera.T()
+        for shift in ((2, -1), (-2, 1)):
+            depth = np.roll(np.roll(frame.depth_m(), shift[0], axis=1), shift[1], axis=0)
+            base = measure_surface(frame.depth_m(), K, T, raster, tops, 1.25 * INCH,
+                                   top_footprints(design, max(tops)), 0.8 * INCH).offset
+            surf = measure_surface(depth, K, T, raster, tops, 1.25 * INCH,
+                                   top_footprints(design, max(tops)), 0.8 * INCH)
+            got.append((surf.offset[0] - base[0] - shift[0], surf.offset[1] - base[1] - shift[1]))
+    assert all(abs(dx) <= 1 and abs(dy) <= 1 for dx, dy in got), got
 
 
 def test_foreign_blobs_survive_only_with_a_member_shape_and_height():
