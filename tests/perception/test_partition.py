@@ -79,7 +79,7 @@ def test_a_polygon_n_cells_wide_covers_n_cells():
 def test_depth_shift_is_found_under_a_crews_lay(design):
     # every board laid up to 0.5 in and 2 deg off its mark, a 2 px / -1 px misregistration:
     # the boards' own offsets do not pull the shift (the old length-weighted vote was 2 px
-    # or more off on 89 of 446 bench_placement-style dev frames, this one on 7)
+    # or more off on 89 of 446 bench_placement-style dev frames)
     from appliance.sim.render.frame import render_frame
     from appliance.sim.scene import PlacementSpec, random_scene
 
