@@ -4,14 +4,15 @@ A RealSense's depth is registered to its colour image to within a pixel or two, 
 pose comes from the colour image (the markers). The shift is one of camera pixels, found
 on the design's top-level members and applied to the height image before it is resampled.
 
-The shift on each raster axis lays the most far edges on the observed ones: only the
-edges of faces turned away from the camera are used (a member left of the camera's nadir: its left
-edge), because a side face turned to the camera passes the level test for half an inch or
-more beside the member and moves its near edge. Boards lie up to half an inch off their
-footprints before nailing, so one board's vote is not the camera's shift: an axis takes
-the median vote of at least ``MIN_VOTES`` boards, else no shift (two plates cannot tell a
-misregistered camera from two boards a crew laid a little low). A board lying inches off
-has its edges beyond the reach and does not pull the shift.
+Only the edges of faces turned away from the camera are used (a member left of the
+camera's nadir: its left edge), because a side face turned to the camera passes the level
+test for half an inch or more beside the member and moves its near edge; an edge against
+another top-level member's footprint is left out too (no step in depth there). Boards lie
+up to half an inch off their footprints before nailing, so one board's displacement is not
+the camera's shift: each seen board gives its own (the median along its far edge), and an
+axis takes the median over at least ``MIN_VOTES`` boards, else no shift (two plates cannot
+tell a misregistered camera from two boards a crew laid a little low). Every board counts
+once whatever its length, and a board lying inches off has its edges beyond the reach.
 """
 
 from __future__ import annotations
@@ -158,8 +159,8 @@ def _axis_shift(obs: np.ndarray, model: EdgeModel, axis: int, reach: int) -> flo
 def depth_shift(at_top: np.ndarray, model: EdgeModel,
                 reach: int = REACH_CELLS) -> tuple[int, int]:
     """The camera-pixel shift (dx, dy) of the depth image: on each raster axis the
-    displacement that lays most far edges on the observed ones (none where fewer than
-    MIN_VOTES boards support it), converted to camera pixels at the raster centre."""
+    displacement common to the seen boards' far edges (none where fewer than MIN_VOTES
+    boards are seen), converted to camera pixels at the raster centre."""
     if model.rows.size < 50 or at_top.sum() < 50:
         return 0, 0
     a = at_top.astype(np.int8)
