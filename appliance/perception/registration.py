@@ -269,6 +269,21 @@ class Registration:
             out = j
         return out
 
+    def _far_edge(self, row: np.ndarray, d: np.ndarray, j: int, side: float, nb: int) -> float:
+        """The sideways shift of band ``j`` (from :meth:`_far_end`) to within a bin: the band
+        one bin farther loses a whole bin's share (1 / nb) of its coverage when the board's
+        far edge lies at band ``j``'s, less when it lies part of a bin beyond."""
+        if abs(side) < BIN_IN / 2:
+            return float(d[j])
+        step = 1 if side > 0 else -1
+        k = j + step
+        if k < 0 or k >= len(row) or abs(float(d[k])) > self.p.max_shift_in or float(
+                row[k]) >= float(row[j]) - self.p.near_best_side:
+            return float(d[j])  # no edge seen one bin farther (the side face's reach ends)
+        part = float(np.clip(1.0 - (float(row[j]) - float(row[k])) * nb / max(float(row[j]), 1e-6),
+                             0.0, 1.0))
+        return float(d[j]) + step * part * BIN_IN
+
     def _bands(self, hist: np.ndarray, nb: int) -> np.ndarray:
         """Sums over every band of ``nb`` bins: (angles, bins - nb + 1)."""
         cs = np.concatenate([np.zeros((hist.shape[0], 1), np.float32), np.cumsum(hist, axis=1)], axis=1)
@@ -358,8 +373,11 @@ class Registration:
         cov0 = self._coverage(w, seen, zero, nb, ex)
         design_cov = float(cov0[0, max(j0 - 1, 0):j0 + 2].max())
         if design_cov >= p.on_design:  # lies on its footprint: no turn or shift can be misplaced
-            along = self._along(w, ends, 0.0, 0.0)
-            return self._placed(w, design_cov, design_cov, 0.0, 0.0, along)
+            # but it may lie to the far side of its band (the side face fills the rest):
+            # its ends are read where it lies
+            shift = self._far_edge(cov0[0], d, self._far_end(cov0[0], d, j0, side), side, nb)
+            along = self._along(w, ends, 0.0, shift)
+            return self._placed(w, design_cov, design_cov, 0.0, shift if along else 0.0, along)
         coarse = np.arange(0, len(w.angles), w.stride)
         cov_c = self._coverage(w, seen, coarse, nb, ex)
         ic, _ = self._pick(w, cov_c, coarse, d, p.near_best)
@@ -372,7 +390,7 @@ class Registration:
         best = float(cov[ia, jd])
         if best < p.found:
             return Placement(w.component_id, "not_found", best, design_cov, (0.0, 0.0), 0.0, w.corners)
-        shift = float(d[jd])
+        shift = self._far_edge(cov[ia], d, jd, side, nb)
         if (abs(shift) > p.tol_offset_in or abs(theta) > p.tol_angle_deg) and not self._far(
                 w, best, design_cov, theta, shift):
             # its own footprint is seen at its level: the board beyond the tolerance is a
