@@ -13,6 +13,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from appliance.perception.lay import Frame, covers
+
 if TYPE_CHECKING:
     from appliance.perception.registration import Params, Placement, Registration
 
@@ -32,9 +34,12 @@ def crossing(comps: list) -> set[tuple[str, str]]:
     return out
 
 
-def resolve(reg: Registration, out: dict[str, Placement]) -> dict[str, Placement]:
+def resolve(reg: Registration, out: dict[str, Placement],
+            ctx: dict[str, Frame] | None = None) -> dict[str, Placement]:
     """Two boards found on one place: the better explained keeps it, the other is not
-    found (a neighbour turned or shifted into an empty slot is not that slot's board)."""
+    found (a neighbour turned or shifted into an empty slot is not that slot's board). A
+    member that gives up a board while its own mark is not seen empty (its board is there,
+    turned or half hidden) is registered again without the other's board (``ctx``)."""
     import cv2
 
     found = [p for p in out.values() if p.status in ("on_footprint", "misplaced") and (
@@ -68,12 +73,29 @@ def resolve(reg: Registration, out: dict[str, Placement]) -> dict[str, Placement
                     offset_in=(0.0, 0.0), angle_deg=0.0,
                     corners=reg.design_corners[loser.component_id])
             else:
-                out[loser.component_id] = replace(
+                winner = b if loser is a else a
+                out[loser.component_id] = _again(reg, loser, winner, ctx) or replace(
                     loser, status="not_found", offset_in=(0.0, 0.0), angle_deg=0.0,
                     corners=reg.design_corners[loser.component_id])
             if loser is a:
                 break
     return out
+
+
+def _again(reg: Registration, loser: Placement, winner: Placement,
+           ctx: dict[str, Frame] | None) -> Placement | None:
+    """The loser registered without the winner's board, when its own mark is taken (not
+    seen empty) and it is then found on its mark, as a crew lays it; else None."""
+    if ctx is None or loser.footprint_empty >= reg.p.mark_taken:
+        return None
+    w, o = reg.by_id[loser.component_id], reg.by_id[winner.component_id]
+    ex = covers(w, o, winner.angle_deg, np.asarray(winner.offset_in, float))
+    if not ex.any():
+        return None
+    again = reg.one(w, ctx[loser.component_id], ex)
+    if again.status != "on_footprint":
+        return None
+    return replace(again, footprint_empty=loser.footprint_empty)
 
 
 def _shared(reg: Registration, a: Placement, b: Placement) -> bool:
@@ -97,6 +119,9 @@ def _loser(p: Params, a: Placement, b: Placement) -> Placement:
     its own footprint (a crew slides a board from the nearest mark, not past another)."""
     if (a.design_coverage >= p.found) != (b.design_coverage >= p.found):
         return a if a.design_coverage >= p.found else b  # the board left the empty mark
+    for x, y in ((a, b), (b, a)):  # the same when one mark is seen empty and the other
+        if x.footprint_empty >= p.seen_empty and y.footprint_empty < p.mark_taken:
+            return y  # is taken (its board there, turned or half hidden)
     if abs(a.coverage - b.coverage) > p.same_coverage:
         return a if a.coverage < b.coverage else b
 

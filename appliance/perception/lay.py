@@ -49,7 +49,7 @@ def explained(reg: Registration, out: dict[str, Placement],
             q, ow = out.get(o), reg.by_id[o]
             if q is not None and q.status == "on_footprint" and q.design_coverage >= \
                     reg.p.on_design and ow.level == w.level:
-                ex |= _covers(w, ow, *_lay(reg, ow, ctx[o]))
+                ex |= covers(w, ow, *_lay(reg, ow, ctx[o]))
         ex &= (np.abs(w.u) > w.half) | (np.abs(w.v) > w.width / 2)  # never its own mark
         if ex.any():
             out[cid] = replace(reg.one(w, ctx[cid], ex), footprint_empty=pl.footprint_empty)
@@ -99,7 +99,7 @@ def _lay(reg: Registration, w: Window, f: Frame) -> tuple[float, np.ndarray]:
     return theta, float(shifts[jd]) * (-math.sin(t0) * w.axis + math.cos(t0) * w.normal)
 
 
-def _covers(w: Window, o: Window, theta: float, offset: np.ndarray) -> np.ndarray:
+def covers(w: Window, o: Window, theta: float, offset: np.ndarray) -> np.ndarray:
     """Which of ``w``'s window cells member ``o``'s board covers, turned and offset so."""
     t = math.radians(theta)
     a = math.cos(t) * o.axis + math.sin(t) * o.normal

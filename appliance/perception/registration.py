@@ -117,6 +117,7 @@ class Params:
     near_best_side: float = 0.03  # shifts along a side face's run within this coverage
     same_coverage: float = 0.1  # two claims this close in coverage: the nearer footprint wins
     seen_empty: float = 0.5  # share of a footprint seen empty for its mark to count as empty
+    mark_taken: float = 0.25  # below this share seen empty a mark is taken (a board on it)
     conflict: float = 0.4  # two found boards overlapping this share of the smaller: one
     lay_turn_deg: float = 2.0  # a neighbour seen on its footprint is measured within a crew's
     lay_shift_in: float = 0.5  # lay (turn, sideways shift) when it may explain another's band
@@ -308,7 +309,7 @@ class Registration:
             pl = self.one(w, f)
             own = empty[lv][w.cells[w.own]]
             out[w.component_id] = replace(pl, footprint_empty=float(own.mean()) if own.size else 0.0)
-        return resolve(self, explained(self, out, ctx))
+        return resolve(self, explained(self, out, ctx), ctx)
 
     def one(self, w: Window, f: Frame, ex: np.ndarray | None = None) -> Placement:
         """One member's placement in this frame, window cells ``ex`` left out."""
