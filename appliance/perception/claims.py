@@ -129,3 +129,32 @@ def _loser(p: Params, a: Placement, b: Placement) -> Placement:
         return math.hypot(*x.offset_in) / p.tol_offset_in + abs(x.angle_deg) / p.tol_angle_deg
 
     return a if far(a) > far(b) else b
+
+
+def entered(reg: Registration, out: dict[str, Placement]) -> dict[str, Placement]:
+    """A board slid along its length is misplaced by the stretch it enters past its mark's
+    end. When boards found off their own marks cover most of that stretch, it is theirs
+    (two boards cannot lie in one place): the member is measured on its mark."""
+    import cv2
+
+    p = reg.p
+    boards = {cid: q.corners.astype(np.float32) for cid, q in out.items() if q.status == "misplaced"}
+    for cid, q in list(out.items()):
+        if q.status != "misplaced":
+            continue
+        w = reg.by_id[cid]
+        off = np.asarray(q.offset_in, float)
+        along, across = float(off @ w.axis), float(off @ w.normal)
+        if abs(along) < p.min_along_in or abs(across) > p.tol_offset_in or abs(
+                q.angle_deg) > p.tol_angle_deg:
+            continue  # not a slide along alone
+        toward = w.axis * math.copysign(1.0, along)
+        base = w.center + across * w.normal
+        side = w.normal * (w.width / 2)
+        near, far = base + toward * w.half, base + toward * (w.half + abs(along))
+        stretch = np.array([near - side, far - side, far + side, near + side], np.float32)
+        covered = sum(cv2.intersectConvexConvex(stretch, b)[0] for o, b in boards.items() if o != cid)
+        if covered >= 0.5 * abs(along) * w.width:
+            out[cid] = replace(reg._placed(w, q.coverage, q.design_coverage, q.angle_deg, across, 0.0),
+                               footprint_empty=q.footprint_empty)
+    return out

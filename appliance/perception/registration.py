@@ -25,7 +25,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from appliance.design.model import Design
-from appliance.perception.claims import crossing, resolve
+from appliance.perception.claims import crossing, entered, resolve
 from appliance.perception.ends import Seen, along_fit
 from appliance.perception.geometry import DesignRaster, fill_cells
 from appliance.perception.lay import Frame, explained
@@ -309,7 +309,7 @@ class Registration:
             pl = self.one(w, f)
             own = empty[lv][w.cells[w.own]]
             out[w.component_id] = replace(pl, footprint_empty=float(own.mean()) if own.size else 0.0)
-        return resolve(self, explained(self, out, ctx), ctx)
+        return entered(self, resolve(self, explained(self, out, ctx), ctx))
 
     def one(self, w: Window, f: Frame, ex: np.ndarray | None = None) -> Placement:
         """One member's placement in this frame, window cells ``ex`` left out."""
