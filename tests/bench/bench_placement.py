@@ -85,15 +85,33 @@ def _scene(seed: int, kind: str, design, installed: list[str], rng: np.random.Ge
         crew=True, overrides=overrides)})
 
 
+def bench_frame(design, workcell, seed: int, kind: str):  # noqa: ANN001, ANN201
+    """The bench's frame of this seed, its pose calibrated from its own markers (None when
+    calibration refuses it)."""
+    from appliance.perception.calibration import CalibrationError, calibrate
+    from appliance.sim.render.frame import render_frame
+
+    ids = design.ids()
+    rng = np.random.default_rng([seed, 11])
+    installed = sorted(ids) if rng.random() < 0.5 else sorted(
+        rng.choice(ids, size=int(rng.integers(8, len(ids))), replace=False).tolist())
+    scene = _scene(seed, kind, design, installed, rng)
+    frame = render_frame(design, installed, scene, workcell)
+    try:
+        cal = calibrate(frame, workcell)
+    except CalibrationError:
+        return None
+    frame.camera.T_camera_design = cal.T_camera_design.tolist()
+    return frame
+
+
 def main() -> None:
     import cv2
 
     from appliance.agents.base import AgentChain
     from appliance.agents.geometric import GeometricBackend
     from appliance.design.importer import import_design
-    from appliance.perception.calibration import CalibrationError, calibrate
     from appliance.perception.pipeline import perceive
-    from appliance.sim.render.frame import render_frame
     from appliance.state.synthesis import synthesize
     from appliance.workcell import load_workcell
 
@@ -115,18 +133,11 @@ def main() -> None:
     kinds = ("clean", "cluttered", "outdoor")
     for k in range(args.frames):
         seed = args.seed + k
-        rng = np.random.default_rng([seed, 11])
-        installed = sorted(ids) if rng.random() < 0.5 else sorted(
-            rng.choice(ids, size=int(rng.integers(8, len(ids))), replace=False).tolist())
-        scene = _scene(seed, kinds[k % 3], design, installed, rng)
-        frame = render_frame(design, installed, scene, workcell)
-        truth = frame.truth
-        try:
-            cal = calibrate(frame, workcell)
-        except CalibrationError:
+        frame = bench_frame(design, workcell, seed, kinds[k % 3])
+        if frame is None:
             refused += 1
             continue
-        frame.camera.T_camera_design = cal.T_camera_design.tolist()
+        truth = frame.truth
         perceive(frame, design)  # the pose's sampling maps (a fixed camera builds them once)
         t0 = time.perf_counter()
         p = perceive(frame, design)

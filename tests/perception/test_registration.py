@@ -157,3 +157,29 @@ def test_a_board_beside_a_neighbours_turned_lay_is_not_misplaced(design):
     ev = {e.component_id: e.model_extra for e in perceive(frame, design).evidence}
     assert ev["window_1_trimmer_right_1"]["placement"] != "misplaced", ev["window_1_trimmer_right_1"]
     assert {k for k, v in ev.items() if v.get("placement") == "misplaced"} == set(moved)
+
+
+#: bench_placement frames once read with a correctly placed member misplaced: 35007 (stud_5
+#: on its mark, turned 1.2 deg and a quarter hidden, took the misplaced king stud's board
+#: beside it) and 39021 (a top plate "slid" along onto the end of a misplaced end stud)
+BENCH_FRAMES = [(35007, "cluttered"), (39021, "clean")]
+
+
+@pytest.mark.parametrize(("seed", "kind"), BENCH_FRAMES)
+def test_bench_frames_flag_only_the_misplaced_boards(seed, kind):
+    import cv2
+
+    from appliance.design.importer import import_design
+    from appliance.workcell import load_workcell
+    from tests.bench.bench_placement import MIN_VISIBLE, bench_frame
+
+    cv2.setNumThreads(1)
+    reference = import_design("configs/designs/reference-frame.dxf")
+    frame = bench_frame(reference, load_workcell(), seed, kind)
+    assert frame is not None
+    state = synthesize(reference, frame, perceive(frame, reference), AgentChain([GeometricBackend()]))
+    truth, by = frame.truth, {c.component_id: c for c in state.components}
+    bad = set(truth["misplaced"])
+    seen = {c for c in truth["installed"] if truth["visible"].get(c, 0.0) >= MIN_VISIBLE}
+    assert sorted(c for c in seen - bad if by[c].match_status == "misplaced") == []
+    assert sorted(c for c in seen & bad if by[c].match_status != "misplaced") == []
