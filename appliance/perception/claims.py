@@ -155,6 +155,6 @@ def entered(reg: Registration, out: dict[str, Placement]) -> dict[str, Placement
         stretch = np.array([near - side, far - side, far + side, near + side], np.float32)
         covered = sum(cv2.intersectConvexConvex(stretch, b)[0] for o, b in boards.items() if o != cid)
         if covered >= 0.5 * abs(along) * w.width:
-            out[cid] = replace(reg._placed(w, q.coverage, q.design_coverage, q.angle_deg, across, 0.0),
+            out[cid] = replace(reg.placed(w, q.coverage, q.design_coverage, q.angle_deg, across, 0.0),
                                footprint_empty=q.footprint_empty)
     return out

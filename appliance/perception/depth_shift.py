@@ -79,9 +79,6 @@ def edge_model(footprints: list[np.ndarray], raster: DesignRaster, K: np.ndarray
         _stamp(cover, m, r0, c0)
     parts = []
     for k, (m, r0, c0) in enumerate(fills):
-        own = np.zeros_like(cover)
-        _stamp(own, m, r0, c0)
-        others = (cover - own) > 0  # an edge against another member's top shows no step
         for axis, eye in ((1, eye_col), (0, eye_row)):
             d = np.diff(m, axis=axis)
             r, c = np.nonzero(d)
@@ -93,7 +90,7 @@ def edge_model(footprints: list[np.ndarray], raster: DesignRaster, K: np.ndarray
             ok = keep & (r >= 0) & (c >= 0) & (r < raster.height - 1) & (c < raster.width - 1)
             out_r = np.clip(np.where((s < 0) & (axis == 0), r + 1, r), 0, raster.height)
             out_c = np.clip(np.where((s < 0) & (axis == 1), c + 1, c), 0, raster.width)
-            ok &= ~others[out_r, out_c]
+            ok &= cover[out_r, out_c] == 0  # the cell beyond is another member's top: no step
             parts.append((r[ok], c[ok], np.full(int(ok.sum()), axis, np.int8), s[ok],
                           np.full(int(ok.sum()), k, np.int32)))
     rows, cols, axes, signs, member = (np.concatenate(p) for p in zip(*parts, strict=True))

@@ -252,13 +252,17 @@ class Registration:
         ia, jd = np.unravel_index(int(np.argmin(np.where(near, cost, np.inf))), cov.shape)
         return int(ia), int(jd)
 
-    def _far_end(self, row: np.ndarray, d: np.ndarray, jd: int, side: float) -> int:
+    def _far_end(self, row: np.ndarray, d: np.ndarray, jd: int, side: float,
+                 nb: int) -> tuple[int, float]:
         """Of the sideways shifts about as good as the chosen one, within a side face's
-        reach of it, the one whose band lies farthest from the camera: the level cells run
-        on towards the camera down the member's side face, so a band of the member's width
-        fits anywhere along that run; the far edge is where the top face really ends."""
+        reach of it, the one whose band lies farthest from the camera (index, and its shift
+        to within a bin): the level cells run on towards the camera down the member's side
+        face, so a band of the member's width fits anywhere along that run; the far edge is
+        where the top face really ends. The band one bin farther loses a whole bin's share
+        (1 / nb) of its coverage when the board's far edge lies at the chosen band's, less
+        when it lies part of a bin beyond."""
         if abs(side) < BIN_IN / 2:
-            return jd
+            return jd, float(d[jd])
         ok = (row >= float(row[jd]) - self.p.near_best_side) & (np.abs(d) <= self.p.max_shift_in)
         step = 1 if side > 0 else -1
         reach = int(round(abs(side) / BIN_IN))
@@ -268,22 +272,13 @@ class Registration:
             if j < 0 or j >= len(row) or not ok[j]:
                 break
             out = j
-        return out
-
-    def _far_edge(self, row: np.ndarray, d: np.ndarray, j: int, side: float, nb: int) -> float:
-        """The sideways shift of band ``j`` (from :meth:`_far_end`) to within a bin: the band
-        one bin farther loses a whole bin's share (1 / nb) of its coverage when the board's
-        far edge lies at band ``j``'s, less when it lies part of a bin beyond."""
-        if abs(side) < BIN_IN / 2:
-            return float(d[j])
-        step = 1 if side > 0 else -1
-        k = j + step
+        k = out + step
         if k < 0 or k >= len(row) or abs(float(d[k])) > self.p.max_shift_in or float(
-                row[k]) >= float(row[j]) - self.p.near_best_side:
-            return float(d[j])  # no edge seen one bin farther (the side face's reach ends)
-        part = float(np.clip(1.0 - (float(row[j]) - float(row[k])) * nb / max(float(row[j]), 1e-6),
+                row[k]) >= float(row[out]) - self.p.near_best_side:
+            return out, float(d[out])  # no edge seen one bin farther (the side face's reach ends)
+        part = float(np.clip(1.0 - (float(row[out]) - float(row[k])) * nb / max(float(row[out]), 1e-6),
                              0.0, 1.0))
-        return float(d[j]) + step * part * BIN_IN
+        return out, float(d[out]) + step * part * BIN_IN
 
     def _bands(self, hist: np.ndarray, nb: int) -> np.ndarray:
         """Sums over every band of ``nb`` bins: (angles, bins - nb + 1)."""
@@ -376,9 +371,9 @@ class Registration:
         if design_cov >= p.on_design:  # lies on its footprint: no turn or shift can be misplaced
             # but it may lie to the far side of its band (the side face fills the rest):
             # its ends are read where it lies
-            shift = self._far_edge(cov0[0], d, self._far_end(cov0[0], d, j0, side), side, nb)
+            _, shift = self._far_end(cov0[0], d, j0, side, nb)
             along = self._along(w, ends, 0.0, shift)
-            return self._placed(w, design_cov, design_cov, 0.0, shift if along else 0.0, along)
+            return self.placed(w, design_cov, design_cov, 0.0, shift if along else 0.0, along)
         coarse = np.arange(0, len(w.angles), w.stride)
         cov_c = self._coverage(w, seen, coarse, nb, ex)
         ic, _ = self._pick(w, cov_c, coarse, d, p.near_best)
@@ -386,12 +381,11 @@ class Registration:
         fine = np.arange(max(centre - w.stride + 1, 0), min(centre + w.stride, len(w.angles)))
         cov = self._coverage(w, seen, fine, nb, ex)
         ia, jd = self._pick(w, cov, fine, d, p.near_best_fine)
-        jd = self._far_end(cov[ia], d, jd, side)
+        jd, shift = self._far_end(cov[ia], d, jd, side, nb)
         theta = float(w.angles[fine[ia]])
         best = float(cov[ia, jd])
         if best < p.found:
             return Placement(w.component_id, "not_found", best, design_cov, (0.0, 0.0), 0.0, w.corners)
-        shift = self._far_edge(cov[ia], d, jd, side, nb)
         if (abs(shift) > p.tol_offset_in or abs(theta) > p.tol_angle_deg) and not self._far(
                 w, best, design_cov, theta, shift):
             # its own footprint is seen at its level: the board beyond the tolerance is a
@@ -404,7 +398,7 @@ class Registration:
         along = 0.0
         if abs(theta) <= p.tol_angle_deg:
             along = self._along(w, ends, theta, shift)
-        return self._placed(w, best, design_cov, theta, shift, along)
+        return self.placed(w, best, design_cov, theta, shift, along)
 
     def _along(self, w: Window, ends: Seen, theta: float, shift: float) -> float:
         """The shift along the member where its whole extent fits its ends clearly better
@@ -429,7 +423,7 @@ class Registration:
         return (abs(shift) > p.tol_offset_in and design_cov <= left) or (
             abs(theta) > p.tol_angle_deg and best >= design_cov + p.misplaced_gain)
 
-    def _placed(self, w: Window, best: float, design_cov: float, theta: float, shift: float,
+    def placed(self, w: Window, best: float, design_cov: float, theta: float, shift: float,
                 along: float) -> Placement:
         """The member as found: turned ``theta``, shifted ``shift`` across and ``along``."""
         p = self.p
