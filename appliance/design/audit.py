@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 log = logging.getLogger("appliance.design.audit")
 
-# code -> what it means (README section 1 lists these)
+# code -> what it means (docs/design-import.md lists these)
 CODES = {
     "UNITS": "drawing units and the scale to inches",
     "PLY_OUTLINES": "coincident outlines taken as the plies of one built-up member",
