@@ -12,7 +12,7 @@ SCENARIO_IDS = ("S1", "S2", "S3", "S4", "S5", "S6", "S7")
 
 def register(sub: Any) -> None:
     """Add the `plan` command group."""
-    from appliance.config import CONFIGS_DIR
+    from appliance.configfile import CONFIGS_DIR
 
     plan = sub.add_parser("plan", help="task planning: the scenario experiment, one plan from files")
     plan_sub = plan.add_subparsers(dest="plan_command", metavar="PLAN_COMMAND")
@@ -83,7 +83,7 @@ def load_any_design(path: Path) -> Any:
 
 
 def _simulate(args: argparse.Namespace) -> int:
-    from appliance.config import validate_file
+    from appliance.configfile import validate_file
     from appliance.errors import BadInputError
     from appliance.planning.actions import ActionModel
     from appliance.sim.humans import HumanSettings
@@ -156,7 +156,7 @@ def _optima(design: Any, teams: set[str], model: Any) -> tuple[dict[str, int], s
 
 
 def _optimal(args: argparse.Namespace) -> int:
-    from appliance.config import validate_file
+    from appliance.configfile import validate_file
     from appliance.errors import BadInputError
     from appliance.planning.actions import ActionModel
     from appliance.planning.optimal import optimal_schedule

@@ -6,7 +6,9 @@ from pathlib import Path
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from appliance.configfile import CONFIGS_DIR, validate_file
 from appliance.design.model import COMPONENT_TYPES
+from appliance.errors import BadInputError
 
 
 class EndEffectorSettings(BaseModel):
@@ -100,16 +102,11 @@ TEAMS_DIR_NAME = "teams"
 
 def team_path(name: str, configs_dir: Path | None = None) -> Path:
     """Where the named team preset lives (configs/teams/<name>.yaml)."""
-    from appliance.config import CONFIGS_DIR
-
     return (configs_dir or CONFIGS_DIR) / TEAMS_DIR_NAME / f"{name}.yaml"
 
 
 def load_team(name_or_path: str | Path, configs_dir: Path | None = None) -> TeamSettings:
     """Load a team preset by name (homogeneous, heterogeneous, scalable) or from a YAML file."""
-    from appliance.config import validate_file
-    from appliance.errors import BadInputError
-
     path = Path(name_or_path)
     if path.suffix not in (".yaml", ".yml"):
         path = team_path(str(name_or_path), configs_dir)
