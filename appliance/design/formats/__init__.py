@@ -7,28 +7,14 @@ plane on the table and gives each member its own z range.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
 from pathlib import Path
 
 from appliance.design.audit import Audit
-from appliance.design.lumber import Lumber
-from appliance.design.members import Member
+from appliance.design.formats.source import Source
 from appliance.design.settings import DesignSettings
 from appliance.errors import BadInputError
 
-
-@dataclass
-class Source:
-    """What a reader recovered: members (inches, design frame), labels, notes, the title."""
-
-    path: str
-    name: str
-    members: list[Member]
-    labels: dict[int, list[str]] = field(default_factory=dict)  # member index -> texts
-    notes: list[str] = field(default_factory=list)  # texts about the whole wall
-    units_note: str = ""
-    solid: bool = False  # members carry their own z ranges (3-D model)
-    wall_lumber: Lumber | None = None  # a 3-D model's most common member size
+__all__ = ["Source", "read_source"]
 
 
 def read_source(path: str | Path, settings: DesignSettings, audit: Audit) -> Source:

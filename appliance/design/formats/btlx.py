@@ -13,8 +13,8 @@ from xml.etree.ElementTree import Element, ParseError
 import numpy as np
 
 from appliance.design.audit import Audit
-from appliance.design.formats import Source
 from appliance.design.formats.solid import Part, parts_to_source
+from appliance.design.formats.source import Source
 from appliance.design.settings import DesignSettings
 from appliance.errors import BadInputError
 

@@ -8,7 +8,7 @@ import numpy as np
 
 from appliance.design import checks, labels, lumber, plies
 from appliance.design.audit import Audit
-from appliance.design.formats import Source
+from appliance.design.formats.source import Source
 from appliance.design.members import Member, pair_members
 from appliance.design.orient import normalise
 from appliance.design.reader import IGNORED_LAYER, Drawing, read_drawing

@@ -16,7 +16,7 @@ import numpy as np
 from appliance.design import checks, plies
 from appliance.design.audit import Audit
 from appliance.design.classify import orientation
-from appliance.design.formats import Source
+from appliance.design.formats.source import Source
 from appliance.design.geometry import ccw, overlaps, same_polygon
 from appliance.design.lumber import Lumber, name_of
 from appliance.design.members import Member
