@@ -6,37 +6,29 @@ import cv2
 import numpy as np
 
 from appliance.design.model import Component, Design
-from appliance.sim.render.objects import INCH, Z, box, ellipsoid, frame_axes, prism, wood_params
+from appliance.sim.render.objects import (
+    INCH,
+    T_FLAT,
+    W_FLAT,
+    Z,
+    box,
+    ellipsoid,
+    frame_axes,
+    loose_board,
+    prism,
+    rect_corners,
+    wood_params,
+)
 from appliance.sim.render.people import people, visitors  # noqa: F401  (re-exported for frame.py)
 from appliance.sim.render.raster import Prim
 from appliance.workcell import Workcell
 
-T_FLAT, W_FLAT = 1.5 * INCH, 5.5 * INCH
 PLASTICS = [(0.80, 0.12, 0.10), (0.95, 0.55, 0.05), (0.10, 0.50, 0.55), (0.90, 0.75, 0.05),
             (0.15, 0.30, 0.65), (0.12, 0.12, 0.13)]
 
 
 def _paint(color: tuple[float, float, float] | np.ndarray, spec: float = 0.15) -> dict:
     return {"variant": 0, "offset": (0.0, 0.0), "tint": np.asarray(color, float), "spec": spec}
-
-
-def _rect(cx: float, cy: float, length: float, width: float, ang: float) -> np.ndarray:
-    u = np.array([np.cos(ang), np.sin(ang)])
-    v = np.array([-u[1], u[0]])
-    c = np.array([cx, cy])
-    hl, hw = length / 2, width / 2
-    return np.array([c - hl * u - hw * v, c + hl * u - hw * v, c + hl * u + hw * v, c - hl * u + hw * v])
-
-
-def _board(cx: float, cy: float, z0: float, length: float, ang: float, rng: np.random.Generator,
-           tone: float, on_edge: bool = False) -> list[Prim]:
-    """A loose 2x6 lying flat (or on edge) on a surface at z0."""
-    width, height = (T_FLAT, W_FLAT) if on_edge else (W_FLAT, T_FLAT)
-    params = wood_params(rng, tone + rng.normal(0, 0.2))
-    params["width"] = width
-    fp = _rect(cx, cy, length, width, ang)
-    return prism(fp, z0, z0 + height, "wood", "wood", params, end="endgrain",
-                 long_axis=np.r_[np.cos(ang), np.sin(ang), 0.0])
 
 
 def scene_clutter(design: Design, installed: set[str], workcell: Workcell, seed: int,
@@ -80,7 +72,7 @@ def side_stack(uninstalled: list[Component], workcell: Workcell, rng: np.random.
                 row, layer = 0, layer + 1
         cy = y_start + row * step
         cx = cursor + length / 2
-        prims += _board(cx, cy, dunnage_z + layer * T_FLAT, length, rng.normal(0, 0.01), rng, tone)
+        prims += loose_board(cx, cy, dunnage_z + layer * T_FLAT, length, rng.normal(0, 0.01), rng, tone)
         cursor += length + rng.uniform(0.02, 0.15)
     return prims
 
@@ -123,14 +115,14 @@ def tools_and_offcuts(design: Design, installed: set[str], workcell: Workcell,
     for _ in range(int(rng.integers(2, 7))):  # offcuts
         length = rng.uniform(0.15, 0.7)
         cx, cy, ang = rng.uniform(x0 + 0.3, x1 - 0.3), rng.uniform(y0 + 0.2, y1 - 0.2), rng.uniform(0, np.pi)
-        fp = _rect(cx, cy, length, W_FLAT, ang)
+        fp = rect_corners(cx, cy, length, W_FLAT, ang)
         z0 = heights.at(np.vstack([fp, [[cx, cy]]]))
-        prims += _board(cx, cy, z0, length, ang, rng, tone, on_edge=rng.random() < 0.3)
+        prims += loose_board(cx, cy, z0, length, ang, rng, tone, on_edge=rng.random() < 0.3)
     kinds = ["nailer", "tape", "saw", "hammer", "square"]
     for _ in range(int(rng.integers(2, 6))):
         cx, cy, ang = rng.uniform(x0 + 0.2, x1 - 0.2), rng.uniform(y0 + 0.15, y1 - 0.15), rng.uniform(0, 2 * np.pi)
         kind = str(rng.choice(kinds))
-        z0 = heights.at(_rect(cx, cy, 0.3, 0.2, ang))
+        z0 = heights.at(rect_corners(cx, cy, 0.3, 0.2, ang))
         prims += _tool(kind, cx, cy, z0, ang, rng)
     for _ in range(int(rng.integers(1, 4))):  # boards leaning on the table's long edges
         side = rng.choice([-1, 1])

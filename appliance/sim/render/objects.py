@@ -14,6 +14,7 @@ from appliance.workcell import Workcell
 
 INCH = 0.0254
 Z = np.array([0.0, 0.0, 1.0])
+T_FLAT, W_FLAT = 1.5 * INCH, 5.5 * INCH  # a 2x6 lying flat
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -209,11 +210,29 @@ def design_prims(design: Design, installed: set[str], rng: np.random.Generator,
     return out
 
 
+def rect_corners(cx: float, cy: float, length: float, width: float, ang: float) -> np.ndarray:
+    """The four corners of a length x width rectangle centred at (cx, cy), turned by ang."""
+    u = np.array([np.cos(ang), np.sin(ang)])
+    v = np.array([-u[1], u[0]])
+    c = np.array([cx, cy])
+    hl, hw = length / 2, width / 2
+    return np.array([c - hl * u - hw * v, c + hl * u - hw * v, c + hl * u + hw * v, c - hl * u + hw * v])
+
+
+def loose_board(cx: float, cy: float, z0: float, length: float, ang: float, rng: np.random.Generator,
+           tone: float, on_edge: bool = False) -> list[Prim]:
+    """A loose 2x6 lying flat (or on edge) on a surface at z0."""
+    width, height = (T_FLAT, W_FLAT) if on_edge else (W_FLAT, T_FLAT)
+    params = wood_params(rng, tone + rng.normal(0, 0.2))
+    params["width"] = width
+    fp = rect_corners(cx, cy, length, width, ang)
+    return prism(fp, z0, z0 + height, "wood", "wood", params, end="endgrain",
+                 long_axis=np.r_[np.cos(ang), np.sin(ang), 0.0])
+
+
 def marker_cover(workcell: Workcell, marker_id: int, share: float, kind: str,
                  rng: np.random.Generator) -> list[Prim]:
     """A rag, an offcut or a glove lying over ``share`` of a marker's side."""
-    from appliance.sim.render.clutter import _board
-
     marker = next((m for m in workcell.markers if m.id == marker_id), None)
     if marker is None:
         raise ValueError(f"marker cover: the workcell has no marker {marker_id}")
@@ -230,7 +249,7 @@ def marker_cover(workcell: Workcell, marker_id: int, share: float, kind: str,
     if kind == "board":
         length = rng.uniform(0.3, 0.6)
         c = mc + d * ((0.5 - share) * side + 0.07)
-        return _board(float(c[0]), float(c[1]), 0.0, length, phi + math.pi / 2, rng, 0.0)
+        return loose_board(float(c[0]), float(c[1]), 0.0, length, phi + math.pi / 2, rng, 0.0)
     size = rng.uniform(1.0, 1.6) * side
     c = mc + d * ((0.5 - share) * side + size / 2)
     turn = phi + rng.normal(0, 0.3)
