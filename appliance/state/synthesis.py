@@ -75,7 +75,7 @@ def synthesize(design: Design, frame: Frame | None, perception: Perception, chai
     tops = {c.component_id: float(c.geometry.z_range[1]) for c in design.components}
     sunken: set[str] = set()
     if frame is not None and mode == "design_aligned":
-        from appliance.agents.geometric_evidence import (
+        from appliance.agents.geometric.evidence import (
             placed_corners,
             registered,
             small_member_evidence,

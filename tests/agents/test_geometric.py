@@ -137,7 +137,7 @@ def test_base_mode_uses_only_the_raw_frame(design):
     lumber = np.array([200, 170, 120], dtype=np.uint8)  # pale yellow-brown
     for c in design.components:
         if c.component_id in installed:
-            from appliance.agents.geometric_geometry import project
+            from appliance.agents.geometric.geometry import project
             px = np.round(project(frame.camera, np.asarray(c.geometry.corners), 5.5))
             import cv2
             cv2.fillPoly(frame.color, [px.astype(np.int32)], lumber.tolist())
@@ -148,7 +148,7 @@ def test_base_mode_uses_only_the_raw_frame(design):
 
 
 def test_width_profile_tells_an_empty_slot_from_a_board():
-    from appliance.agents.geometric_evidence import WidthProfile
+    from appliance.agents.geometric.evidence import WidthProfile
 
     board_with_bad_edge = WidthProfile((-0.1, 0.2, 3.6, 5.2, 5.4, 5.3, 5.1), 5.5, True)
     slot_seen_through = WidthProfile((5.5, 5.6, 5.4, 4.5, 3.2, 2.6, 1.4), 5.5, True)
@@ -161,7 +161,7 @@ def test_width_profile_tells_an_empty_slot_from_a_board():
 
 
 def test_a_steady_ramp_across_the_width_is_an_empty_slot_but_one_dropped_edge_is_not():
-    from appliance.agents.geometric_evidence import WidthProfile
+    from appliance.agents.geometric.evidence import WidthProfile
 
     # Empty 1.5 in slot between installed boards: only two positions more than 1 in low.
     side_face_through_slot = WidthProfile((5.52, 5.44, 5.38, 4.87, 4.73, 4.44, 3.88), 5.5, True)
@@ -210,7 +210,7 @@ def test_depth_blind_member_is_decided_by_colour_only_off_a_lumber_coloured_tabl
 
 
 def test_small_member_is_judged_by_raw_core_samples_not_pixel_shares():
-    from appliance.agents.geometric_evidence import small_member_evidence
+    from appliance.agents.geometric.evidence import small_member_evidence
     from appliance.design.model import Design
     from appliance.perception.model import ComponentEvidence
 

@@ -11,7 +11,7 @@ import math
 import cv2
 import numpy as np
 
-from appliance.agents.geometric_geometry import project
+from appliance.agents.geometric.geometry import project
 from appliance.camera.frame import CameraInfo, Frame
 from appliance.design.model import Design
 from appliance.perception.model import ComponentEvidence, Perception, Rectangle

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from appliance.agents.geometric_geometry import heights_at
+from appliance.agents.geometric.geometry import heights_at
 from appliance.camera.frame import Frame
 from appliance.design.model import Component, Design
 from appliance.perception.model import ComponentEvidence

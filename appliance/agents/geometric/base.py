@@ -12,7 +12,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from appliance.agents.geometric_geometry import project
+from appliance.agents.geometric.geometry import project
 from appliance.agents.schemas import ComponentMatch, MatchReply
 from appliance.camera.frame import Frame
 from appliance.design.model import Component, Design

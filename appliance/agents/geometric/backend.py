@@ -1,9 +1,9 @@
 """The `geometric` agent back-end: deterministic, offline Match and Filter agents.
 
 Design-aligned mode (the paper's M and M+F): the Filter agent drops rectangles that cannot
-be installed members (geometric_filter), the Match agent assigns rectangles to design
+be installed members (filter), the Match agent assigns rectangles to design
 members stage by stage and weighs each against the member's own depth evidence
-(geometric_match). Base mode: only the raw RGB frame is used (geometric_base); the
+(match). Base mode: only the raw RGB frame is used (base); the
 rectangles and the perception evidence are deliberately ignored.
 """
 
@@ -14,15 +14,15 @@ from typing import Any, ClassVar
 from pydantic import BaseModel, ConfigDict, Field
 
 from appliance.agents.base import AgentBackend, AgentInputs
-from appliance.agents.geometric_base import base_match
-from appliance.agents.geometric_evidence import (
+from appliance.agents.geometric.base import base_match
+from appliance.agents.geometric.evidence import (
     core_heights,
     placed_corners,
     small_member_evidence,
     width_profiles,
 )
-from appliance.agents.geometric_filter import FilterParams, filter_rectangles
-from appliance.agents.geometric_match import MatchParams, match_components
+from appliance.agents.geometric.filter import FilterParams, filter_rectangles
+from appliance.agents.geometric.match import MatchParams, match_components
 from appliance.agents.schemas import FilterReply, MatchReply
 
 

@@ -15,8 +15,8 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 from scipy.optimize import linear_sum_assignment
 
-from appliance.agents.geometric_evidence import CoreHeights, WidthProfile, registered
-from appliance.agents.geometric_geometry import (
+from appliance.agents.geometric.evidence import CoreHeights, WidthProfile, registered
+from appliance.agents.geometric.geometry import (
     angle_diff,
     axis_offsets,
     convex,

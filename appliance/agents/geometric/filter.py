@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from appliance.agents.geometric_geometry import (
+from appliance.agents.geometric.geometry import (
     angle_diff,
     convex,
     heights_at,
