@@ -21,17 +21,31 @@ JSON snapshot, schema ``framewright.execution/1``::
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from collections.abc import Mapping
+from typing import Any, Protocol
 
 import py_trees
 from py_trees.common import Status
 
 from appliance.execution.behaviours import Recovery, SyncPoint
 
-if TYPE_CHECKING:
-    from appliance.execution.executor import Executor
-
 SCHEMA = "framewright.execution/1"
+
+
+class Executor(Protocol):
+    """What is shown of an :class:`appliance.execution.executor.Executor` (it calls us)."""
+
+    @property
+    def tasks(self) -> Mapping[str, Any]: ...  # component id -> task (ctx, order, branches)
+
+    @property
+    def queues(self) -> Mapping[str, Any]: ...  # robot -> its queue of task subtrees
+
+    @property
+    def drivers(self) -> Mapping[str, Any]: ...  # robot -> CobotDriver
+
+    @property
+    def tick_count(self) -> int: ...
 
 
 def snapshot(executor: Executor) -> dict[str, Any]:
