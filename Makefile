@@ -4,7 +4,7 @@ PY_BOOT ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.stamp-installed
-APT_PACKAGES := libusb-1.0-0 libsystemd-dev pkg-config chromium chromium-driver mosquitto
+APT_PACKAGES := libusb-1.0-0 libsystemd-dev pkg-config chromium chromium-driver mosquitto libnss3-tools
 EXTRAS := realsense,llm,systemd,onnx,ur,ifc,optimal,dev
 ARCH := $(shell uname -m)
 ifeq ($(ARCH),x86_64)

@@ -12,8 +12,10 @@ HAVE_BROWSER = Path(CHROMIUM).exists() and Path(CHROMEDRIVER).exists()
 PHONE = (412, 915)
 
 
-def chrome(profile: Path, size: tuple[int, int] = PHONE, insecure_certs: bool = False) -> Any:
-    """A started headless Chromium with its own profile folder and window size."""
+def chrome(profile: Path, size: tuple[int, int] = PHONE, insecure_certs: bool = False,
+           home: Path | None = None) -> Any:
+    """A started headless Chromium with its own profile folder and window size (`home`: its
+    $HOME, whose .pki/nssdb is the trust store Chromium on Linux reads)."""
     from selenium import webdriver
     from selenium.webdriver.chrome.service import Service
 
@@ -25,6 +27,11 @@ def chrome(profile: Path, size: tuple[int, int] = PHONE, insecure_certs: bool = 
                 f"--window-size={size[0]},{size[1]}"):
         options.add_argument(arg)
     options.accept_insecure_certs = insecure_certs
-    driver = webdriver.Chrome(service=Service(CHROMEDRIVER), options=options)
+    env = None
+    if home is not None:
+        import os
+
+        env = {**os.environ, "HOME": str(home)}
+    driver = webdriver.Chrome(service=Service(CHROMEDRIVER, env=env), options=options)
     driver.set_window_size(*size)
     return driver

@@ -22,7 +22,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from appliance import __version__
 from appliance.errors import BadInputError
-from appliance.service.auth import Authenticator
+from appliance.service.auth import Authenticator, OriginCheck
 from appliance.service.hub import sse_format, stored_event
 from appliance.service.images import png_bytes, render_state
 from appliance.service.limits import BodyLimit
@@ -99,6 +99,7 @@ def create_app(config: Any, services: AppServices) -> FastAPI:
                   f"The API is under {API_PREFIX}/ (the unprefixed paths are kept).",
                   openapi_url=f"{API_PREFIX}/openapi.json",
                   docs_url="/docs" if http.docs else None, redoc_url=None)
+    app.add_middleware(OriginCheck)  # every write from the box's own page (or not a browser)
     app.add_middleware(BodyLimit, max_bytes=http.max_body_bytes)
     api = APIRouter()
     image_cache: dict[str, tuple[Any, bytes]] = {}
@@ -167,11 +168,13 @@ def create_app(config: Any, services: AppServices) -> FastAPI:
             out["fleet"] = loop.fleet.health()
         return JSONResponse(out, status_code=503 if out["status"] == "fault" else 200)
 
-    @api.get("/certificate", summary="The box's TLS certificate (PEM), for a phone to trust once")
+    @api.get("/certificate", summary="The box's CA certificate (PEM), for a phone to trust once")
     def certificate() -> Response:
         if services.tls_cert is None:
             raise HttpError(404, "this service is not serving HTTPS")
-        return Response(services.tls_cert.read_bytes(), media_type="application/x-x509-ca-cert",
+        from appliance.service.tls import trust_anchor
+
+        return Response(trust_anchor(services.tls_cert), media_type="application/x-x509-ca-cert",
                         headers={"Content-Disposition": 'attachment; filename="framewright.crt"'})
 
     @api.get("/status", dependencies=read, summary="What the appliance is doing")
@@ -290,6 +293,18 @@ def create_app(config: Any, services: AppServices) -> FastAPI:
         response = JSONResponse({"ok": True})
         response.set_cookie(SESSION_COOKIE, session, httponly=True, samesite="strict",
                             max_age=12 * 3600, secure=request.url.scheme == "https")
+        return response
+
+    @api.post("/logout", summary="End this phone's PIN session")
+    def logout(request: Request) -> JSONResponse:
+        session = request.cookies.get(SESSION_COOKIE) or ""
+        who = auth.session_label(session)
+        ended = auth.end_session(session) if session else False
+        if ended:
+            audit(who or "pin session", request, "logout")
+        response = JSONResponse({"ok": True, "ended": ended})
+        response.delete_cookie(SESSION_COOKIE, httponly=True, samesite="strict",
+                               secure=request.url.scheme == "https")
         return response
 
     @api.post("/confirm", summary="Confirm a component installed or removed (stored first)")

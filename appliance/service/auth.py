@@ -1,17 +1,22 @@
-"""Who may write: the site token, the crew PIN, sessions for phones and failed-attempt limits."""
+"""Who may write: the site token, the crew PIN, sessions for phones, per-client failed-attempt
+limits and the same-origin check on every write."""
 
 from __future__ import annotations
 
+import hashlib
 import hmac
+import json
 import os
 import secrets
 import stat
 import threading
 import time
-from collections import defaultdict, deque
-from dataclasses import dataclass
+from collections import OrderedDict, deque
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+from urllib.parse import urlsplit
 
 from appliance.errors import BadInputError
 
@@ -72,61 +77,110 @@ def check_pin(pin: str, source: str = "crew PIN") -> str:
     return pin
 
 
+@dataclass
+class ClientRecord:
+    """One client's recent failures and its lock-out (wall-clock times, kept across restarts)."""
+
+    failures: list[float] = field(default_factory=list)
+    lockouts: int = 0  # lock-outs so far: the next one is twice as long
+    locked_until: float = 0.0
+    last: float = 0.0
+
+
 class Authenticator:
-    """Constant-time checks of the token / PIN / session; failures locked out per client and
-    globally, each lock-out twice as long as the one before (up to `max_lockout_s`)."""
+    """Constant-time checks of the token / PIN / session. Failures are limited per client
+    only: a client that fails `max_failures` times in `window_s` is locked out, each lock-out
+    twice the one before (up to `max_lockout_s`), so no number of guessing addresses can lock
+    another client out. At most `max_clients` clients are remembered (the ones whose lock-out
+    is over go first); with a keeper the records survive a restart."""
 
     def __init__(self, token: str | None, pin: str | None, max_failures: int = 5,
                  window_s: float = 60.0, lockout_s: float = 60.0,
-                 global_failures: int = 50, max_lockout_s: float = 3600.0) -> None:
+                 global_failures: int | None = None, max_lockout_s: float = 3600.0,
+                 max_clients: int = 4096, clock: Callable[[], float] = time.time) -> None:
+        del global_failures  # no longer used: a global lock-out let anyone lock every phone out
         self.token = token
         self.pin = check_pin(pin) if pin is not None else None
         self.max_failures = max_failures
         self.window_s = window_s
         self.lockout_s = lockout_s
-        self.global_failures = global_failures
         self.max_lockout_s = max_lockout_s
-        self._failures: dict[str, deque[float]] = defaultdict(deque)
-        self._locked_until: dict[str, float] = {}
-        self._lockouts: dict[str, int] = defaultdict(int)  # lock-outs so far, per key
-        self._sessions: dict[str, tuple[float, str]] = {}  # key -> (expiry, label)
+        self.max_clients = max_clients
+        self.clock = clock
+        self._clients: OrderedDict[str, ClientRecord] = OrderedDict()
+        self._sessions: OrderedDict[str, tuple[float, str]] = OrderedDict()  # key -> (expiry, label)
         self._session_no = 0
-        self.keeper: Any = None  # appliance.service.sessions.SessionKeeper: survive restarts
+        self._keeper: Any = None
         self._lock = threading.Lock()
-        self.lockout_log: list[tuple[str, float]] = []  # (who was locked out, for how long)
+        self.lockout_log: deque[tuple[str, float]] = deque(maxlen=1000)  # (client, seconds)
+
+    @property
+    def keeper(self) -> Any:
+        """appliance.service.sessions.SessionKeeper: sessions and lock-outs survive restarts."""
+        return self._keeper
+
+    @keeper.setter
+    def keeper(self, keeper: Any) -> None:
+        self._keeper = keeper
+        if keeper is None:
+            return
+        now = self.clock()
+        with self._lock:
+            for client, rec in keeper.lockouts(now - self._forget_after_s(), now):
+                self._clients[client] = rec
+            self._bound(now)
 
     @property
     def configured(self) -> bool:
         """Whether any credential exists (without one, writes are refused)."""
         return bool(self.token or self.pin)
 
+    def _forget_after_s(self) -> float:
+        """A client quiet this long starts again from a short lock-out."""
+        return max(self.window_s, 2 * self.max_lockout_s)
+
     def locked(self, client: str) -> float:
         """Seconds the client must wait, 0 when it may try."""
-        now = time.monotonic()
         with self._lock:
-            until = self._locked_until.get(client, 0.0)
-        return max(0.0, until - now)
+            rec = self._clients.get(client)
+        return max(0.0, rec.locked_until - self.clock()) if rec is not None else 0.0
 
-    def _count(self, key: str, limit: int, now: float) -> float:
-        """Record a failure under `key`; the lock-out in seconds when it reached `limit`."""
-        times = self._failures[key]
-        times.append(now)
-        while times and now - times[0] > self.window_s:
-            times.popleft()
-        if len(times) < limit:
-            return 0.0
-        times.clear()
-        wait = min(self.max_lockout_s, self.lockout_s * 2 ** self._lockouts[key])
-        self._lockouts[key] += 1
-        self._locked_until[key] = now + wait
-        self.lockout_log.append((key, wait))
-        return wait
+    def clients(self) -> int:
+        """How many clients are remembered (bounded by max_clients)."""
+        with self._lock:
+            return len(self._clients)
+
+    def _bound(self, now: float) -> None:
+        """Forget quiet clients, then the least recently seen unlocked ones, to max_clients."""
+        stale = [c for c, r in self._clients.items()
+                 if r.locked_until <= now and now - r.last > self._forget_after_s()]
+        for c in stale:
+            del self._clients[c]
+        while len(self._clients) > self.max_clients:
+            unlocked = next((c for c, r in self._clients.items() if r.locked_until <= now), None)
+            victim = unlocked if unlocked is not None else min(
+                self._clients, key=lambda c: self._clients[c].locked_until)
+            del self._clients[victim]
+            if self._keeper is not None:
+                self._keeper.forget_client(victim)
 
     def _fail(self, client: str, problem: str) -> AuthResult:
-        now = time.monotonic()
+        now = self.clock()
         with self._lock:
-            wait = max(self._count(client, self.max_failures, now),
-                       self._count("*", self.global_failures, now))
+            rec = self._clients.pop(client, None) or ClientRecord()
+            self._clients[client] = rec  # most recently seen last
+            rec.last = now
+            rec.failures = [t for t in rec.failures if now - t <= self.window_s] + [now]
+            wait = 0.0
+            if len(rec.failures) >= self.max_failures:
+                rec.failures = []
+                wait = min(self.max_lockout_s, self.lockout_s * 2 ** min(rec.lockouts, 30))
+                rec.lockouts += 1
+                rec.locked_until = now + wait
+                self.lockout_log.append((client, wait))
+            self._bound(now)
+            if self._keeper is not None:
+                self._keeper.save_client(client, rec)
         if wait > 0:
             return AuthResult(False, problem=f"{problem}; too many failed attempts",
                               retry_after_s=wait)
@@ -134,8 +188,9 @@ class Authenticator:
 
     def _succeeded(self, client: str) -> None:
         with self._lock:
-            self._failures.pop(client, None)
-            self._lockouts.pop(client, None)
+            found = self._clients.pop(client, None)
+        if found is not None and self._keeper is not None:
+            self._keeper.forget_client(client)
 
     def check(self, client: str, token: str | None = None, pin: str | None = None,
               session: str | None = None) -> AuthResult:
@@ -143,11 +198,6 @@ class Authenticator:
         wait = self.locked(client)
         if wait > 0:
             return AuthResult(False, problem="too many failed attempts", retry_after_s=wait)
-        if pin is not None and token is None:
-            wait = self.locked("*")  # a guessing campaign from many addresses stops all PINs
-            if wait > 0:
-                return AuthResult(False, problem="too many failed PIN attempts on this box",
-                                  retry_after_s=wait)
         if not (token or pin or session):
             return AuthResult(False, problem="credentials required (Bearer token, PIN or session)")
         if token is not None:
@@ -165,28 +215,90 @@ class Authenticator:
             return AuthResult(True, who=label)
         return self._fail(client, "unknown or expired session")
 
+    def pin_tag(self, session: str) -> str:
+        """Ties a session to the PIN it was made with: a new PIN makes every old session void
+        (the tag of a session cannot be checked, nor the PIN guessed, without the session id)."""
+        return hashlib.sha256(f"{self.pin or ''}\0{session}".encode()).hexdigest()[:32]
+
     def session_label(self, session: str) -> str | None:
         """Who a live session is (no failure is counted: the page asks this on load)."""
+        if not session:
+            return None
+        now = self.clock()
         with self._lock:
             found = next((v for k, v in self._sessions.items()
                           if hmac.compare_digest(k.encode(), session.encode())), None)
-        if found is None and self.keeper is not None and session:
-            kept = self.keeper.find(session)  # logged in before the service restarted
+        if found is None and self._keeper is not None:
+            kept = self._keeper.find(session, self.pin_tag(session))  # made before a restart
             if kept is not None:
-                found = (time.monotonic() + kept[0] - time.time(), kept[1])
+                found = kept
                 with self._lock:
                     self._sessions[session] = found
-        return found[1] if found is not None and found[0] > time.monotonic() else None
+        return found[1] if found is not None and found[0] > now else None
 
     def new_session(self, client: str = "") -> str:
         """A random session id for a phone that logged in with the PIN (audited by label)."""
         key = secrets.token_urlsafe(24)
-        now = time.monotonic()
+        now = self.clock()
         with self._lock:
             self._session_no += 1
             label = f"pin session {self._session_no}" + (f" ({client})" if client else "")
-            self._sessions = {k: v for k, v in self._sessions.items() if v[0] > now}
+            for k in [k for k, v in self._sessions.items() if v[0] <= now]:
+                del self._sessions[k]
             self._sessions[key] = (now + SESSION_TTL_S, label)
-        if self.keeper is not None:
-            self.keeper.save(key, label, time.time() + SESSION_TTL_S)
+            while len(self._sessions) > self.max_clients:
+                self._sessions.popitem(last=False)
+        if self._keeper is not None:
+            self._keeper.save(key, label, now + SESSION_TTL_S, self.pin_tag(key))
         return key
+
+    def end_session(self, session: str) -> bool:
+        """Log out: the session is gone here and in the keeper; True when it was live."""
+        with self._lock:
+            found = self._sessions.pop(session, None)
+        kept = self._keeper.delete(session) if self._keeper is not None and session else False
+        return found is not None or bool(kept)
+
+
+def same_origin(headers: dict[str, str], cookie: str = "fw_session") -> str | None:
+    """Why a state-changing request may come from another site's page, or None. A request
+    naming an origin (Origin, else Referer) must name this host; one naming none is refused
+    only when it rides on the session cookie alone (a browser always names the origin of a
+    page's POST; curl with a token or PIN header cannot be made to write by another page)."""
+    host = headers.get("host", "")
+    source = headers.get("origin") or headers.get("referer")
+    if source is None:
+        ambient = f"{cookie}=" in headers.get("cookie", "")
+        if ambient and "authorization" not in headers and "x-crew-pin" not in headers:
+            return "a write without Origin or Referer is refused (cross-site request?)"
+        return None
+    parts = urlsplit(source)
+    if source == "null" or not parts.netloc:
+        return f"a write from origin {source!r} is refused (cross-site)"
+    if parts.netloc.lower() != host.lower() or parts.scheme not in ("http", "https"):
+        return f"a write from {parts.scheme}://{parts.netloc} to {host} is refused (cross-site)"
+    return None
+
+
+class OriginCheck:
+    """ASGI middleware: every POST/PUT/PATCH/DELETE must come from the box's own page
+    (`same_origin`); SameSite cookies alone leave bodyless POSTs from other sites open."""
+
+    WRITES = frozenset({"POST", "PUT", "PATCH", "DELETE"})
+
+    def __init__(self, app: Any) -> None:
+        self.app = app
+
+    async def __call__(self, scope: dict[str, Any], receive: Any, send: Any) -> None:
+        if scope["type"] == "http" and scope.get("method") in self.WRITES:
+            headers = {k.decode("latin-1").lower(): v.decode("latin-1")
+                       for k, v in scope.get("headers") or []}
+            problem = same_origin(headers)
+            if problem is not None:
+                body = json.dumps({"error": problem}).encode()
+                await send({"type": "http.response.start", "status": 403,
+                            "headers": [(b"content-type", b"application/json"),
+                                        (b"content-length", str(len(body)).encode())]})
+                await send({"type": "http.response.body", "body": body})
+                return
+        await self.app(scope, receive, send)

@@ -57,8 +57,9 @@ class AuthSettings(_S):
                              "failures; each further one doubles")
     max_lockout_s: float = Field(3600.0, gt=0, le=86400, description="longest lock-out")
     global_failures: int = Field(50, ge=1, le=100000,
-                                 description="failed PINs per window from all clients together "
-                                 "before every PIN login is locked out")
+                                 description="no longer used: lock-outs are per client only, so "
+                                 "guessing addresses cannot lock every phone out (kept so that "
+                                 "existing site files validate)")
 
 
 class VirtualLedSettings(_S):

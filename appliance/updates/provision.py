@@ -1,9 +1,10 @@
 """Provision step: the box's trusted update keys (and revocations) and its TLS certificate.
 
 ``--trust-key office.pub`` copies an office public key into /etc/framewright/keys/ (named by
-its key id), ``--revoke-key ID`` adds a key id to keys/revoked, and on first run (or with
-``--rotate-tls``) /etc/framewright/tls/box.crt and box.key are made; the certificate's
-SHA-256 fingerprint is printed so that a crew phone can check it once (README).
+its key id), ``--revoke-key ID`` adds a key id to keys/revoked, and /etc/framewright/tls/
+holds the box's CA (ca.crt, ca.key root-only) and the server certificate it signs (box.crt,
+box.key), renewed when it nears expiry or the box's addresses change; the CA's SHA-256
+fingerprint is printed so that a crew phone can check it once (README).
 """
 
 from __future__ import annotations
@@ -22,13 +23,23 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--revoke-key", action="append", default=[],
                    help="a key id (16 hex digits) whose bundles are refused from now on")
     g.add_argument("--rotate-tls", action="store_true",
-                   help="make a new TLS certificate (phones must trust it again)")
+                   help="make a new CA and TLS certificate (phones must trust the box again); "
+                        "without it the certificate is renewed, by the same CA, 30 days "
+                        "before it expires or when the box's addresses change")
 
 
 def run(ctx: Provision) -> list[str]:
     """Keys and certificate (idempotent)."""
     from appliance.provision.fleet import _share_with_service
-    from appliance.service.tls import CERT_NAME, fingerprint, make_certificate
+    from appliance.service.tls import (
+        CA_CERT,
+        CERT_NAME,
+        KEY_NAME,
+        box_names,
+        expiry,
+        fingerprint,
+        renew,
+    )
     from appliance.updates.keys import REVOKED_FILE, key_id, load_public, read_revoked
 
     lines: list[str] = []
@@ -52,13 +63,17 @@ def run(ctx: Provision) -> list[str]:
         lines.append("no trusted update key yet: bundles are refused until "
                      "`framewright provision --trust-key office.pub`")
     tls = ctx.etc / "tls"
-    if (tls / CERT_NAME).exists() and not ctx.args.rotate_tls:
+    if ctx.args.rotate_tls:
+        for name in (CERT_NAME, CA_CERT):
+            (tls / name).unlink(missing_ok=True)
+    reason = renew(tls, names=box_names(ctx.args.hostname))
+    if reason is None:
         ctx.kept.append(tls / CERT_NAME)
     else:
-        host = ctx.args.hostname
-        cert, key_path = make_certificate(tls, names=[host, f"{host}.local", "localhost"])
-        _share_with_service(key_path)
-        ctx.changed.extend([cert, key_path])
-    lines.append(f"HTTPS certificate {ctx.on_box(tls / CERT_NAME)}: SHA-256 "
-                 f"{fingerprint(tls / CERT_NAME)}")
+        _share_with_service(tls / KEY_NAME)
+        ctx.changed.extend([tls / CERT_NAME, tls / KEY_NAME])
+        lines.append(f"HTTPS certificate made ({reason})")
+    lines.append(f"HTTPS certificate {ctx.on_box(tls / CERT_NAME)}, valid to {expiry(tls / CERT_NAME)}; "
+                 f"phones trust the box's CA once ({ctx.on_box(tls / CA_CERT)}, SHA-256 "
+                 f"{fingerprint(tls / CA_CERT)})")
     return lines

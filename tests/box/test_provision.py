@@ -86,11 +86,11 @@ def test_trusted_update_keys_revocation_and_the_https_certificate(tmp_path, caps
     etc = tmp_path / "etc/framewright"
     assert bytes.fromhex(kid) in TrustStore.load(etc / "keys").keys
     cert = etc / "tls/box.crt"
-    assert f"SHA-256 {fingerprint(cert)}" in out
+    assert f"SHA-256 {fingerprint(etc / 'tls/ca.crt')}" in out  # what phones trust once
     assert _mode(etc / "tls/box.key") in (0o600, 0o640)
     before = cert.read_bytes()
     assert _provision(tmp_path, "--revoke-key", kid) == 0
-    assert cert.read_bytes() == before  # kept: phones trusted this one
+    assert cert.read_bytes() == before  # kept: not expiring, same names
     assert bytes.fromhex(kid) in TrustStore.load(etc / "keys").revoked
     _provision(tmp_path, "--rotate-tls")
     assert cert.read_bytes() != before

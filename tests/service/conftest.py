@@ -57,7 +57,9 @@ def svc(tmp_path):
     loop.settings_site = "test cell"
     auth = Authenticator(TOKEN, PIN, max_failures=3, window_s=60, lockout_s=60)
     http = start_http(create_app(config, AppServices(loop, auth)), "127.0.0.1", 0)
-    client = httpx.Client(base_url=http.url, timeout=10, trust_env=False)
+    # as the box's own page sends it: writes carry the page's Origin (auth.OriginCheck)
+    client = httpx.Client(base_url=http.url, timeout=10, trust_env=False,
+                          headers={"Origin": http.url.rstrip("/")})
     os.environ.pop("NOTIFY_SOCKET", None)
     yield RunningService(loop, http, client, store)
     client.close()
