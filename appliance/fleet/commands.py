@@ -15,13 +15,16 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--port", type=int, default=None, help="override the page's port (0 = free)")
     p.set_defaults(func=_view)
     cmds = p.add_subparsers(dest="fleet_command", metavar="FLEET_COMMAND")
-    offer = cmds.add_parser("offer", help="offer a signed design bundle to one cell")
+    offer = cmds.add_parser("offer", help="offer a signed design bundle to cells")
     offer.add_argument("bundle", type=Path, help="a .fwb made by `framewright bundle create`")
-    offer.add_argument("--cell", required=True, help="SITE/CELL")
+    offer.add_argument("--cell", required=True, action="append", help="SITE/CELL (repeat)")
+    offer.add_argument("--expires-h", type=float, default=168.0,
+                       help="hours until the broker drops an offer no cell has answered")
     offer.add_argument("--config", type=Path, default=None, help="fleet view YAML")
     offer.add_argument("--timeout", type=float, default=10.0, help="seconds to wait for the broker")
     offer.set_defaults(func=_offer)
-    ca = cmds.add_parser("ca", help="create the fleet's CA (office side, keep ca.key safe)")
+    ca = cmds.add_parser("ca", help="create the fleet's CA and its empty revocation list "
+                         "(office side: ca.key never leaves the office)")
     ca.add_argument("--out", type=Path, required=True)
     ca.set_defaults(func=_ca)
     issue = cmds.add_parser("issue", help="a certificate signed by the fleet CA")
@@ -29,14 +32,23 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     issue.add_argument("--out", type=Path, required=True)
     who = issue.add_mutually_exclusive_group(required=True)
     who.add_argument("--cell", help="SITE/CELL: a box's client certificate (box.crt)")
-    who.add_argument("--office", action="store_true", help="the office's client certificate")
+    who.add_argument("--office", action="store_true", help="the office's client certificates: "
+                     "office.crt (the fleet page) and offer.crt (`fleet offer`)")
     who.add_argument("--broker", nargs="+", metavar="HOST", help="the broker's server certificate")
     issue.set_defaults(func=_issue)
-    sign = cmds.add_parser("sign", help="sign a box's box.csr with the fleet CA")
+    sign = cmds.add_parser("sign", help="sign a box's box.csr with the fleet CA (the subject is "
+                           "set here: <site>.<cell>, never an office name)")
     sign.add_argument("csr", type=Path)
     sign.add_argument("--ca", type=Path, required=True, help="folder with ca.key and ca.crt")
+    sign.add_argument("--cell", help="SITE/CELL the box is (the request must name the same)")
     sign.add_argument("--out", type=Path, required=True, help="the box.crt to write")
     sign.set_defaults(func=_sign)
+    revoke = cmds.add_parser("revoke", help="put a certificate on the CA's revocation list")
+    revoke.add_argument("cert", type=Path, help="the certificate (e.g. a lost box's box.crt)")
+    revoke.add_argument("--ca", type=Path, required=True, help="folder with ca.key and ca.crt")
+    revoke.add_argument("--out", type=Path, default=None,
+                        help="also write the list here (the broker's crlfile)")
+    revoke.set_defaults(func=_revoke)
     acl = cmds.add_parser("acl", help="the mosquitto ACL for a list of cells")
     acl.add_argument("--cell", action="append", required=True, help="SITE/CELL (repeat)")
     acl.add_argument("--out", type=Path, default=None, help="write here (default: stdout)")
@@ -82,9 +94,10 @@ def _view(args: argparse.Namespace) -> int:
 def _offer(args: argparse.Namespace) -> int:
     from appliance.fleet.offer import offer_bundle
 
-    site, cell = _cell(args.cell)
-    topic = offer_bundle(_load(args.config), args.bundle, site, cell, args.timeout)
-    print(f"{args.bundle}: offered to {site}/{cell} on {topic}")
+    cells = [_cell(c) for c in args.cell]
+    topics = offer_bundle(_load(args.config), args.bundle, cells, args.timeout,
+                          max(1, int(args.expires_h * 3600)))
+    print(f"{args.bundle}: offered on {', '.join(topics)}")
     return 0
 
 
@@ -97,13 +110,14 @@ def _ca(args: argparse.Namespace) -> int:
 
 
 def _issue(args: argparse.Namespace) -> int:
-    from appliance.fleet.broker import OFFICE_USER
+    from appliance.fleet.broker import OFFER_USER, OFFICE_USER
     from appliance.fleet.certs import box_user, issue
 
     if args.cell:
         issued = issue(args.ca, box_user(*_cell(args.cell)), args.out, "box")
     elif args.office:
         issued = issue(args.ca, OFFICE_USER, args.out, "office")
+        issue(args.ca, OFFER_USER, args.out, "offer")
     else:
         issued = issue(args.ca, args.broker[0], args.out, "broker", tuple(args.broker))
     print(json.dumps({"key": str(issued.key), "cert": str(issued.cert)}))
@@ -113,7 +127,18 @@ def _issue(args: argparse.Namespace) -> int:
 def _sign(args: argparse.Namespace) -> int:
     from appliance.fleet.certs import sign_csr
 
-    print(f"{sign_csr(args.ca, args.csr, args.out)}: signed (copy it and ca.crt to the box)")
+    cell = _cell(args.cell) if args.cell else None
+    print(f"{sign_csr(args.ca, args.csr, args.out, cell)}: signed (copy it and ca.crt to the box)")
+    return 0
+
+
+def _revoke(args: argparse.Namespace) -> int:
+    from appliance.fleet.certs import revoke
+
+    who, crl = revoke(args.ca, args.cert, args.out)
+    print(f"{args.cert}: {who} revoked; {crl} lists it (copy it to the broker's crlfile; "
+          "`systemctl reload mosquitto` refuses new connections, a restart also drops a "
+          "connected one)")
     return 0
 
 

@@ -49,32 +49,63 @@ def make_client(settings: BrokerSettings, client_id: str) -> Any:
 
 
 class MqttLink:
-    """One connection to the broker, kept up in the background."""
+    """One connection to the broker, kept up in the background.
+
+    Every paho callback runs guarded: paho re-raises a callback's exception, which ends its
+    network thread (the link would look connected and carry nothing). Here the exception is
+    logged with its traceback, counted (``callback_errors``, shown on /health) and the
+    message it came with is dropped; the link keeps running."""
 
     def __init__(self, settings: BrokerSettings, client_id: str,
                  subscriptions: tuple[str, ...] = (), on_message: OnMessage | None = None,
                  will: tuple[str, bytes] | None = None,
                  on_connect: Callable[[], None] | None = None,
-                 session_expiry_s: int = 0) -> None:
+                 session_expiry_s: int = 0,
+                 on_pre_connect: Callable[[], None] | None = None) -> None:
         self.settings = settings
         self.session_expiry_s = session_expiry_s
         self.client = make_client(settings, client_id)
         self.subscriptions = subscriptions
         self._on_message = on_message
         self._on_connect_hook = on_connect
+        self._on_pre_connect = on_pre_connect
         self.connected = threading.Event()
         self.last_error = ""
         self.connects = 0
-        self._acked: dict[int, Callable[[], None]] = {}
+        self.callback_errors = 0
+        self.last_callback_error = ""
+        self.refused = 0
+        self.last_refusal = ""
+        self._acked: dict[int, tuple[Callable[[], None], Callable[[int], None] | None]] = {}
+        self._early: dict[int, Any] = {}
         self._ack_lock = threading.Lock()
         if will is not None:
-            self.client.will_set(will[0], will[1], qos=1, retain=True)
-        self.client.on_connect = self._connected
-        self.client.on_disconnect = self._disconnected
-        self.client.on_message = self._message
-        self.client.on_publish = self._published
+            self.set_will(*will)
+        self.client.on_pre_connect = self._guard("pre_connect", self._pre_connect)
+        self.client.on_connect = self._guard("connect", self._connected)
+        self.client.on_disconnect = self._guard("disconnect", self._disconnected)
+        self.client.on_message = self._guard("message", self._message)
+        self.client.on_publish = self._guard("publish", self._published)
+
+    def set_will(self, topic: str, payload: bytes) -> None:
+        """The retained last will (used from the next connection on)."""
+        self.client.will_set(topic, payload, qos=1, retain=True)
+
+    def _guard(self, name: str, fn: Callable[..., None]) -> Callable[..., None]:
+        def guarded(*args: Any) -> None:
+            try:
+                fn(*args)
+            except Exception as exc:  # noqa: BLE001 - counted, logged, shown on /health
+                self.callback_errors += 1
+                self.last_callback_error = f"{name}: {type(exc).__name__}: {exc}"[:300]
+                log.exception("MQTT %s callback failed (link kept running)", name)
+        return guarded
 
     # -- paho callbacks (network thread) --------------------------------------------------
+    def _pre_connect(self, _client: Any, _userdata: Any) -> None:
+        if self._on_pre_connect is not None:
+            self._on_pre_connect()
+
     def _connected(self, client: Any, _userdata: Any, _flags: Any, reason: Any,
                    _props: Any = None) -> None:
         if getattr(reason, "is_failure", False):
@@ -105,8 +136,24 @@ class MqttLink:
                    _props: Any = None) -> None:
         with self._ack_lock:
             done = self._acked.pop(mid, None)
-        if done is not None and not getattr(reason, "is_failure", False):
-            done()
+            if done is None:
+                self._early[mid] = reason
+                if len(self._early) > 10_000:  # answers to publishes nobody waits for
+                    self._early.clear()
+        if done is not None:
+            self._answer(reason, done)
+
+    def _answer(self, reason: Any, done: tuple[Callable[[], None],
+                                               Callable[[int], None] | None]) -> None:
+        if getattr(reason, "is_failure", False):  # PUBACK reason >= 0x80: the broker refused
+            code = int(getattr(reason, "value", 0x80))
+            self.refused += 1
+            self.last_refusal = f"{reason} ({code:#04x})"
+            log.warning("MQTT broker refused a message: %s", self.last_refusal)
+            if done[1] is not None:
+                done[1](code)
+        else:
+            done[0]()
 
     # -- use ------------------------------------------------------------------------------
     def start(self) -> None:
@@ -131,23 +178,41 @@ class MqttLink:
                                          self.last_error or f"no answer in {timeout_s:g} s")
 
     def publish(self, topic: str, payload: bytes, retain: bool = False,
-                on_ack: Callable[[], None] | None = None) -> int:
-        """Hand one QoS 1 message to paho; ``on_ack`` runs when the broker acknowledged it."""
-        info = self.client.publish(topic, payload, qos=1, retain=retain)
-        if on_ack is not None:
+                on_ack: Callable[[], None] | None = None,
+                on_refused: Callable[[int], None] | None = None,
+                expiry_s: int | None = None) -> int:
+        """Hand one QoS 1 message to paho; ``on_ack`` runs when the broker acknowledged it,
+        ``on_refused`` (with the reason code) when it answered with a failure. The message
+        carries its sent time (user property ``sent``) and, with ``expiry_s``, an MQTT 5
+        message expiry after which the broker drops it undelivered."""
+        from paho.mqtt.packettypes import PacketTypes
+        from paho.mqtt.properties import Properties
+
+        props = Properties(PacketTypes.PUBLISH)
+        props.UserProperty = [("sent", f"{time.time():.3f}")]
+        if expiry_s is not None:
+            props.MessageExpiryInterval = max(1, int(expiry_s))
+        info = self.client.publish(topic, payload, qos=1, retain=retain, properties=props)
+        if on_ack is not None:  # never hold our lock inside paho (it calls back under its own)
             with self._ack_lock:
-                self._acked[info.mid] = on_ack
-            if info.is_published():  # acknowledged before we registered the callback
-                with self._ack_lock:
-                    done = self._acked.pop(info.mid, None)
-                if done is not None:
-                    done()
+                early = self._early.pop(info.mid, None)
+                if early is None:
+                    self._acked[info.mid] = (on_ack, on_refused)
+            if early is not None:  # the answer came before the callback was registered
+                self._answer(early, (on_ack, on_refused))
         return int(info.mid)
 
     def pending(self) -> int:
         """Messages handed to paho and not yet acknowledged."""
         with self._ack_lock:
             return len(self._acked)
+
+    def health(self) -> dict[str, Any]:
+        """Connection, callback errors and refusals for /health."""
+        return {"connected": self.connected.is_set(), "last_error": self.last_error,
+                "callback_errors": self.callback_errors,
+                "last_callback_error": self.last_callback_error,
+                "refused": self.refused, "last_refusal": self.last_refusal}
 
     def stop(self, status: tuple[str, bytes] | None = None, timeout_s: float = 2.0) -> None:
         """Say goodbye (a retained status) if connected, then disconnect cleanly."""

@@ -11,6 +11,8 @@ SCHEMA = "framewright.fleet/1"
 #: what a cell publishes (the HTTP API's documents, wrapped) and what it reads
 CELL_TOPICS = ("status", "state", "events", "plan", "metrics")
 OFFERED = "designs/offered"
+#: birth ("online", on connect) and death (the last will), retained, with the link's sequence
+LINK = "link"
 
 
 @dataclass(frozen=True)
