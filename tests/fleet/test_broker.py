@@ -4,7 +4,6 @@ certificates are refused on the broker."""
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 import pytest
