@@ -37,7 +37,8 @@ def test_the_box_makes_its_key_the_office_signs_and_provision_installs_it(
     assert "fleet sign box.csr --cell Hall-3/table2" in capsys.readouterr().out
     assert (folder / "box.key").stat().st_mode & 0o077 in (0, 0o040)
     assert (folder / "ca.crt").read_bytes() == ca_crt.read_bytes()
-    assert not list(root.rglob("ca.key"))
+    fleet_key = (ca_dir / "ca.key").read_bytes()  # the box's own HTTPS CA key may be there
+    assert not [p for p in root.rglob("*") if p.is_file() and p.read_bytes() == fleet_key]
     assert main(["fleet", "sign", str(folder / "box.csr"), "--ca", str(ca_dir), "--cell",
                  "Hall-3/table2", "--out", str(tmp_path / "box.crt")]) == 0
     assert _provision(root, "--fleet-cert", str(tmp_path / "box.crt")) == 0
