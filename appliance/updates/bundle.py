@@ -4,16 +4,18 @@ Layout (big-endian): ``FWB1`` | format u8 | key id 8 bytes | manifest length u32
 signature length u16 | manifest (JSON) | signature | payload files back to back in manifest
 order. The signature covers every byte before it (header and manifest); the manifest holds
 each payload file's size and SHA-256. A bundle is verified in that order — signature, then
-the manifest, then every payload digest — before any byte of the payload is parsed.
+the manifest (the signing key may sign its role; not expired; for this site or fleet and, when
+it names one, this device), then every payload digest — before any byte of the payload is
+parsed. Why this format and not TUF metadata: docs/updates-and-the-box.md.
 """
 
 from __future__ import annotations
 
+import datetime
 import hashlib
 import json
 import re
 import struct
-import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
@@ -32,8 +34,15 @@ MAX_MANIFEST = 64 * 1024
 MAX_BUNDLE = 256 * 1024 * 1024
 VERSION_RE = r"^[0-9]{1,9}(\.[0-9]{1,9}){0,3}$"
 NAME_RE = r"^[A-Za-z0-9][A-Za-z0-9._-]{0,119}$"
-Kind = Literal["design", "config", "package"]
-Role = Literal["design", "config", "package"]
+#: what a bundle carries; #: the file roles inside it
+Kind = Literal["design", "config", "package", "keys"]
+Role = Literal["design", "config", "package", "keys"]
+#: the key role that must sign each kind of bundle (a key signs only its roles: keys.py)
+KIND_ROLE: dict[str, str] = {"design": "design", "config": "config", "package": "software",
+                             "keys": "root"}
+SigningRole = Literal["root", "design", "config", "software", "model"]
+#: a bundle's life when `bundle create` is given no --expires
+DEFAULT_LIFE_DAYS = 30
 
 
 class _M(BaseModel):
@@ -45,6 +54,8 @@ class Target(_M):
 
     site: str | None = Field(None, min_length=1, max_length=80)
     fleet: str | None = Field(None, min_length=1, max_length=80)
+    device: str | None = Field(None, pattern=r"^[A-Za-z0-9][A-Za-z0-9._-]{0,79}$",
+                               description="and only the box provisioned with this device id")
 
     @model_validator(mode="after")
     def _one(self) -> Target:
@@ -69,6 +80,8 @@ class Manifest(_M):
     kind: Kind
     version: str = Field(..., pattern=VERSION_RE, description="dotted numbers, compared as such")
     created: str = Field(..., max_length=40, description="UTC, ISO 8601")
+    expires: str = Field(..., max_length=40, description="UTC, ISO 8601; refused after it")
+    role: SigningRole = Field(..., description="the key role that signed it (KIND_ROLE)")
     target: Target
     key_id: str = Field(..., pattern=r"^[0-9a-f]{16}$")
     files: tuple[PayloadFile, ...] = Field(..., min_length=1, max_length=16)
@@ -88,11 +101,34 @@ class Manifest(_M):
             raise ValueError("a config bundle holds exactly one site configuration")
         if self.kind != "package" and "package" in roles:
             raise ValueError("only a package bundle carries a .deb")
+        if self.kind == "keys" and roles != ["keys"]:
+            raise ValueError("a keys bundle holds exactly one key list")
+        if KIND_ROLE.get(self.kind) != self.role:
+            raise ValueError(f"a {self.kind} bundle is signed by a {KIND_ROLE.get(self.kind)} "
+                             f"key, not {self.role}")
+        parse_time(self.expires)
+        parse_time(self.created)
         return self
 
     def file(self, role: Role) -> PayloadFile | None:
         """The payload file with this role."""
         return next((f for f in self.files if f.role == role), None)
+
+
+def parse_time(text: str) -> datetime.datetime:
+    """A UTC time from ISO 8601 (a bare YYYY-MM-DD is that day's midnight UTC)."""
+    try:
+        when = datetime.datetime.fromisoformat(text.replace("Z", "+00:00"))
+    except ValueError:
+        raise ValueError(f"not an ISO 8601 time: {text!r}") from None
+    if when.tzinfo is None:
+        when = when.replace(tzinfo=datetime.timezone.utc)
+    return when.astimezone(datetime.timezone.utc)
+
+
+def iso(when: datetime.datetime) -> str:
+    """A UTC time as the manifest writes it."""
+    return when.astimezone(datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
 
 
 def version_key(version: str) -> tuple[int, ...]:
@@ -113,6 +149,7 @@ class Verified:
     payload: dict[str, bytes]
     sha256: str
     size: int
+    raw: bytes = b""  # the whole bundle, as signed (handed on to root's updater)
 
     def data(self, role: Role) -> bytes | None:
         """The bytes of the payload file with this role."""
@@ -121,12 +158,16 @@ class Verified:
 
 
 def pack(key: Ed25519PrivateKey | None, kind: Kind, version: str, target: Target,
-         files: list[tuple[str, Role, bytes]], note: str = "", created: str | None = None) -> bytes:
-    """A bundle's bytes; `key=None` makes an unsigned one (only tests and tools need that)."""
+         files: list[tuple[str, Role, bytes]], note: str = "", created: str | None = None,
+         expires: str | None = None, role: str | None = None) -> bytes:
+    """A bundle's bytes; `key=None` makes an unsigned one (only tests and tools need that).
+    `expires` defaults to DEFAULT_LIFE_DAYS after `created`; `role` to the kind's."""
     kid = key_id(key.public_key()) if key is not None else b"\0" * 8
+    made = parse_time(created) if created else datetime.datetime.now(datetime.timezone.utc)
     manifest = Manifest(
         kind=kind, version=version, target=target, key_id=kid.hex(), note=note,
-        created=created or time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        created=iso(made), role=role or KIND_ROLE[kind],  # type: ignore[arg-type]
+        expires=expires or iso(made + datetime.timedelta(days=DEFAULT_LIFE_DAYS)),
         files=tuple(PayloadFile(name=n, role=r, size=len(b), sha256=hashlib.sha256(b).hexdigest())
                     for n, r, b in files))
     body = json.dumps(manifest.model_dump(mode="json", exclude_none=True), sort_keys=True,
@@ -167,7 +208,7 @@ def _signed_manifest(data: bytes, name: str, trust: TrustStore) -> Manifest:
         raise BundleRefused(name, "tampered", "header lengths do not fit the file")
     end = HEADER.size + mlen
     try:
-        trust.check(kid, data[end:end + slen], data[:end])
+        roles = trust.check(kid, data[end:end + slen], data[:end])
     except ValueError as exc:
         reason = str(exc)
         detail = {"revoked_key": f"key {kid.hex()} is revoked on this box",
@@ -182,21 +223,34 @@ def _signed_manifest(data: bytes, name: str, trust: TrustStore) -> Manifest:
         raise BundleRefused(name, "malformed", f"manifest {where}: {first['msg']}") from None
     if manifest.key_id != kid.hex():
         raise BundleRefused(name, "tampered", "the manifest names another key")
+    if manifest.role not in roles:
+        raise BundleRefused(name, "wrong_role", f"key {kid.hex()} signs {', '.join(sorted(roles))}"
+                                                f" bundles, not {manifest.role}")
     return manifest
 
 
 def verify(source: Path | bytes, trust: TrustStore, *, site: str | None = None,
            fleet: str | None = None, installed: dict[str, str] | None = None,
-           max_bytes: int = MAX_BUNDLE, name: str | None = None) -> Verified:
+           max_bytes: int = MAX_BUNDLE, name: str | None = None, device: str | None = None,
+           now: datetime.datetime | None = None) -> Verified:
     """Verify a bundle (a path or its bytes); raises BundleRefused with the reason.
 
-    `site`/`fleet`: this box (None skips the target check); `installed`: kind -> the version
-    in force, and a bundle not newer than it is refused (anti-rollback).
+    `site`/`fleet`: this box (None skips the target check); `device`: this box's provisioned
+    device id (a bundle naming another, or any when the box has none, is refused);
+    `installed`: kind -> the version in force, and a bundle not newer than it is refused
+    (anti-rollback); `now`: the time the expiry is checked against.
     """
     label = name or (str(source) if isinstance(source, Path) else "bundle")
     data = _read(source, label, max_bytes)
     manifest = _signed_manifest(data, label, trust)
+    expires = parse_time(manifest.expires)
+    if (now or datetime.datetime.now(datetime.timezone.utc)) > expires:
+        raise BundleRefused(label, "expired", f"expired on {iso(expires)}")
     target = manifest.target
+    if target.device is not None and target.device != device:
+        here = f"device {device}" if device else "a box with no device id"
+        raise BundleRefused(label, "other_device", f"made for device {target.device}, this is "
+                                                   f"{here}")
     if site is not None or fleet is not None:
         if not ((target.site is not None and target.site == site)
                 or (target.fleet is not None and target.fleet == fleet)):
@@ -219,4 +273,4 @@ def verify(source: Path | bytes, trust: TrustStore, *, site: str | None = None,
         offset += f.size
     if offset != len(data):
         raise BundleRefused(label, "tampered", f"{len(data) - offset} bytes after the payload")
-    return Verified(manifest, payload, hashlib.sha256(data).hexdigest(), len(data))
+    return Verified(manifest, payload, hashlib.sha256(data).hexdigest(), len(data), data)

@@ -1,4 +1,12 @@
-"""Ed25519 keys: the office's signing key, and the box's trusted keys with a revocation list."""
+"""Ed25519 keys: the office's signing keys, and the box's trusted keys, each for its roles,
+with a revocation list; key lists delivered in-band, signed by a root key.
+
+A keys folder holds ``root-*.pub`` (root keys: they sign key lists only), ``<role>-*.pub``
+(a key for one role: design, config, software, model) and, from before roles, plain ``*.pub``
+(trusted for designs and site configurations only, never software), plus ``revoked``. Key lists
+(`keys` bundles, signed by a root key) add keys for roles, a new root key (rotation) and
+revocations; a box keeps them in its keysets folder and re-verifies the chain at every load.
+"""
 
 from __future__ import annotations
 
@@ -17,6 +25,9 @@ from appliance.errors import BadInputError
 #: the box's trusted keys (written by `framewright provision`)
 DEFAULT_KEYS_DIR = Path("/etc/framewright/keys")
 REVOKED_FILE = "revoked"
+ROLES = ("root", "design", "config", "software", "model")
+#: what a plain *.pub (a key trusted before roles existed) may sign
+LEGACY_ROLES = frozenset({"design", "config"})
 
 
 def key_id(public: Ed25519PublicKey) -> bytes:
@@ -25,10 +36,10 @@ def key_id(public: Ed25519PublicKey) -> bytes:
     return hashlib.sha256(raw).digest()[:8]
 
 
-def keygen(out: Path) -> tuple[Path, Path, str]:
-    """Write OUT/office.key (mode 600) and OUT/office.pub; refuses to overwrite a key."""
+def keygen(out: Path, name: str = "office") -> tuple[Path, Path, str]:
+    """Write OUT/NAME.key (mode 600) and OUT/NAME.pub; refuses to overwrite a key."""
     out.mkdir(parents=True, exist_ok=True)
-    key_path, pub_path = out / "office.key", out / "office.pub"
+    key_path, pub_path = out / f"{name}.key", out / f"{name}.pub"
     private = Ed25519PrivateKey.generate()
     pem = private.private_bytes(serialization.Encoding.PEM, serialization.PrivateFormat.PKCS8,
                                 serialization.NoEncryption())
@@ -79,34 +90,53 @@ def load_public(path: Path) -> Ed25519PublicKey:
     return key
 
 
+def role_of_file(path: Path) -> frozenset[str]:
+    """The roles a key file in a keys folder is trusted for, from its name."""
+    prefix = path.stem.split("-", 1)[0]
+    return frozenset({prefix}) if prefix in ROLES and "-" in path.stem else LEGACY_ROLES
+
+
 @dataclass
 class TrustStore:
-    """The public keys a box accepts bundles from, and the key ids it has revoked."""
+    """The public keys a box accepts bundles from (each for its roles), and revoked key ids."""
 
     keys: dict[bytes, Ed25519PublicKey] = field(default_factory=dict)
     revoked: set[bytes] = field(default_factory=set)
     source: str = ""
+    roles: dict[bytes, frozenset[str]] = field(default_factory=dict)
+    keys_version: str | None = None  # the newest key list applied
+
+    def add(self, key: Ed25519PublicKey, roles: frozenset[str] = LEGACY_ROLES) -> bytes:
+        """Trust a key for these roles (added to those it has)."""
+        kid = key_id(key)
+        self.keys[kid] = key
+        self.roles[kid] = self.roles.get(kid, frozenset()) | roles
+        return kid
 
     @classmethod
-    def load(cls, path: Path) -> TrustStore:
-        """A keys folder (*.pub and an optional `revoked` list) or a single .pub file."""
+    def load(cls, path: Path, keysets: Path | None = None) -> TrustStore:
+        """A keys folder (*.pub and an optional `revoked` list) or a single .pub file (trusted
+        for every role: a desk check), then the key lists kept in `keysets`."""
         trust = cls(source=str(path))
         if path.is_file():
-            key = load_public(path)
-            trust.keys[key_id(key)] = key
+            trust.add(load_public(path), frozenset(ROLES))
             return trust
         if not path.is_dir():
             raise BadInputError(path, "no such keys folder or public key")
         for pub in sorted(path.glob("*.pub")):
-            key = load_public(pub)
-            trust.keys[key_id(key)] = key
+            trust.add(load_public(pub), role_of_file(pub))
         revoked = path / REVOKED_FILE
         if revoked.exists():
             trust.revoked = read_revoked(revoked)
+        if keysets is not None and keysets.is_dir():
+            from appliance.updates.keysets import apply_kept
+
+            apply_kept(trust, keysets)
         return trust
 
-    def check(self, kid: bytes, signature: bytes, message: bytes) -> None:
-        """Raise ValueError('revoked_key'|'wrong_key'|'tampered') unless the signature holds."""
+    def check(self, kid: bytes, signature: bytes, message: bytes) -> frozenset[str]:
+        """The roles of the key when the signature holds; else ValueError('revoked_key'|
+        'wrong_key'|'tampered')."""
         if kid in self.revoked:
             raise ValueError("revoked_key")
         key = self.keys.get(kid)
@@ -116,6 +146,7 @@ class TrustStore:
             key.verify(signature, message)
         except InvalidSignature:
             raise ValueError("tampered") from None
+        return self.roles.get(kid, LEGACY_ROLES)
 
 
 def read_revoked(path: Path) -> set[bytes]:

@@ -11,6 +11,7 @@ from typing import Any
 from appliance.design.model import Design
 from appliance.updates.ledger import Ledger
 from appliance.updates.slots import Slots
+from appliance.updates.spool import Spool
 from appliance.updates.staging import Updates
 
 
@@ -70,6 +71,10 @@ def attach(config: Any, base: Path, build: Callable[[Any, Design, Path], Any],
     updates.switch = switch
     slots = running_slots(settings)
     updates.slots = slots
+    updates.up_parts = lambda: up_parts(loop.health)
+    trial = SoftwareTrial(slots, updates.spool, loop.event) if slots is not None else None
+    if slots is not None:
+        record_rollback(updates, slots)
     updates.adopt(loop.design_version, loop.services.design, str(config.design))
     pending = updates.ledger.by_status("pending")
     if pending:
@@ -96,8 +101,8 @@ def attach(config: Any, base: Path, build: Callable[[Any, Design, Path], Any],
     def after_cycle() -> None:
         healthy = loop.health.overall() == "ok"
         updates.after_cycle(healthy=healthy)
-        if slots is not None:
-            software_health(slots, healthy, loop.event, updates.restart)
+        if trial is not None:
+            trial.after_cycle(loop.health)
 
     return UpdateHooks(updates, between, after_cycle, poll, safe_point)
 
@@ -109,16 +114,79 @@ def running_slots(settings: Any) -> Slots | None:
     return slots if slots.current_link.is_symlink() else None
 
 
-def software_health(slots: Slots, healthy: bool, event: Callable[..., None],
-                    restart: Callable[[str], None]) -> None:
-    """A release on trial: good after N healthy cycles, rolled back when overdue."""
-    if slots.overdue():
+class SoftwareTrial:
+    """The running release judged on software health alone: the loop ran N cycles and the
+    parts that were up before the switch (slots.json `expect_up`: camera, cobots, ...) are up
+    again. Design attention (a pending design, a refused bundle) does not count against it.
+    The verdict goes to root through the spool; root marks good or rolls back."""
+
+    def __init__(self, slots: Slots, spool: Spool, event: Callable[..., None]) -> None:
+        self.slots, self.spool, self.event = slots, spool, event
+        self.cycles = 0
+        self.asked = False
         state = slots.state()
-        target = slots.rollback(f"not healthy within {slots.deadline_s:g} s")
-        event("update", "attention", f"software {state.trying} rolled back to {target}: not "
-              f"healthy within {slots.deadline_s:g} s")
-        if target is not None:
-            restart(target)
-    elif healthy and slots.healthy_cycle():
-        event("update", "info", f"software {slots.current()} marked good after "
-              f"{slots.good_after_cycles} healthy cycles")
+        self.version = state.trying if state.trying == slots.current() else None
+        self.expect_up = list(state.expect_up or [])
+
+    def after_cycle(self, health: Any) -> None:
+        """One loop cycle ran; `health` is the loop's Health."""
+        if self.version is None or self.asked:
+            return
+        if self.slots.overdue():
+            self.asked = True
+            reason = f"not healthy within {self.slots.deadline_s:g} s"
+            self.spool.request("rollback", self.version, reason=reason)
+            self.event("update", "attention", f"software {self.version}: {reason}; asked "
+                       "for a rollback")
+            return
+        missing = software_problems(health, self.expect_up)
+        if missing:
+            self.cycles = 0
+            return
+        self.cycles += 1
+        if self.cycles >= self.slots.good_after_cycles:
+            self.asked = True
+            self.spool.request("good", self.version)
+            self.event("update", "info", f"software {self.version} healthy for "
+                       f"{self.cycles} cycles: asked root to mark it good")
+
+
+def software_problems(health: Any, expect_up: list[str]) -> list[str]:
+    """What keeps the running release from being good: a critical part down, or a part that
+    was up before the switch not up now (attention lines do not count)."""
+    from appliance.service.health import CRITICAL
+
+    parts = health.parts
+    down = [n for n, p in parts.items() if n in CRITICAL and p.status == "down"]
+    lost = [n for n in expect_up if n not in parts or parts[n].status not in ("ok", "degraded")]
+    return down + [n for n in lost if n not in down]
+
+
+def up_parts(health: Any) -> list[str]:
+    """The parts that are up now (recorded at a switch, expected up again after it)."""
+    return sorted(n for n, p in health.parts.items() if p.status == "ok")
+
+
+def record_rollback(updates: Updates, slots: Slots) -> None:
+    """A rollback root made (boot counter, deadline, OnFailure=) goes into the ledger once."""
+    state = slots.state()
+    if not state.last_rollback or state.rolled_back_at is None:
+        return
+    key = f"rollback:{state.rolled_back_at}"
+    if updates.ledger.seen(key) is not None:
+        return
+    version, _, reason = state.last_rollback.partition(": ")
+    tried = None
+    for entry in updates.ledger.entries():
+        if entry.kind == "package" and entry.version == version and entry.status == "active":
+            tried = entry
+            updates.ledger.set_status(entry.id, "refused", f"rolled back: {reason}")
+        elif entry.kind == "package" and entry.version == state.good and \
+                entry.status == "inactive":
+            updates.ledger.activate(entry.id, None, "rollback")
+    if tried is None:  # not accepted through the ledger (a switch made by root by hand)
+        updates.ledger.add("package", version, "rollback", "", "refused",
+                           problem=f"rolled back: {reason}")
+    updates.ledger.remember(key, "recorded")
+    updates.event("update", "attention", f"software {version} was rolled back to "
+                  f"{state.good}: {reason}")

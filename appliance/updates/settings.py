@@ -28,6 +28,14 @@ class UpdateSettings(BaseModel):
     model_config = ConfigDict(extra="forbid", title="Field updates")
 
     keys_dir: Path = Field(DEFAULT_KEYS_DIR, description="trusted *.pub keys and `revoked`")
+    keysets_dir: Path | None = Field(None, description="key lists received in-band (keys "
+                                     "bundles); default: `keysets` next to the store")
+    spool_dir: Path | None = Field(None, description="requests to root's updater (software "
+                                   "bundles, switch, good, rollback); default: `spool` next to "
+                                   "the store")
+    device_id_file: Path = Field(Path("/etc/framewright/device-id"),
+                                 description="this box's device id (`framewright provision`); "
+                                 "a bundle made for another device is refused")
     fleet: str | None = Field(None, max_length=80, description="fleet bundles this box accepts")
     max_bundle_mb: int = Field(256, ge=1, le=4096, description="largest bundle accepted")
     import_limits: ImportLimits = Field(default_factory=ImportLimits)

@@ -6,10 +6,16 @@ Layout under the prefix (default /opt/framewright): ``releases/<version>/`` (the
 requirements.lock with no index; a release without a requirements.lock, as the tests' tiny
 packages, gets no venv), ``current`` -> ``releases/<version>`` (the unit's ExecStart= runs
 ``current/venv/bin/framewright``), and ``slots.json``: the
-release being tried, its boot counter and deadline, the last good one. A release on trial
-must reach READY and N healthy cycles before its deadline; `boot()` (ExecStartPre=) counts
-each start and rolls back when the counter runs out or the deadline has passed, and the
-unit's OnFailure= runs `framewright update rollback` when systemd gives up.
+release being tried, its boot counter and deadline, the last good one and the software floor.
+
+Everything here is root's: the service never writes under the prefix. It asks for a change
+through its spool (appliance/updates/spool.py) and the root helper (`framewright update
+apply`, framewright-updater.service) calls `install`, `switch`, `mark_good` and `rollback`.
+`switch` writes the trial state durably before `current` moves, so a power cut between the
+two still leaves a release that is on trial; `boot()` (ExecStartPre=+, root) counts each start
+and rolls back when the counter runs out or the deadline has passed, and the unit's OnFailure=
+runs `framewright update rollback` when systemd gives up. The floor (the highest release ever
+marked good) is never undercut except by a switch that names the older version (audited).
 """
 
 from __future__ import annotations
@@ -44,6 +50,10 @@ class SlotState:
     deadline: float | None = None
     healthy_cycles: int = 0
     last_rollback: str | None = None
+    rolled_back_at: float | None = None
+    floor: str | None = None  # no release older than this without an explicit downgrade
+    expect_up: list[str] | None = None  # parts up before the switch: up again to be good
+    downgrade_by: str | None = None  # who asked for the release on trial below the floor
 
 
 class Slots:
@@ -68,14 +78,16 @@ class Slots:
             raise SlotError(f"{self.state_file}: unreadable slot state: {exc}") from None
 
     def _save(self, state: SlotState) -> None:
+        """slots.json replaced durably: the file and then its folder are fsynced."""
         self.prefix.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(dir=self.prefix, prefix=".slots-")
-        os.fchmod(fd, 0o644)  # written by root (ExecStartPre=, postinst), read by the service
+        os.fchmod(fd, 0o644)  # written by root (helper, ExecStartPre=, postinst), read by all
         with os.fdopen(fd, "w", encoding="utf-8") as f:
             json.dump(asdict(state), f)
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, self.state_file)
+        fsync_dir(self.prefix)
 
     def current(self) -> str | None:
         """The release `current` points at."""
@@ -176,11 +188,13 @@ class Slots:
             tmp.unlink()
         os.symlink(Path("releases") / version, tmp)
         os.replace(tmp, self.current_link)
+        fsync_dir(self.prefix)
 
     def adopt(self, version: str) -> None:
-        """Make an installed release the good one in force (first install, tests)."""
+        """Make an installed release the good one in force (root's dpkg, first install, tests);
+        the floor follows it (root installing a package is the explicit action)."""
         self._point(version)
-        self._save(SlotState(good=version))
+        self._save(SlotState(good=version, floor=version))
 
     def adopt_package(self, version: str) -> str:
         """After dpkg installed release VERSION: make it current, unless a newer release that
@@ -192,15 +206,49 @@ class Slots:
         self.adopt(version)
         return version
 
-    def switch(self, version: str) -> SlotState:
-        """Put a release on trial: `current` points at it, the good one is kept to return to."""
+    def floor(self) -> str | None:
+        """The lowest release this box may switch to without an explicit downgrade."""
         state = self.state()
+        return state.floor or state.good
+
+    def below_floor(self, version: str) -> str | None:
+        """The floor, when `version` is older than it (else None)."""
+        floor = self.floor()
+        return floor if floor and version_key(version) < version_key(floor) else None
+
+    def switch(self, version: str, expect_up: list[str] | None = None,
+               downgrade_by: str | None = None) -> SlotState:
+        """Put a release on trial: the trial state is written (durably) first, then `current`
+        points at it; the good one is kept to return to. A release below the floor needs
+        `downgrade_by` (who asked for it, by name of the version)."""
+        if version not in self.versions():
+            raise SlotError(f"release {version} is not installed under {self.releases}")
+        state = self.state()
+        floor = self.below_floor(version)
+        if floor is not None and not downgrade_by:
+            raise BundleRefused(f"release {version}", "floor", f"older than the software floor "
+                                f"{floor}; a downgrade must name the version")
         previous = state.good or self.current()
-        self._point(version)
         state = SlotState(good=previous, trying=version, previous=previous, boots=0,
-                          deadline=time.time() + self.deadline_s)
+                          deadline=time.time() + self.deadline_s,
+                          floor=version if floor else state.floor or previous,
+                          expect_up=sorted(expect_up or []),
+                          downgrade_by=downgrade_by if floor else None,
+                          last_rollback=state.last_rollback, rolled_back_at=state.rolled_back_at)
         self._save(state)
+        self._point(version)
         return state
+
+    def mark_good(self, version: str) -> bool:
+        """The release on trial passed its software health check: good, and the floor rises."""
+        state = self.state()
+        if state.trying != version or self.current() != version or self.overdue():
+            return False
+        floor = state.floor if state.floor and version_key(state.floor) > version_key(version) \
+            and not state.downgrade_by else version
+        self._save(SlotState(good=version, floor=floor, last_rollback=state.last_rollback,
+                             rolled_back_at=state.rolled_back_at))
+        return True
 
     def rollback(self, reason: str) -> str | None:
         """Back to the last good release; returns it (None when there is nothing to go to)."""
@@ -209,7 +257,9 @@ class Slots:
         if target is None or target == self.current() and state.trying is None:
             return None
         self._point(target)
-        self._save(SlotState(good=target, last_rollback=f"{state.trying}: {reason}"))
+        self._save(SlotState(good=target, floor=state.floor if not state.downgrade_by else
+                             target, last_rollback=f"{state.trying}: {reason}",
+                             rolled_back_at=time.time()))
         return target
 
     # -- boot and health -------------------------------------------------------------------
@@ -219,10 +269,13 @@ class Slots:
         state = self.state()
         if state.trying is None:
             return None
+        if self.current() != state.trying and state.boots < self.max_boots \
+                and state.trying in self.versions():
+            self._point(state.trying)  # a switch cut short after its trial state was written
         if state.boots >= self.max_boots:
             reason = f"did not become healthy in {self.max_boots} starts"
         elif state.deadline is not None and time.time() > state.deadline:
-            reason = f"not healthy within {self.deadline_s:g} s"
+            reason = "not healthy before its deadline"
         else:
             state.boots += 1
             self._save(state)
@@ -230,22 +283,17 @@ class Slots:
         self.rollback(reason)
         return reason
 
-    def healthy_cycle(self) -> bool:
-        """Count a healthy cycle of the release on trial; True when this made it good."""
-        state = self.state()
-        if state.trying is None:
-            return False
-        if state.deadline is not None and time.time() > state.deadline:
-            return False
-        state.healthy_cycles += 1
-        if state.healthy_cycles >= self.good_after_cycles:
-            self._save(SlotState(good=state.trying))
-            return True
-        self._save(state)
-        return False
-
     def overdue(self) -> bool:
         """Whether the release on trial has passed its deadline without becoming good."""
         state = self.state()
         return state.trying is not None and state.deadline is not None and \
             time.time() > state.deadline
+
+
+def fsync_dir(folder: Path) -> None:
+    """Make a rename or a new file in `folder` durable."""
+    fd = os.open(folder, os.O_RDONLY | os.O_DIRECTORY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)

@@ -19,11 +19,12 @@ from appliance.design.model import Design, parse_design
 from appliance.errors import BadInputError
 from appliance.updates.bundle import Verified, verify, version_key
 from appliance.updates.checks import design_problems
-from appliance.updates.errors import BundleRefused, UpdateError
+from appliance.updates.errors import BundleRefused, DowngradeRefused, UpdateError
 from appliance.updates.keys import TrustStore
 from appliance.updates.ledger import Entry, Ledger
 from appliance.updates.settings import UpdateSettings
 from appliance.updates.slots import Slots
+from appliance.updates.spool import Spool
 from appliance.updates.worker import import_limited
 
 log = logging.getLogger(__name__)
@@ -33,15 +34,6 @@ EventFn = Callable[..., None]
 SwitchFn = Callable[[Design, str], int]
 ATTENTION_REFUSED = "update-refused"
 ATTENTION_PENDING = "update-pending"
-
-
-#: exit status that asks systemd (Restart=on-failure) to start the service again
-RESTART_EXIT = 75
-
-
-def _exit_for_restart(version: str) -> None:
-    """Leave the loop so that systemd starts the new release (the loop's finally cleans up)."""
-    raise SystemExit(RESTART_EXIT)
 
 
 @dataclass
@@ -58,17 +50,20 @@ class Updates:
     def __init__(self, settings: UpdateSettings, ledger: Ledger, *, site: str,
                  event: EventFn, team: Any = None, design_settings: dict[str, Any] | None = None,
                  attention: Callable[[str, str | None], None] | None = None,
-                 trust: TrustStore | None = None) -> None:
+                 trust: TrustStore | None = None, keysets: Path | None = None) -> None:
         self.settings, self.ledger, self.site = settings, ledger, site
+        self.keysets = settings.keysets_dir or keysets or ledger.path.parent / "keysets"
+        self.spool = Spool(settings.spool_dir or ledger.path.parent / "spool")
+        #: the parts up now (recorded with a software switch; they must be up again)
+        self.up_parts: Callable[[], list[str]] = list
         self.event, self.team = event, team
         self.design_settings = design_settings or {}
         self.attention = attention or (lambda key, message: None)
         self._trust = trust
-        self._queue: queue.Queue[tuple[int, str]] = queue.Queue()
+        self._queue: queue.Queue[tuple[int, str, str | None]] = queue.Queue()
         self._lock = threading.Lock()  # one bundle staged at a time
         self.switch: SwitchFn | None = None
         self.slots: Slots | None = None  # software releases, when the box runs from slots
-        self.restart: Callable[[str], None] = _exit_for_restart
 
     # -- trust and versions ----------------------------------------------------------------
     def trust(self) -> TrustStore:
@@ -76,7 +71,7 @@ class Updates:
         if self._trust is not None:
             return self._trust
         try:
-            return TrustStore.load(self.settings.keys_dir)
+            return TrustStore.load(self.settings.keys_dir, self.keysets)
         except BadInputError as exc:
             log.error("no trusted keys: %s", exc.one_line())
             return TrustStore(source=str(self.settings.keys_dir))
@@ -84,7 +79,7 @@ class Updates:
     def installed(self) -> dict[str, str]:
         """kind -> the highest version staged so far (bundles not newer are refused)."""
         out = {}
-        for kind in ("design", "config", "package"):
+        for kind in ("design", "config", "package", "keys"):
             top = self.ledger.highest(kind)
             if top is not None:
                 out[kind] = top
@@ -94,9 +89,18 @@ class Updates:
             out["package"] = running
         return out
 
+    def device_id(self) -> str | None:
+        """This box's provisioned device id (None before `framewright provision`)."""
+        try:
+            return self.settings.device_id_file.read_text(encoding="utf-8").strip() or None
+        except OSError:
+            return None
+
     def verify(self, source: Path | bytes, name: str | None = None) -> Verified:
-        """Verify a bundle against this box's keys, site and fleet (not yet the version)."""
+        """Verify a bundle against this box's keys, site, fleet and device (not yet the
+        version)."""
         return verify(source, self.trust(), site=self.site, fleet=self.settings.fleet,
+                      device=self.device_id(),
                       max_bytes=self.settings.max_bundle_mb * 1024 * 1024, name=name)
 
     # -- receiving -------------------------------------------------------------------------
@@ -114,7 +118,10 @@ class Updates:
             raise
 
     def stage(self, verified: Verified, origin: str, name: str = "bundle") -> Staged:
-        """Hold a verified design bundle as pending (import in a worker, then the checks)."""
+        """Hold a verified design bundle as pending (import in a worker, then the checks);
+        a key list is put in force, a software release handed to root's updater."""
+        if verified.manifest.kind == "keys":
+            return self._stage_keys(verified, origin, name)
         with self._lock:
             known = self.ledger.find_bundle(verified.sha256)
             m = verified.manifest
@@ -147,18 +154,45 @@ class Updates:
                    {"entry": entry.id, "version": m.version, "origin": origin})
         return Staged(entry)
 
+    def _stage_keys(self, verified: Verified, origin: str, name: str) -> Staged:
+        """A key list signed by a root key: kept, in force at once (the next bundle checked
+        uses it), listed in the ledger."""
+        from appliance.updates import keysets
+
+        with self._lock:
+            m = verified.manifest
+            known = self.ledger.find_bundle(verified.sha256)
+            if known is not None:
+                return Staged(known, again=True)
+            floor = self.trust().keys_version
+            if floor is not None and version_key(m.version) <= version_key(floor):
+                raise BundleRefused(name, "older", f"key list version {m.version} is not newer "
+                                                   f"than the one in force ({floor})")
+            found = keysets.read_key_list(verified, name)
+            keysets.keep(self.keysets, verified, verified.raw)
+            entry = self.ledger.add("keys", m.version, origin, verified.sha256, "active",
+                                    note=keysets.describe(found))
+        self.event("update", "info", f"{name}: key list version {m.version} in force: "
+                   f"{keysets.describe(found)}", {"entry": entry.id, "origin": origin})
+        return Staged(entry)
+
     def _stage_package(self, verified: Verified, origin: str, name: str) -> Staged:
-        """Unpack a software release into its slot and hold it as pending."""
+        """Hand a software release to root (the spool) to unpack; held as pending."""
         if self.slots is None:
             raise BundleRefused(name, "malformed", "this box does not run from software slots")
         m = verified.manifest
-        version = self.slots.install(verified, name)
-        entry = self.ledger.add("package", version, origin, verified.sha256, "pending",
+        floor = self.slots.below_floor(m.version)
+        if floor is not None:
+            raise BundleRefused(name, "floor", f"software {m.version} is older than the floor "
+                                               f"{floor}")
+        self.spool.install(verified.raw, verified.sha256)
+        entry = self.ledger.add("package", m.version, origin, verified.sha256, "pending",
                                 frame_id=None, note=m.note or None)
-        self.attention(ATTENTION_PENDING, f"software {version} from {origin} waits for the "
+        self.attention(ATTENTION_PENDING, f"software {m.version} from {origin} waits for the "
                        "crew to accept it (the service restarts into it)")
-        self.event("update", "info", f"{name}: software {version} installed in its slot, "
-                   "waiting for acceptance", {"entry": entry.id, "version": version})
+        self.event("update", "info", f"{name}: software {m.version} handed to the updater "
+                   "for its slot, waiting for acceptance", {"entry": entry.id,
+                                                             "version": m.version})
         return Staged(entry)
 
     def _import(self, verified: Verified, name: str) -> Design:
@@ -184,16 +218,30 @@ class Updates:
         self.event("update", "attention", line, {"reason": exc.reason, "origin": origin})
 
     # -- activation (requests from any thread, applied on the loop thread) -----------------
-    def accept(self, entry_id: int, who: str) -> Entry:
-        """Queue an entry for activation at the next safe point (crew accept or re-activate)."""
+    def accept(self, entry_id: int, who: str, downgrade: str | None = None) -> Entry:
+        """Queue an entry for activation at the next safe point (crew accept or re-activate).
+        Software older than the floor needs `downgrade` naming its version (audited)."""
         entry = self.ledger.get(entry_id)
         if entry is None or entry.kind not in ("design", "package"):
             raise BadInputError("update", f"no design or software entry {entry_id}")
         if entry.status not in ("pending", "inactive", "active"):
             raise BadInputError("update", f"entry {entry_id} is {entry.status}; it cannot be "
                                           "activated")
-        self._queue.put((entry_id, who))
+        if entry.kind == "package":
+            self._check_software(entry, downgrade)
+        self._queue.put((entry_id, who, downgrade))
         return entry
+
+    def _check_software(self, entry: Entry, downgrade: str | None) -> None:
+        if self.slots is None:
+            raise BadInputError("update", "this box does not run from software slots")
+        if entry.version not in self.slots.versions():
+            raise BadInputError("update", f"software {entry.version} is not unpacked yet (or "
+                                          "the updater refused it: see its outcomes)")
+        floor = self.slots.below_floor(entry.version)
+        if floor is not None and downgrade != entry.version:
+            raise DowngradeRefused("update", f"software {entry.version} is older than the "
+                                   f"floor {floor}; a downgrade must name the version")
 
     def decline(self, entry_id: int, who: str) -> Entry:
         """The crew turns a pending design down; it stays listed as refused."""
@@ -220,18 +268,19 @@ class Updates:
     def safe_point(self, idle: bool) -> Entry | None:
         """Between cycles: apply one queued activation, or auto-activate when idle."""
         try:
-            entry_id, who = self._queue.get_nowait()
+            entry_id, who, downgrade = self._queue.get_nowait()
         except queue.Empty:
             pending = self.ledger.by_status("pending")
             if not (self.settings.auto_activate and idle and pending):
                 return None
-            entry_id, who = pending[-1].id, "auto (no job in progress)"
+            entry_id, who, downgrade = pending[-1].id, "auto (no job in progress)", None
+        entry = self.ledger.get(entry_id)
+        if entry is not None and entry.kind == "package":
+            return self._activate_package(entry, who, downgrade)
         return self._activate(entry_id, who)
 
     def _activate(self, entry_id: int, who: str) -> Entry | None:
         entry = self.ledger.get(entry_id)
-        if entry is not None and entry.kind == "package":
-            return self._activate_package(entry, who)
         data = self.ledger.design(entry_id)
         if entry is None or data is None or self.switch is None:
             return None
@@ -252,16 +301,20 @@ class Updates:
                    {"entry": entry_id, "design_version": version, "who": who})
         return self.ledger.get(entry_id)
 
-    def _activate_package(self, entry: Entry, who: str) -> Entry | None:
+    def _activate_package(self, entry: Entry, who: str, downgrade: str | None) -> Entry | None:
+        """Ask root to put the release on trial (root restarts the service into it)."""
         if self.slots is None:
             return None
-        self.slots.switch(entry.version)
-        self.ledger.activate(entry.id, None, who)
+        self.spool.request("switch", entry.version, who=who, expect_up=self.up_parts(),
+                           downgrade=downgrade)
+        self.ledger.activate(entry.id, None, who + (f" (downgrade to {downgrade})"
+                                                    if downgrade else ""))
         self._pending_attention()
-        self.event("update", "info", f"software {entry.version} accepted by {who}: restarting "
-                   f"into it (rolled back unless healthy within {self.slots.deadline_s:g} s)",
-                   {"entry": entry.id, "who": who})
-        self.restart(entry.version)
+        self.event("update", "attention" if downgrade else "info",
+                   f"software {entry.version} accepted by {who}"
+                   f"{' as a downgrade below the floor' if downgrade else ''}: the updater "
+                   f"restarts into it (rolled back unless healthy within "
+                   f"{self.slots.deadline_s:g} s)", {"entry": entry.id, "who": who})
         return self.ledger.get(entry.id)
 
     def _pending_attention(self) -> None:

@@ -1,7 +1,10 @@
-"""Software updates: a signed bundle holding a real .deb (built with dpkg-deb) is installed into
-an inactive slot, `current` switches atomically, and a release that does not become healthy
-is rolled back: by its boot counter (the service as a real process under a systemd-like
-restart loop) or by its deadline."""
+"""Software updates: a signed bundle holding a real .deb (built with dpkg-deb) goes through
+the service's spool to root's updater, which re-verifies it and unpacks it into an inactive
+slot; a switch writes the trial state before `current` moves; a release is marked good on
+software health only (the loop ran, the parts up before are up again; a pending design does
+not count), and one that does not get there is rolled back: by its boot counter (the service
+as a real process under a systemd-like restart loop) or by its deadline. The floor refuses
+older software, also on accept."""
 
 from __future__ import annotations
 
@@ -13,27 +16,41 @@ from pathlib import Path
 
 import pytest
 
-from appliance.updates.bundle import Target, pack
-from appliance.updates.errors import BundleRefused, SlotError
-from appliance.updates.keys import load_private
+from appliance.updates.bundle import Target, pack, verify
+from appliance.updates.errors import BundleRefused, DowngradeRefused, SlotError
+from appliance.updates.keys import TrustStore, load_private
 from appliance.updates.ledger import Ledger
+from appliance.updates.service import record_rollback
 from appliance.updates.settings import UpdateSettings
 from appliance.updates.slots import Slots
+from appliance.updates.spool import Box, apply
 from appliance.updates.staging import Updates
 from tests.updates.conftest import SITE
 
 REPO = Path(__file__).resolve().parents[2]
 pytestmark = pytest.mark.skipif(shutil.which("dpkg-deb") is None, reason="needs dpkg-deb")
 
-#: the release's service: a real process that counts healthy cycles, or fails to start
-GOOD = """\
+#: the release's service: a real process that runs three loop cycles with a design waiting
+#: for the crew (attention) and reports its software health through the spool
+SERVICE = """\
 import sys
+from appliance.service.health import Health
+from appliance.updates.service import SoftwareTrial
 from appliance.updates.slots import Slots
+from appliance.updates.spool import Spool
 slots = Slots(sys.argv[1], good_after_cycles=3)
+health = Health()
+health.booting = False
+health.ok("store"); health.ok("design")
+health.raise_attention("update-pending", "design version 7 waits for the crew to accept it")
+{camera}
+trial = SoftwareTrial(slots, Spool(sys.argv[2]), lambda *a, **k: None)
 for _ in range(3):
-    slots.healthy_cycle()
-print("READY", slots.current())
+    trial.after_cycle(health)
+print("READY", slots.current(), "asked" if trial.asked else "not asked")
 """
+GOOD = SERVICE.format(camera='health.ok("camera")')
+NO_CAMERA = SERVICE.format(camera='health.down("camera", "no RealSense found")')
 BROKEN = "import sys\nprint('cannot start: missing module', file=sys.stderr)\nsys.exit(1)\n"
 
 
@@ -52,15 +69,59 @@ def build_deb(root: Path, version: str, service: str, package: str = "framewrigh
     for name, data in (files or {}).items():
         (app / name).parent.mkdir(parents=True, exist_ok=True)
         (app / name).write_bytes(data)
-    out = root / f"framewright_{version}_all.deb"
+    out = root / f"framewright_{version}_{package}_all.deb"
     subprocess.run(["dpkg-deb", "--build", "--root-owner-group", str(tree), str(out)],
                    check=True, capture_output=True)
     return out
 
 
 def package_bundle(office, deb: Path, version: str) -> bytes:
-    return pack(load_private(office.key_path), "package", version, Target(site=SITE),
+    return pack(load_private(office.software), "package", version, Target(site=SITE),
                 [(deb.name, "package", deb.read_bytes())])
+
+
+class Root:
+    """Root's side of the box in a test: the updater as framewright-updater.path starts it."""
+
+    def __init__(self, slots: Slots, updates: Updates, office) -> None:
+        self.slots, self.updates = slots, updates
+        self.box = Box(lambda: TrustStore.load(office.keys_dir), SITE, None, None)
+        self.restarts: list[str] = []
+
+    def updater(self) -> list[str]:
+        return apply(self.updates.spool.folder, self.slots, self.box, self.restarts.append)
+
+    def supervise(self, starts: int = 6) -> list[int]:
+        """What systemd does with Restart=on-failure: ExecStartPre=+ boot, then ExecStart=;
+        the updater runs when the spool is not empty."""
+        env = {**os.environ, "PYTHONPATH": str(REPO)}
+        codes = []
+        for _ in range(starts):
+            subprocess.run([sys.executable, "-m", "appliance.cli", "update", "boot", "--prefix",
+                            str(self.slots.prefix), "--max-boots", "2"], cwd=REPO, env=env,
+                           check=True, capture_output=True)
+            run = subprocess.run([sys.executable, str(self.slots.prefix / "current/bin/service.py"),
+                                  str(self.slots.prefix), str(self.updates.spool.folder)],
+                                 cwd=REPO, env=env, capture_output=True, text=True)
+            codes.append(run.returncode)
+            self.updater()
+            if run.returncode == 0:
+                break
+        return codes
+
+    def offer(self, office, tmp_path: Path, version: str, service: str = GOOD) -> int:
+        """A software bundle received by the service and unpacked by root: its ledger entry."""
+        deb = build_deb(tmp_path / version, version, service)
+        staged = self.updates.receive(package_bundle(office, deb, version), f"usb:{version}.fwb")
+        assert staged.entry.kind == "package" and staged.entry.status == "pending"
+        assert self.updater() == [f"install-{staged.entry.bundle_sha256[:16]}.fwb: installed "
+                                  f"release {version}"]
+        return staged.entry.id
+
+    def accept(self, entry_id: int, who: str = "pin session 1", **kw) -> None:
+        self.updates.accept(entry_id, who, **kw)
+        self.updates.safe_point(idle=False)
+        self.updater()
 
 
 @pytest.fixture
@@ -71,90 +132,105 @@ def box(tmp_path, office):
     updates = Updates(UpdateSettings(keys_dir=office.keys_dir), Ledger(tmp_path / "fw.db"),
                       site=SITE, event=lambda *a, **k: None)
     updates.slots = slots
-    restarts: list[str] = []
-    updates.restart = restarts.append
-    from appliance.updates.bundle import verify
-    from appliance.updates.keys import TrustStore
-
+    updates.up_parts = lambda: ["camera", "design", "store"]
     slots.install(verify(package_bundle(office, first, "1.0"), TrustStore.load(office.keys_dir)))
     slots.adopt("1.0")
-    return slots, updates, restarts
-
-
-def _supervise(prefix: Path, starts: int = 6) -> list[int]:
-    """What systemd does with Restart=on-failure: ExecStartPre= boot, then ExecStart=."""
-    env = {**os.environ, "PYTHONPATH": str(REPO)}
-    codes = []
-    for _ in range(starts):
-        subprocess.run([sys.executable, "-m", "appliance.cli", "update", "boot", "--prefix",
-                        str(prefix), "--max-boots", "2"], cwd=REPO, env=env, check=True,
-                       capture_output=True)
-        run = subprocess.run([sys.executable, str(prefix / "current/bin/service.py"),
-                              str(prefix)], cwd=REPO, env=env, capture_output=True, text=True)
-        codes.append(run.returncode)
-        if run.returncode == 0:
-            break
-    return codes
+    return Root(slots, updates, office)
 
 
 def test_new_release_that_fails_to_start_is_rolled_back_by_its_boot_counter(box, tmp_path,
                                                                             office):
-    slots, updates, restarts = box
-    broken = build_deb(tmp_path, "2.0", BROKEN)
-    staged = updates.receive(package_bundle(office, broken, "2.0"), "usb:sw.fwb")
-    assert staged.entry.kind == "package" and staged.entry.status == "pending"
+    slots = box.slots
+    entry = box.offer(office, tmp_path, "2.0", BROKEN)
     assert slots.current() == "1.0" and slots.versions() == ["1.0", "2.0"]  # inactive slot
-    updates.accept(staged.entry.id, "pin session 1")
-    updates.safe_point(idle=False)
-    assert restarts == ["2.0"] and slots.current() == "2.0"
-    assert os.readlink(slots.current_link) == "releases/2.0"
-    codes = _supervise(slots.prefix)
-    assert codes == [1, 1, 0]  # two failed starts of 2.0, then 1.0 again
+    box.accept(entry)
+    assert box.restarts == ["2.0"] and os.readlink(slots.current_link) == "releases/2.0"
+    assert box.supervise() == [1, 1, 0]  # two failed starts of 2.0, then 1.0 again
     state = slots.state()
     assert slots.current() == "1.0" and state.good == "1.0" and state.trying is None
     assert state.last_rollback.startswith("2.0: did not become healthy in 2 starts")
+    record_rollback(box.updates, slots)  # the service, started again, writes it down once
+    record_rollback(box.updates, slots)
+    rows = [e for e in box.updates.ledger.entries() if e.kind == "package"]
+    assert [(e.version, e.status) for e in rows] == [("2.0", "refused")]
+    assert "rolled back: did not become healthy in 2 starts" in rows[0].problem
 
 
-def test_healthy_release_is_marked_good_and_older_or_foreign_packages_are_refused(box, tmp_path,
-                                                                                 office):
-    slots, updates, restarts = box
-    good = build_deb(tmp_path, "2.1", GOOD)
-    staged = updates.receive(package_bundle(office, good, "2.1"), "mqtt:fleet/sw")
-    updates.accept(staged.entry.id, "token")
-    updates.safe_point(idle=False)
-    assert _supervise(slots.prefix) == [0]
-    assert slots.state().good == "2.1" and slots.current() == "2.1"
-    with pytest.raises(BundleRefused) as err:  # replaying the old release
-        updates.receive(package_bundle(office, build_deb(tmp_path / "o", "1.5", GOOD), "1.5"),
-                        "usb:old.fwb")
+def test_healthy_candidate_with_a_pending_design_stays_and_raises_the_floor(box, tmp_path,
+                                                                           office):
+    slots = box.slots
+    box.accept(box.offer(office, tmp_path, "2.1"))
+    assert slots.state().expect_up == ["camera", "design", "store"]
+    assert box.supervise() == [0]  # 3 cycles with a design waiting for the crew: still good
+    state = slots.state()
+    assert state.good == "2.1" and state.trying is None and slots.current() == "2.1"
+    assert slots.floor() == "2.1"
+    with pytest.raises(BundleRefused) as err:  # replaying an older release
+        box.updates.receive(package_bundle(office, build_deb(tmp_path / "o", "1.5", GOOD), "1.5"),
+                            "usb:old.fwb")
     assert err.value.reason == "older"
     other = build_deb(tmp_path / "x", "3.0", GOOD, package="something-else")
-    with pytest.raises(BundleRefused, match="not framewright"):
-        updates.receive(package_bundle(office, other, "3.0"), "usb:x.fwb")
+    box.updates.receive(package_bundle(office, other, "3.0"), "usb:x.fwb")
+    assert "is not framewright" in box.updater()[0]
     assert slots.versions() == ["1.0", "2.1"]  # nothing half-installed is left
 
 
-def test_release_past_its_deadline_is_rolled_back(box, tmp_path, office):
-    from appliance.updates.service import software_health
-
-    slots, updates, restarts = box
-    slow = build_deb(tmp_path, "2.2", GOOD)
-    updates.accept(updates.receive(package_bundle(office, slow, "2.2"), "usb:s").entry.id, "pin")
-    updates.safe_point(idle=False)
+def test_unhealthy_candidate_is_rolled_back_at_its_deadline(box, tmp_path, office):
+    slots = box.slots
+    box.accept(box.offer(office, tmp_path, "2.2", NO_CAMERA))
+    assert box.supervise() == [0]  # it runs, but the camera that was up is not: never good
     state = slots.state()
+    assert state.trying == "2.2" and state.good == "1.0"
     state.deadline = 0.0  # the deadline has passed
     slots._save(state)
-    events: list[str] = []
-    software_health(slots, True, lambda kind, sev, msg, *a: events.append(msg), restarts.append)
-    assert slots.current() == "1.0" and restarts == ["2.2", "1.0"]
-    assert "rolled back to 1.0" in events[0] and slots.state().trying is None
+    assert box.supervise(1) == [0]  # the next start: the boot counter rolls back first
+    assert slots.current() == "1.0" and slots.state().trying is None
+    assert "not healthy before its deadline" in slots.state().last_rollback
+
+
+def test_the_trial_state_is_written_before_current_moves_and_a_cut_switch_rolls_back(
+        box, tmp_path, office, monkeypatch):
+    slots = box.slots
+    entry = box.offer(office, tmp_path, "2.3", BROKEN)
+    seen = []
+    point = Slots._point
+
+    def power_cut(self, version):
+        seen.append(self.state().trying)  # durable before the link moves
+        raise SystemExit("power cut")
+
+    monkeypatch.setattr(Slots, "_point", power_cut)
+    with pytest.raises(SystemExit):
+        slots.switch("2.3")
+    monkeypatch.setattr(Slots, "_point", point)
+    assert seen == ["2.3"] and slots.current() == "1.0" and slots.state().trying == "2.3"
+    assert box.supervise() == [1, 1, 0]  # boot finishes the switch; the trial rolls it back
+    assert slots.current() == "1.0" and slots.state().last_rollback.startswith("2.3: ")
+    assert box.updates.ledger.get(entry).status == "pending"
+
+
+def test_older_software_is_refused_on_accept_unless_the_crew_names_it(box, tmp_path, office):
+    slots = box.slots
+    old = box.offer(office, tmp_path, "2.0")
+    box.accept(old)
+    assert box.supervise() == [0] and slots.state().good == "2.0"
+    box.accept(box.offer(office, tmp_path, "3.0"))
+    assert box.supervise() == [0] and slots.floor() == "3.0"
+    with pytest.raises(DowngradeRefused, match="older than the floor 3.0"):
+        box.updates.accept(old, "pin session 2")  # still present, inactive: not a way back
+    box.updates.spool.request("switch", "2.0", who="a forged request")  # the service lying
+    assert "older than the software floor 3.0" in box.updater()[0]
+    assert slots.current() == "3.0"
+    box.accept(old, "pin session 2", downgrade="2.0")
+    state = slots.state()
+    assert slots.current() == "2.0" and state.downgrade_by == "pin session 2"
+    assert box.updates.ledger.get(old).accepted_by == "pin session 2 (downgrade to 2.0)"
+    assert slots.state_file.stat().st_mode & 0o777 == 0o644  # root writes it, all read
 
 
 def test_rollback_command_for_systemd_on_failure(box, tmp_path, office, capsys):
-    slots, updates, _ = box
-    updates.accept(updates.receive(package_bundle(office, build_deb(tmp_path, "2.3", BROKEN),
-                                                  "2.3"), "usb:r").entry.id, "pin")
-    updates.safe_point(idle=False)
+    slots = box.slots
+    box.accept(box.offer(office, tmp_path, "2.3", BROKEN))
     assert slots.current() == "2.3"
     from appliance.cli import main
 
@@ -162,6 +238,15 @@ def test_rollback_command_for_systemd_on_failure(box, tmp_path, office, capsys):
                  "start limit hit"]) == 0
     assert "rolled back to 1.0" in capsys.readouterr().out
     assert slots.current() == "1.0" and slots.state().last_rollback == "2.3: start limit hit"
+
+
+def test_a_link_planted_in_the_spool_is_never_followed(box, tmp_path):
+    secret = tmp_path / "root-only"
+    secret.write_text("not for the service")
+    spool = box.updates.spool.folder
+    spool.mkdir(parents=True, exist_ok=True)
+    (spool / "request-1.json").symlink_to(secret)
+    assert box.updater() == [] and secret.exists() and not any(spool.iterdir())
 
 
 def tiny_wheel(version: str) -> tuple[str, bytes]:
