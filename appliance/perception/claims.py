@@ -9,14 +9,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import replace
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from appliance.perception.lay import Frame, covers
-
-if TYPE_CHECKING:
-    from appliance.perception.registration import Params, Placement, Registration
+from appliance.perception.placement import Params, Placement, Registrar
 
 
 def crossing(comps: list) -> set[tuple[str, str]]:
@@ -34,7 +31,7 @@ def crossing(comps: list) -> set[tuple[str, str]]:
     return out
 
 
-def resolve(reg: Registration, out: dict[str, Placement],
+def resolve(reg: Registrar, out: dict[str, Placement],
             ctx: dict[str, Frame] | None = None) -> dict[str, Placement]:
     """Two boards found on one place: the better explained keeps it, the other is not
     found (a neighbour turned or shifted into an empty slot is not that slot's board). A
@@ -82,7 +79,7 @@ def resolve(reg: Registration, out: dict[str, Placement],
     return out
 
 
-def _again(reg: Registration, loser: Placement, winner: Placement,
+def _again(reg: Registrar, loser: Placement, winner: Placement,
            ctx: dict[str, Frame] | None) -> Placement | None:
     """The loser registered without the winner's board, when its own mark is taken (not
     seen empty) and it is then found on its mark, as a crew lays it; else None."""
@@ -98,7 +95,7 @@ def _again(reg: Registration, loser: Placement, winner: Placement,
     return replace(again, footprint_empty=loser.footprint_empty)
 
 
-def _shared(reg: Registration, a: Placement, b: Placement) -> bool:
+def _shared(reg: Registrar, a: Placement, b: Placement) -> bool:
     """One board between two empty marks of members alike (same length and width),
     explained about as well by either: it is misplaced, but whose board it is cannot be
     seen; both members are reported misplaced (neither is installed, a board lies off
@@ -131,7 +128,7 @@ def _loser(p: Params, a: Placement, b: Placement) -> Placement:
     return a if far(a) > far(b) else b
 
 
-def entered(reg: Registration, out: dict[str, Placement]) -> dict[str, Placement]:
+def entered(reg: Registrar, out: dict[str, Placement]) -> dict[str, Placement]:
     """A board slid along its length is misplaced by the stretch it enters past its mark's
     end. When boards found off their own marks cover most of that stretch, it is theirs
     (two boards cannot lie in one place): the member is measured on its mark."""

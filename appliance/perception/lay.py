@@ -14,15 +14,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from appliance.perception.ends import Seen
+from appliance.perception.placement import Placement, Registrar, Window
 from appliance.perception.surface import Surface
-
-if TYPE_CHECKING:
-    from appliance.perception.registration import Placement, Registration, Window
 
 
 @dataclass
@@ -37,7 +34,7 @@ class Frame:
     side: float
 
 
-def explained(reg: Registration, out: dict[str, Placement],
+def explained(reg: Registrar, out: dict[str, Placement],
               ctx: dict[str, Frame]) -> dict[str, Placement]:
     """Members found misplaced, registered again without their neighbours' boards as laid."""
     for cid, pl in list(out.items()):
@@ -56,7 +53,7 @@ def explained(reg: Registration, out: dict[str, Placement],
     return out
 
 
-def _lay(reg: Registration, w: Window, f: Frame) -> tuple[float, np.ndarray]:
+def _lay(reg: Registrar, w: Window, f: Frame) -> tuple[float, np.ndarray]:
     """A member seen on its footprint as it lies (turn, centre offset), within a crew's lay:
     the lay that explains most of the cells off other members' footprints (as its own
     search counts them), among those whose whole board is as much at its level as the
