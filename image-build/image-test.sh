@@ -8,7 +8,14 @@
 # 3a. current -> releases/<version>; --version through /usr/bin/framewright and ExecStart=;
 # 3. in the root: framewright --version, run --validate-config on /etc/framewright/site.yaml,
 #    a short simulated run, provision; systemd-analyze verify on every unit;
-# 4. systemd-analyze security --offline=true exposure of the main unit (fails above 2.5).
+# 4. the ownership scan: nothing under /opt/framewright, /usr or /etc that the service user
+#    can write (run as that user: find -writable), also after root's updater has carried out
+#    the service's requests (switch, good) and after the upgrade;
+# 5. systemd-analyze security --offline=true exposure of every shipped unit (fails above 2.5);
+# 6. upgrade: version N+1 (the same package relabelled) over N: the admin's site.yaml kept
+#    with no prompt (stdin is /dev/null), a disabled service stays disabled and is not
+#    restarted, an enabled one is restarted (systemctl is a logging stand-in: no PID 1 here);
+# 7. remove (releases and current go, state and configuration stay), then purge (all gone).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export PATH=$PATH:/usr/sbin:/sbin
@@ -77,16 +84,98 @@ grep -E "^(status page|stopped after)" "$WORK/run.log" | sed 's/^/  /'
 grep -q "stopped after cycle 4" "$WORK/run.log"
 in_root framewright provision --hostname box --camera sim | sed 's/^/  /'
 step "systemd-analyze verify"
-for unit in "$ROOT"/lib/systemd/system/framewright*.service; do
+for unit in "$ROOT"/lib/systemd/system/framewright*.{service,path}; do
   name=$(basename "$unit")
-  [[ $name == *@.service ]] && name=${name/@/@sdb1}
   out=$(systemd-analyze verify --root="$ROOT" "/lib/systemd/system/$name" 2>&1 \
         | grep -v -e "^$" -e "Cannot add dependency job" || true)
   if [ -n "$out" ]; then echo "$out"; echo "verify $name: not clean"; exit 1; fi
   echo "  $name: clean"
 done
-exposure=$(systemd-analyze security --offline=true --root="$ROOT" framewright.service 2>/dev/null \
-           | sed -n 's/.*Overall exposure level for framewright.service: \([0-9.]*\).*/\1/p')
-step "security exposure of framewright.service: $exposure (at most $MAX_EXPOSURE)"
-awk -v e="$exposure" -v m="$MAX_EXPOSURE" 'BEGIN { exit !(e != "" && e <= m) }'
+as_service() { in_root setpriv --reuid=framewright --regid=framewright --init-groups \
+  env HOME=/var/lib/framewright STATE_DIRECTORY=/var/lib/framewright "$@"; }
+ownership_scan() {  # $1: when
+  local found
+  found=$(as_service find /opt/framewright /usr /etc -xdev ! -type l -writable 2>/dev/null \
+          | head -20)
+  if [ -n "$found" ]; then echo "$found"; echo "ownership scan ($1): the service user can write the above"; exit 1; fi
+  echo "  ownership scan ($1): nothing under /opt/framewright, /usr, /etc writable by framewright"
+}
+ownership_scan "after install"
+step "root's updater carries out the service's requests"
+as_service /opt/framewright/venv/bin/python -c "
+import sys; from pathlib import Path; from appliance.updates.spool import Spool
+Spool(Path('/var/lib/framewright/spool')).request('switch', sys.argv[1], who='image-test')
+" "$VERSION"
+in_root framewright update apply --restart '' | sed 's/^/  /'
+[ "$(in_root python3 -c 'import json; print(json.load(open("/opt/framewright/slots.json"))["trying"])')" = "$VERSION" ]
+as_service /opt/framewright/venv/bin/python -c "
+import sys; from pathlib import Path; from appliance.updates.spool import Spool
+Spool(Path('/var/lib/framewright/spool')).request('good', sys.argv[1])
+" "$VERSION"
+in_root framewright update apply --restart '' | sed 's/^/  /'
+in_root framewright update status | grep -q "\"good\": \"$VERSION\", \"trying\": null"
+ownership_scan "after the updater ran"
+step "security exposure of every shipped unit (at most $MAX_EXPOSURE)"
+for unit in "$ROOT"/lib/systemd/system/framewright*.service; do
+  name=$(basename "$unit")
+  exposure=$(systemd-analyze security --offline=true --root="$ROOT" "$name" 2>/dev/null \
+             | sed -n "s/.*Overall exposure level for $name: \([0-9.]*\).*/\1/p")
+  echo "  $name: $exposure"
+  awk -v e="$exposure" -v m="$MAX_EXPOSURE" 'BEGIN { exit !(e != "" && e <= m) }' \
+    || { echo "exposure of $name: '$exposure', more than $MAX_EXPOSURE"; exit 1; }
+done
+
+step "upgrade to the same package relabelled N+1"
+NEXT="$VERSION.1"
+rm -rf "$WORK/next"
+dpkg-deb -R "$DEB" "$WORK/next"
+sed -i "s/^Version: .*/Version: $NEXT/" "$WORK/next/DEBIAN/control"
+sed -i "s/$VERSION/$NEXT/g" "$WORK/next/DEBIAN/postinst"
+echo "$NEXT" > "$WORK/next/opt/framewright/VERSION"
+dpkg-deb --root-owner-group -Zgzip -z1 --build "$WORK/next" "$ROOT/tmp/framewright-next.deb" >/dev/null
+rm -rf "$WORK/next"
+conf_before=$(sha256sum "$ROOT/etc/framewright/site.yaml")
+mkdir -p "$ROOT/run/systemd/system" "$ROOT/usr/local/sbin"  # as if systemd ran
+printf '#!/bin/sh\necho "systemctl $*" >> /tmp/systemctl.log\n' > "$ROOT/usr/local/sbin/systemctl"
+chmod 755 "$ROOT/usr/local/sbin/systemctl"
+dpkg_in_root() {
+  unshare -n chroot "$ROOT" env -i PATH=/usr/local/sbin:/usr/sbin:/usr/bin:/sbin:/bin HOME=/root \
+    LANG=C.UTF-8 dpkg "$@" < /dev/null
+}
+WANTS=/etc/systemd/system/multi-user.target.wants/framewright.service
+in_root test -L "$WANTS" || { echo "the service is not enabled after the first install"; exit 1; }
+in_root deb-systemd-helper disable framewright.service
+rm -f "$ROOT/tmp/systemctl.log"
+dpkg_in_root -i /tmp/framewright-next.deb > "$WORK/upgrade.log" 2>&1 || { cat "$WORK/upgrade.log"; exit 1; }
+[ "$(in_root readlink /opt/framewright/current)" = "releases/$NEXT" ]
+in_root test -f "/opt/framewright/releases/$NEXT/venv/.complete"
+[ "$(sha256sum "$ROOT/etc/framewright/site.yaml")" = "$conf_before" ] \
+  || { echo "upgrade changed the admin's site.yaml"; exit 1; }
+! ls "$ROOT"/etc/framewright/*.dpkg-* 2>/dev/null || { echo "conffile prompt leftovers"; exit 1; }
+! in_root test -e "$WANTS" || { echo "the upgrade enabled a service the admin disabled"; exit 1; }
+! grep -q "restart framewright.service" "$ROOT/tmp/systemctl.log" \
+  || { echo "the upgrade restarted a disabled service"; exit 1; }
+echo "  $VERSION -> $NEXT: current -> releases/$NEXT, site.yaml kept, no prompt, disabled service left alone"
+in_root deb-systemd-helper enable framewright.service
+rm -f "$ROOT/tmp/systemctl.log"
+dpkg_in_root -i /tmp/framewright-next.deb > "$WORK/upgrade.log" 2>&1 || { cat "$WORK/upgrade.log"; exit 1; }
+grep -q "restart framewright.service" "$ROOT/tmp/systemctl.log" \
+  || { cat "$ROOT/tmp/systemctl.log"; echo "an enabled service was not restarted"; exit 1; }
+echo "  enabled service restarted on upgrade: $(grep -c . "$ROOT/tmp/systemctl.log") systemctl calls"
+ownership_scan "after the upgrade"
+
+step "remove, then purge"
+dpkg_in_root -r framewright > "$WORK/remove.log" 2>&1 || { cat "$WORK/remove.log"; exit 1; }
+for gone in /opt/framewright/current /opt/framewright/releases /opt/framewright/venv /usr/bin/framewright; do
+  ! in_root test -e "$gone" -o -L "$gone" || { echo "remove left $gone"; exit 1; }
+done
+in_root test -s /etc/framewright/credentials/crew-pin -a -d /var/lib/framewright -a -f /etc/framewright/site.yaml
+echo "  removed: releases, current, venv, /usr/bin/framewright gone; state, secrets, site.yaml kept"
+dpkg_in_root -P framewright > "$WORK/purge.log" 2>&1 || { cat "$WORK/purge.log"; exit 1; }
+for gone in /opt/framewright /var/lib/framewright /etc/framewright /lib/systemd/system/framewright.service; do
+  ! in_root test -e "$gone" || { echo "purge left $gone: $(in_root find "$gone" | head -5)"; exit 1; }
+done
+! in_root dpkg -s framewright > /dev/null 2>&1 || { echo "framewright still known to dpkg"; exit 1; }
+echo "  purged: /opt/framewright, /var/lib/framewright, /etc/framewright gone"
+rm -rf "$ROOT/run/systemd/system" "$ROOT/usr/local/sbin/systemctl"
 step "passed in $(( $(date +%s) - start )) s"

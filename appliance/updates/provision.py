@@ -1,7 +1,10 @@
 """Provision step: the box's trusted update keys (and revocations) and its TLS certificate.
 
-``--trust-key office.pub`` copies an office public key into /etc/framewright/keys/ (named by
-its key id), ``--revoke-key ID`` adds a key id to keys/revoked, and /etc/framewright/tls/
+``--trust-key [ROLE:]office.pub`` copies an office public key into /etc/framewright/keys/
+(``<role>-<key id>.pub``: root, design, config, software, model; a plain ``<key id>.pub``
+signs designs and site configurations only), ``--revoke-key ID`` adds a key id to
+keys/revoked, /etc/framewright/device-id names this box for bundles made for one device
+(``--device-id``, else made once at random), and /etc/framewright/tls/
 holds the box's CA (ca.crt, ca.key root-only) and the server certificate it signs (box.crt,
 box.key), renewed when it nears expiry or the box's addresses change; the CA's SHA-256
 fingerprint is printed so that a crew phone can check it once (README).
@@ -18,8 +21,12 @@ from appliance.provision.core import Provision
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Flags for field updates and HTTPS."""
     g = p.add_argument_group("field updates and HTTPS")
-    g.add_argument("--trust-key", type=Path, action="append", default=[],
-                   help="an office public key (office.pub) whose bundles this box accepts")
+    g.add_argument("--trust-key", action="append", default=[], metavar="[ROLE:]PUB",
+                   help="an office public key whose bundles this box accepts, for one role "
+                        "(root: signs key lists; design, config, software, model); without "
+                        "ROLE: designs and site configurations")
+    g.add_argument("--device-id", help="this box's device id (bundles may name it); made once "
+                   "at random when not given")
     g.add_argument("--revoke-key", action="append", default=[],
                    help="a key id (16 hex digits) whose bundles are refused from now on")
     g.add_argument("--rotate-tls", action="store_true",
@@ -40,16 +47,23 @@ def run(ctx: Provision) -> list[str]:
         fingerprint,
         renew,
     )
-    from appliance.updates.keys import REVOKED_FILE, key_id, load_public, read_revoked
+    from appliance.updates.keys import ROLES, REVOKED_FILE, key_id, load_public, read_revoked
 
     lines: list[str] = []
     keys = ctx.etc / "keys"
     keys.mkdir(parents=True, exist_ok=True)
-    for pub in ctx.args.trust_key:
+    for item in ctx.args.trust_key:
+        role, sep, rest = item.partition(":")
+        if not sep or role not in ROLES:
+            role, rest = "", item
+        pub = Path(rest)
         key = load_public(pub)
         kid = key_id(key).hex()
-        ctx.write(keys / f"{kid}.pub", pub.read_text(encoding="utf-8"), 0o644)
-        lines.append(f"trusted update key {kid} ({pub.name})")
+        name = f"{role}-{kid}.pub" if role else f"{kid}.pub"
+        ctx.write(keys / name, pub.read_text(encoding="utf-8"), 0o644)
+        lines.append(f"trusted update key {kid} ({pub.name}) for "
+                     f"{role or 'designs and site configurations'}")
+    lines.extend(_device_id(ctx))
     revoked = keys / REVOKED_FILE
     have = read_revoked(revoked) if revoked.exists() else set()
     new = [k.lower() for k in ctx.args.revoke_key if bytes.fromhex(k)[:8] not in have]
@@ -77,3 +91,23 @@ def run(ctx: Provision) -> list[str]:
                  f"phones trust the box's CA once ({ctx.on_box(tls / CA_CERT)}, SHA-256 "
                  f"{fingerprint(tls / CA_CERT)})")
     return lines
+
+
+def _device_id(ctx: Provision) -> list[str]:
+    """/etc/framewright/device-id: given, kept, or made once (fw-<12 hex digits>)."""
+    import re
+    import secrets
+
+    path = ctx.etc / "device-id"
+    given = ctx.args.device_id
+    if given is not None and not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9._-]{0,79}", given):
+        from appliance.errors import BadInputError
+
+        raise BadInputError("--device-id", f"{given!r}: letters, digits, . _ - (at most 80)")
+    have = path.read_text(encoding="utf-8").strip() if path.exists() else ""
+    if given is None and have:
+        ctx.kept.append(path)
+        return []
+    device = given or f"fw-{secrets.token_hex(6)}"
+    ctx.write(path, device + "\n", 0o644, replace=True)
+    return [f"device id {device} (bundles made for one device name it)"]

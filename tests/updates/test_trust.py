@@ -124,3 +124,21 @@ def test_key_rotation_in_band_is_accepted_and_a_revoked_key_is_refused(tmp_path)
     assert again.keys_version == "2" and bytes.fromhex(office.kid) in again.revoked
     assert verify(by_new_key, again, site=SITE)
     assert [e.status for e in ledger.entries() if e.kind == "keys"] == ["active", "active"]
+
+
+def test_provision_trusts_a_key_for_one_role_and_names_the_device_once(tmp_path, capsys):
+    software, software_pub, kid = keygen(tmp_path / "office", "software")
+    root = tmp_path / "box"
+    flags = ["provision", "--root", str(root), "--camera", "sim"]
+    assert main([*flags, "--trust-key", f"software:{software_pub}"]) == 0
+    etc = root / "etc/framewright"
+    assert (etc / f"keys/software-{kid}.pub").is_file()
+    trust = TrustStore.load(etc / "keys")
+    assert trust.roles[bytes.fromhex(kid)] == frozenset({"software"})
+    device = (etc / "device-id").read_text().strip()
+    assert device.startswith("fw-") and f"device id {device}" in capsys.readouterr().out
+    assert main(flags) == 0 and (etc / "device-id").read_text().strip() == device  # kept
+    assert main([*flags, "--device-id", "box 7"]) == 2
+    assert "--device-id: 'box 7'" in capsys.readouterr().err
+    assert main([*flags, "--device-id", "north-7"]) == 0
+    assert (etc / "device-id").read_text().strip() == "north-7"
