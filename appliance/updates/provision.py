@@ -47,7 +47,7 @@ def run(ctx: Provision) -> list[str]:
         fingerprint,
         renew,
     )
-    from appliance.updates.keys import ROLES, REVOKED_FILE, key_id, load_public, read_revoked
+    from appliance.updates.keys import REVOKED_FILE, ROLES, key_id, load_public, read_revoked
 
     lines: list[str] = []
     keys = ctx.etc / "keys"

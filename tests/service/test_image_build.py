@@ -40,7 +40,7 @@ def test_the_unit_starts_without_a_stick_logs_as_framewright_and_sets_the_led_wh
     assert "delay_on delay_off" in rules and "echo timer >" in rules
 
 
-def test_security_exposure_of_the_unit_is_at_most_2_5():
+def test_security_exposure_of_every_shipped_unit_is_at_most_2_5():
     import re
     import shutil
     import subprocess
@@ -49,11 +49,22 @@ def test_security_exposure_of_the_unit_is_at_most_2_5():
 
     if shutil.which("systemd-analyze") is None:
         pytest.skip("systemd-analyze is not installed")
-    out = subprocess.run(["systemd-analyze", "security", "--offline=true",
-                          str(REPO / "image-build/systemd/framewright.service")],
-                         capture_output=True, text=True, timeout=60, cwd="/").stdout
-    found = re.search(r"Overall exposure level for framewright.service: ([0-9.]+)", out)
-    assert found and float(found.group(1)) <= 2.5, out[-500:]
+    units = sorted((REPO / "image-build/systemd").glob("*.service"))
+    assert [u.name for u in units] == ["framewright-rollback.service",
+                                       "framewright-updater.service", "framewright.service"]
+    for unit in units:
+        out = subprocess.run(["systemd-analyze", "security", "--offline=true", str(unit)],
+                             capture_output=True, text=True, timeout=60, cwd="/").stdout
+        found = re.search(rf"Overall exposure level for {unit.name}: ([0-9.]+)", out)
+        assert found and float(found.group(1)) <= 2.5, out[-500:]
+
+
+def test_nothing_root_runs_is_left_writable_by_the_service():
+    unit = _unit()["Service"]
+    assert "/opt/framewright" not in unit.get("ReadWritePaths", "")
+    assert unit["ExecStartPre"].startswith("+/")  # no "-": a failing boot counter fails the start
+    postinst = (REPO / "image-build/debian/postinst").read_text()
+    assert "chown framewright" not in postinst and 'chown -R -h root:root "$APP"' in postinst
 
 
 def test_the_stop_hook_shows_fault_unless_the_service_stopped_cleanly(tmp_path):

@@ -322,3 +322,12 @@ def test_the_package_postinst_keeps_a_newer_good_update_current(tmp_path):
     assert slots.adopt_package("1.0") == "2.0" and slots.current() == "2.0"  # dpkg reinstall
     (slots.releases / "3.0").mkdir()
     assert slots.adopt_package("3.0") == "3.0" and slots.state().good == "3.0"  # an upgrade
+
+
+def test_a_boot_counter_that_cannot_count_fails_the_start(box):
+    box.slots.state_file.write_text("{not json")  # ExecStartPre=+ has no "-": the start fails
+    run = subprocess.run([sys.executable, "-m", "appliance.cli", "update", "boot", "--prefix",
+                          str(box.slots.prefix)], cwd=REPO, capture_output=True, text=True,
+                         env={**os.environ, "PYTHONPATH": str(REPO)})
+    assert run.returncode == 1 and "unreadable slot state" in run.stderr
+    assert len(run.stderr.strip().splitlines()) == 1
