@@ -16,7 +16,7 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-from appliance.fleet.errors import BrokerUnreachableError, FleetInputError
+from appliance.fleet.errors import BrokerUnreachableError, FleetError, FleetInputError
 from appliance.fleet.outbox import Outbox
 from appliance.fleet.settings import BrokerSettings
 
@@ -30,7 +30,7 @@ def make_client(settings: BrokerSettings, client_id: str) -> Any:
     import paho.mqtt.client as mqtt
 
     client = mqtt.Client(callback_api_version=mqtt.CallbackAPIVersion.VERSION2,
-                         client_id=client_id, protocol=mqtt.MQTTv5)
+                         client_id=client_id, protocol=mqtt.MQTTv5, manual_ack=True)
     tls = settings.tls
     if tls.enabled:
         for what, path in (("CA certificate", tls.ca_file), ("client certificate", tls.cert_file),
@@ -54,7 +54,8 @@ class MqttLink:
     Every paho callback runs guarded: paho re-raises a callback's exception, which ends its
     network thread (the link would look connected and carry nothing). Here the exception is
     logged with its traceback, counted (``callback_errors``, shown on /health) and the
-    message it came with is dropped; the link keeps running."""
+    message it came with is dropped; the link keeps running. Received messages are
+    acknowledged only after the receiver returned (paho's manual ack)."""
 
     def __init__(self, settings: BrokerSettings, client_id: str,
                  subscriptions: tuple[str, ...] = (), on_message: OnMessage | None = None,
@@ -128,9 +129,15 @@ class MqttLink:
         self.connected.clear()
         self.last_error = f"disconnected: {reason}"
 
-    def _message(self, _client: Any, _userdata: Any, msg: Any) -> None:
-        if self._on_message is not None:
-            self._on_message(str(msg.topic), bytes(msg.payload), bool(msg.retain))
+    def _message(self, client: Any, _userdata: Any, msg: Any) -> None:
+        """The receiver first (it records the message), then the PUBACK: a receiver killed in
+        between gets the message again. A message it fails on is acknowledged all the same
+        (counted as a callback error): held unacknowledged it would block the session."""
+        try:
+            if self._on_message is not None:
+                self._on_message(str(msg.topic), bytes(msg.payload), bool(msg.retain))
+        finally:
+            client.ack(msg.mid, msg.qos)
 
     def _published(self, _client: Any, _userdata: Any, mid: int, reason: Any = None,
                    _props: Any = None) -> None:
@@ -227,24 +234,89 @@ class MqttLink:
 
 
 class Drainer:
-    """Sends an outbox through a link in order, at most ``max_inflight`` unacknowledged."""
+    """Sends an outbox through a link in order, at most ``max_inflight`` unacknowledged.
 
-    def __init__(self, outbox: Outbox, link: MqttLink, max_inflight: int = 20) -> None:
+    A publish the broker refuses (PUBACK >= 0x80, e.g. 0x87 not authorised) keeps its row:
+    the drainer rewinds to it and sends it, and what followed it, again in order after a
+    back-off (the receiver drops repeats by ``msg_id``), and ``on_refused`` raises the
+    attention once per streak. An acknowledgement the queue cannot record (an SQLite error)
+    is kept and recorded on the next drain; the message may be sent twice, never lost."""
+
+    def __init__(self, outbox: Outbox, link: MqttLink, max_inflight: int = 20,
+                 on_refused: Callable[[int, int], None] | None = None,
+                 retry_min_s: float = 1.0, retry_max_s: float = 60.0) -> None:
         self.outbox, self.link, self.max_inflight = outbox, link, max_inflight
+        self.on_refused = on_refused
+        self.retry_min_s, self.retry_max_s = retry_min_s, retry_max_s
         self.sent = 0
         self.acked = 0
+        self.refused = 0
+        self.ack_errors = 0
+        self.last_ack_error = ""
         self.last_seq = 0
+        self._unrecorded: set[int] = set()
+        self._rewind: int | None = None
+        self._retry_at = 0.0
+        self._retry_s = retry_min_s
+        self._streak = False
         self._lock = threading.Lock()
 
     def _ack(self, seq: int) -> Callable[[], None]:
         def done() -> None:
-            self.outbox.ack(seq)
             with self._lock:
                 self.acked += 1
+                self._unrecorded.add(seq)
+                if self._streak and self._rewind is None:
+                    self._streak, self._retry_s = False, self.retry_min_s
+            self._record()
         return done
+
+    def _refused(self, seq: int) -> Callable[[int], None]:
+        def refused(code: int) -> None:
+            with self._lock:
+                self.refused += 1
+                self._rewind = seq if self._rewind is None else min(self._rewind, seq)
+                self._retry_at = time.monotonic() + self._retry_s
+                self._retry_s = min(self.retry_max_s, self._retry_s * 2)
+                first, self._streak = not self._streak, True
+            if first and self.on_refused is not None:
+                self.on_refused(seq, code)
+        return refused
+
+    def _record(self) -> None:
+        """Remove acknowledged rows; on an SQLite error keep them for the next try."""
+        with self._lock:
+            seqs = sorted(self._unrecorded)
+        for seq in seqs:
+            try:
+                self.outbox.ack(seq)
+            except FleetError as exc:
+                with self._lock:
+                    self.ack_errors += 1
+                    self.last_ack_error = str(exc)[:300]
+                log.warning("fleet queue: acknowledgement kept for a retry: %s", exc)
+                return
+            with self._lock:
+                self._unrecorded.discard(seq)
+
+    def unrecorded(self) -> int:
+        """Acknowledged messages whose rows could not be removed yet."""
+        with self._lock:
+            return len(self._unrecorded)
 
     def drain(self, budget: int = 1000) -> int:
         """Hand queued messages to the link while connected; returns how many were handed."""
+        if self._unrecorded:
+            self._record()
+        summary = self.outbox.take_rewind()
+        with self._lock:
+            if summary is not None:
+                self.last_seq = min(self.last_seq, summary - 1)
+            if self._rewind is not None:
+                if time.monotonic() < self._retry_at:
+                    return 0
+                self.last_seq, self._rewind = min(self.last_seq, self._rewind - 1), None
+            skip = set(self._unrecorded)
         handed = 0
         while handed < budget and self.link.connected.is_set():
             room = self.max_inflight - self.link.pending()
@@ -254,8 +326,12 @@ class Drainer:
             if not batch:
                 break
             for msg in batch:
-                self.link.publish(msg.topic, msg.payload, msg.retain, on_ack=self._ack(msg.seq))
                 self.last_seq = msg.seq
+                if msg.seq in skip:
+                    continue
+                self.link.publish(msg.topic, msg.payload, msg.retain, on_ack=self._ack(msg.seq),
+                                  on_refused=self._refused(msg.seq),
+                                  expiry_s=msg.expiry_s)
                 handed += 1
         with self._lock:
             self.sent += handed
@@ -271,10 +347,19 @@ class Drainer:
             time.sleep(0.02)
         return False
 
+    def health(self) -> dict[str, Any]:
+        """Refusals and unrecorded acknowledgements for /health."""
+        with self._lock:
+            return {"refused": self.refused, "retrying": self._rewind is not None or self._streak,
+                    "ack_errors": self.ack_errors, "last_ack_error": self.last_ack_error,
+                    "acks_unrecorded": len(self._unrecorded)}
 
-def status_payload(site: str, cell: str, online: bool, extra: dict[str, Any] | None = None) -> bytes:
-    """The retained status document (the last will says ``online: false``)."""
+
+def link_payload(topics: Any, online: bool, link_seq: int, epoch: str) -> bytes:
+    """The retained birth (``online: true``, on connect) or death (the last will, and the
+    goodbye) of a cell's link; ``link_seq`` grows with every connection."""
     from appliance.fleet.topics import envelope
 
-    data = {"online": online, **(extra or {})}
-    return json.dumps(envelope("status", site, cell, data), separators=(",", ":")).encode()
+    data = {"online": online, "link_seq": link_seq, "epoch": epoch}
+    doc = envelope("link", topics.site, topics.cell, data)
+    return json.dumps(doc, separators=(",", ":")).encode()

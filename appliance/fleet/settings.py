@@ -52,8 +52,13 @@ class FleetSettings(_S):
     status_every_s: float = Field(30.0, gt=0, le=3600, description="status at least this often")
     metrics_every_s: float = Field(60.0, gt=0, le=86400, description="metrics this often")
     queue_telemetry_max: int = Field(5000, ge=10, le=10_000_000,
-                                     description="queued state/plan/metrics messages kept while the "
-                                     "broker is away (oldest dropped first; events never)")
+                                     description="queued telemetry messages kept while the broker "
+                                     "is away (only the newest of each topic waits)")
+    queue_budget_mb: int = Field(256, ge=1, le=1_000_000, description="disk the queue may use "
+                                 "while the broker is away; an attention at 80 %, then the "
+                                 "oldest events are compacted into one summary event")
+    queue_max_age_days: float = Field(30, gt=0, le=3650, description="queued events older "
+                                      "than this are compacted into one summary event")
     max_inflight: int = Field(20, ge=1, le=1000, description="QoS 1 messages awaiting PUBACK")
     accept_designs: bool = Field(True, description="take signed design bundles offered on "
                                  "designs/offered (verified like a USB stick)")
@@ -74,6 +79,11 @@ class FleetViewSettings(_S):
                                   description="how long the broker keeps the view's session")
     offline_after_s: float = Field(120.0, gt=0, description="a cell silent this long shows stale")
     events_kept: int = Field(20, ge=1, le=1000, description="last events shown per cell")
+    history_file: Path = Field(Path("/var/lib/framewright/fleet.db"), description="SQLite "
+                               "file: each cell's picture, events and the de-duplication ids "
+                               "(kept across restarts)")
+    history_kept: int = Field(2000, ge=20, le=10_000_000, description="events and message ids "
+                              "kept per cell (older ones are pruned)")
 
 
 def site_id(site: str | None, site_name: str) -> str:

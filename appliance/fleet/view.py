@@ -17,7 +17,7 @@ PAGES = {"index.html": "text/html", "fleet.js": "text/javascript", "fleet.css": 
 
 def create_fleet_app(board: Board, link: MqttLink | None = None) -> Any:
     """The fleet page's HTTP app: the page, its assets, ``/cells`` and ``/health``."""
-    from fastapi import FastAPI, HTTPException
+    from fastapi import FastAPI, HTTPException, Query
     from fastapi.responses import FileResponse
 
     app = FastAPI(title="Framewright fleet", docs_url=None, redoc_url=None, openapi_url=None)
@@ -33,16 +33,28 @@ def create_fleet_app(board: Board, link: MqttLink | None = None) -> Any:
         return FileResponse(STATIC / name, media_type=PAGES[name])
 
     @app.get("/cells")
-    def cells() -> dict[str, Any]:
-        return {"cells": board.snapshot(),
+    def cells(offset: int = Query(0, ge=0), limit: int = Query(100, ge=1, le=500),
+              site: str | None = Query(None, max_length=64)) -> dict[str, Any]:
+        total, page = board.page(offset, limit, site)
+        return {"cells": page, "total": total, "offset": offset, "limit": limit,
                 "broker_connected": link is not None and link.connected.is_set()}
+
+    @app.get("/cells/{site}/{cell}/events")
+    def events(site: str, cell: str, after: int = Query(0, ge=0),
+               limit: int = Query(1000, ge=1, le=10_000)) -> dict[str, Any]:
+        if (site, cell) not in board.cells:
+            raise HTTPException(404, "no such cell")
+        return {"events": board.history.events(site, cell, after, limit)}
 
     @app.get("/health")
     def health() -> dict[str, Any]:
-        connected = link is not None and link.connected.is_set()
-        return {"status": "ok" if connected else "degraded", "broker_connected": connected,
-                "last_error": link.last_error if link is not None else "", "cells":
-                len(board.cells)}
+        state = link.health() if link is not None else {"connected": False, "last_error": "",
+                                                        "callback_errors": 0}
+        connected = bool(state["connected"])
+        return {"status": "ok" if connected else "degraded",
+                "broker_connected": connected, **state, "cells": len(board.cells),
+                "malformed": board.malformed, "duplicates": board.duplicates,
+                "ignored": board.ignored}
 
     return app
 
@@ -60,7 +72,8 @@ def run_fleet_view(settings: FleetViewSettings, say: Any = print) -> int:
     """Serve the fleet page until SIGTERM/SIGINT."""
     from appliance.service.runner import start_http
 
-    board = Board(settings.broker.topic_prefix, settings.events_kept, settings.offline_after_s)
+    board = Board(settings.broker.topic_prefix, settings.events_kept, settings.offline_after_s,
+                  settings.history_file, settings.history_kept)
     link = subscribe(settings, board)
     http = start_http(create_fleet_app(board, link), settings.host, settings.port)
     say(f"fleet page: {http.url}")

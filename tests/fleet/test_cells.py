@@ -101,6 +101,7 @@ def fleet_page(office_keys: Path, broker: Broker) -> Iterator[Process]:
     cfg.write_text(f"""
 client_id: fleet-view-{time.monotonic_ns()}
 events_kept: 1000
+history_file: {tmp_path / 'fleet.db'}
 broker: {{host: 127.0.0.1, port: {broker.port}, reconnect_min_s: 1, reconnect_max_s: 1,
           tls: {_tls(broker, 'office')}}}
 """)
@@ -190,7 +191,7 @@ def test_cells_killed_go_offline_by_their_last_will(two_cells: list[Process],
              "both cells offline (last will) after SIGKILL")
 
 
-def test_a_cell_killed_with_a_full_queue_loses_nothing_it_acknowledged(
+def test_a_cell_killed_with_a_queue_waiting_loses_nothing_it_acknowledged(
         tmp_path: Path, broker: Broker, fleet_page: Process) -> None:
     cell = _cell(tmp_path, broker, "siteB", "cell1")
     try:
@@ -205,8 +206,10 @@ def test_a_cell_killed_with_a_full_queue_loses_nothing_it_acknowledged(
                                      "request_id": f"fleet-kill-{i}"})
             assert r.status_code == 200
             acknowledged.append(f"fleet-kill-{i}")
-        wait_for(lambda: cell.http.get("/health").json()["fleet"]["queue"]["telemetry"] >= 20,
-                 30, "a full telemetry queue")
+        def queued() -> bool:  # every confirmation, and the newest telemetry of its topics
+            queue = cell.http.get("/health").json()["fleet"]["queue"]
+            return queue["event"] >= 5 and queue["telemetry"] >= 2
+        wait_for(queued, 30, "the confirmations and telemetry queued")
     finally:
         cell.kill()
         if broker.proc is None:

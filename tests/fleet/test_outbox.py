@@ -38,15 +38,59 @@ def test_each_message_carries_a_dedup_id_stable_across_reopen(tmp_path: Path) ->
     assert first["msg_id"] == f"{again.epoch}-{first['seq']}"
 
 
-def test_oldest_telemetry_goes_first_and_events_are_never_dropped(tmp_path: Path) -> None:
+def test_only_the_newest_telemetry_of_a_topic_waits_and_events_are_never_dropped(
+        tmp_path: Path) -> None:
     box = Outbox(tmp_path / "s.db", telemetry_max=10)
     for i in range(30):
-        box.put([("t/state", "telemetry", False, _doc(i)), ("t/events", "event", False, _doc(i))])
-    depth = box.depth()
-    assert depth == {"telemetry": 10, "event": 30}
-    kept = [json.loads(m.payload)["n"] for m in box.peek(limit=1000) if m.kind == "telemetry"]
-    assert kept == list(range(20, 30))
-    assert box.dropped == 20
+        box.put([("t/state", "telemetry", False, _doc(i)), ("t/plan", "telemetry", False, _doc(i)),
+                 ("t/events", "event", False, _doc(i))])
+    assert box.depth() == {"telemetry": 2, "event": 30}
+    kept = {m.topic: json.loads(m.payload)["n"] for m in box.peek(limit=1000)
+            if m.kind == "telemetry"}
+    assert kept == {"t/state": 29, "t/plan": 29}
+    assert box.coalesced == 58
+    for i in range(20):
+        box.put([(f"t/{i}", "telemetry", False, _doc(i))])
+    assert box.depth()["telemetry"] == 10 and box.dropped == 12
+
+
+def _event(i: int) -> dict[str, object]:
+    return {"kind": "event", "data": {"id": i, "message": "x" * 400}}
+
+
+def test_over_its_disk_budget_the_queue_compacts_the_oldest_events_into_one_it_names(
+        tmp_path: Path) -> None:
+    box = Outbox(tmp_path / "s.db", budget_bytes=50_000)
+    for i in range(1, 301):
+        box.put([("t/events", "event", False, _event(i))])
+    assert box.bytes <= 50_000
+    assert box.bytes == sum(len(m.payload) for m in box.peek(limit=10_000))
+    docs = [json.loads(m.payload) for m in box.peek(limit=10_000)]
+    summaries = [d for d in docs if d["kind"] == "compacted"]
+    assert len(summaries) == 1  # earlier summaries fold into the newest
+    kept = [d["data"]["id"] for d in docs if d["kind"] == "event"]
+    gone = summaries[0]["data"]
+    assert gone["count"] == 300 - len(kept) == box.compacted
+    assert gone["first_id"] == 1 and gone["last_id"] == kept[0] - 1
+    assert kept == list(range(kept[0], 301))  # the newest events, in order, none lost silently
+    box.close()
+    assert Outbox(tmp_path / "s.db", budget_bytes=50_000).bytes == box.bytes  # kept on reopen
+
+
+def test_events_older_than_the_age_budget_are_compacted(tmp_path: Path) -> None:
+    box = Outbox(tmp_path / "s.db", max_age_s=3600)
+    box.put([("t/events", "event", False, _event(i)) for i in (1, 2)])
+    box._db.execute("UPDATE fleet_outbox SET created = created - 7200")
+    box.put([("t/events", "event", False, _event(3))])
+    docs = [json.loads(m.payload) for m in box.peek()]
+    assert [d["kind"] for d in docs] == ["compacted", "event"]  # in the place of the old ones
+    assert docs[0]["data"]["count"] == 2 and docs[0]["data"]["last_id"] == 2
+
+
+def test_the_queue_warns_before_its_budget(tmp_path: Path) -> None:
+    box = Outbox(tmp_path / "s.db", budget_bytes=10_000)
+    box.put([("t/events", "event", False, _event(i)) for i in range(1, 19)])
+    assert box.warn_at <= box.pressure() < 1.0 and box.compacted == 0
 
 
 def test_cursor_moves_only_with_the_messages(tmp_path: Path) -> None:
@@ -64,7 +108,7 @@ store, box = Store(sys.argv[1]), Outbox(sys.argv[1], telemetry_max=50)
 i = 0
 while True:
     store.add_event("test", "info", f"event {i}", {"i": i})
-    box.put([("t/state", "telemetry", False, {"i": i})])
+    box.put([(f"t/state{i % 80}", "telemetry", False, {"i": i})])
     print(i, flush=True)
     i += 1
 """

@@ -1,8 +1,16 @@
 "use strict";
-// The fleet page: every cell the broker has heard from, refreshed every two seconds.
+// The fleet page: the cells the broker has heard from, a page of them at a time (the server
+// sends one page, not the whole fleet), refreshed every two seconds.
 const cellsEl = document.getElementById("cells");
 const brokerEl = document.getElementById("broker");
 const emptyEl = document.getElementById("empty");
+const rangeEl = document.getElementById("range");
+const PAGE = 50;
+let offset = 0, total = 0;
+document.getElementById("prev").onclick = () => { offset = Math.max(0, offset - PAGE); refresh(); };
+document.getElementById("next").onclick = () => {
+  if (offset + PAGE < total) { offset += PAGE; refresh(); }
+};
 
 function el(tag, cls, text) {
   const node = document.createElement(tag);
@@ -50,8 +58,10 @@ function cellCard(c) {
 
 async function refresh() {
   try {
-    const reply = await fetch("/cells", {cache: "no-store"});
+    const reply = await fetch("/cells?offset=" + offset + "&limit=" + PAGE, {cache: "no-store"});
     const body = await reply.json();
+    total = body.total;
+    rangeEl.textContent = total ? (offset + 1) + "-" + (offset + body.cells.length) + " of " + total : "";
     brokerEl.textContent = body.broker_connected ? "broker connected" : "broker unreachable";
     brokerEl.className = "badge " + (body.broker_connected ? "ok" : "fault");
     emptyEl.hidden = body.cells.length > 0;
