@@ -136,7 +136,7 @@ def _apply(args: argparse.Namespace) -> int:
 
     from appliance.config import load_config
     from appliance.updates.keys import TrustStore
-    from appliance.updates.spool import Box, apply
+    from appliance.updates.spool import Box, apply, root_keysets
 
     config, _ = load_config(args.config)
     settings = config.service.updates
@@ -144,7 +144,8 @@ def _apply(args: argparse.Namespace) -> int:
         device = settings.device_id_file.read_text(encoding="utf-8").strip() or None
     except OSError:
         device = None
-    keysets = settings.keysets_dir or args.spool.parent / "keysets"
+    slots = _slots(args)
+    keysets = root_keysets(slots)  # root's own copies, never the service's
     box = Box(lambda: TrustStore.load(settings.keys_dir, keysets), config.site_name,
               settings.fleet, device)
 
@@ -152,7 +153,7 @@ def _apply(args: argparse.Namespace) -> int:
         if args.restart:
             subprocess.run(["systemctl", "restart", "--no-block", args.restart], check=False)
 
-    for line in apply(args.spool, _slots(args), box, restart):
+    for line in apply(args.spool, slots, box, restart):
         print(line)
     return 0
 

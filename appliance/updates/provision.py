@@ -74,8 +74,8 @@ def run(ctx: Provision) -> list[str]:
         lines.append(f"revoked update keys: {', '.join(new)}")
     trusted = sorted(p.stem for p in keys.glob("*.pub"))
     if not trusted:
-        lines.append("no trusted update key yet: bundles are refused until "
-                     "`framewright provision --trust-key office.pub`")
+        lines.append("no trusted update key yet: bundles are refused until `framewright "
+                     "provision --trust-key ROLE:PUB` (root, design, config, software, model)")
     tls = ctx.etc / "tls"
     if ctx.args.rotate_tls:
         for name in (CERT_NAME, CA_CERT):

@@ -2,8 +2,10 @@
 
 The service (User=framewright) may not write code that root runs, so it never touches
 ``releases/``, ``current`` or ``slots.json``. It drops requests into its spool
-(``$STATE_DIRECTORY/spool``): a verified bundle (``install-<sha>.fwb``) or a JSON request
-(``request-<ns>.json``: switch, good, rollback). ``framewright-updater.path`` starts
+(``$STATE_DIRECTORY/spool``): a verified bundle (``install-<sha>.fwb``: software, or a key
+list that root keeps in its own ``<prefix>/keysets``, so that a revocation cannot be undone
+by the service deleting its copy) or a JSON request (``request-<ns>.json``: switch, good,
+rollback). ``framewright-updater.path`` starts
 ``framewright-updater.service`` (root, hardened) when the spool is not empty; it runs
 `framewright update apply`, which re-verifies every bundle against root's keys and this box's
 site, fleet and device before a byte is unpacked, and refuses a switch below the floor unless
@@ -27,7 +29,7 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from appliance.updates.bundle import MAX_BUNDLE, VERSION_RE, verify
+from appliance.updates.bundle import MAX_BUNDLE, VERSION_RE, Verified, verify, version_key
 from appliance.updates.errors import BundleRefused, SlotError
 from appliance.updates.keys import TrustStore
 from appliance.updates.slots import Slots, fsync_dir
@@ -73,7 +75,7 @@ class Spool:
         return final
 
     def install(self, bundle: bytes, sha256: str) -> Path:
-        """Ask root to unpack a verified software bundle into its slot."""
+        """Ask root to unpack a verified software bundle into its slot (or keep a key list)."""
         return self._put(f"install-{sha256[:16]}.fwb", bundle)
 
     def request(self, action: str, version: str, **fields: Any) -> Path:
@@ -150,8 +152,11 @@ def apply(folder: Path, slots: Slots, box: Box,
 def _one(name: str, data: bytes, slots: Slots, box: Box,
          restart: Callable[[str], None]) -> str:
     if name.endswith(".fwb"):
-        verified = verify(data, box.trust(), site=box.site, fleet=box.fleet, device=box.device,
+        trust = box.trust()
+        verified = verify(data, trust, site=box.site, fleet=box.fleet, device=box.device,
                           name=name)
+        if verified.manifest.kind == "keys":
+            return _keep_keys(name, verified, trust, slots)
         if verified.manifest.kind != "package":
             raise BundleRefused(name, "malformed", f"a {verified.manifest.kind} bundle is not "
                                                    "software")
@@ -183,6 +188,25 @@ def _one(name: str, data: bytes, slots: Slots, box: Box,
     if target is not None:
         restart(target)
     return f"{name}: release {req.version} rolled back to {target}: {req.reason}"
+
+
+def _keep_keys(name: str, verified: Verified, trust: TrustStore, slots: Slots) -> str:
+    """A key list (signed by a root key root trusts) kept in root's <prefix>/keysets."""
+    from appliance.updates import keysets
+
+    m = verified.manifest
+    if trust.keys_version is not None and version_key(m.version) <= \
+            version_key(trust.keys_version):
+        raise BundleRefused(name, "older", f"key list version {m.version} is not newer than "
+                                           f"the one in force ({trust.keys_version})")
+    found = keysets.read_key_list(verified, name)
+    keysets.keep(root_keysets(slots), verified, verified.raw)
+    return f"{name}: key list version {m.version} in force for root: {keysets.describe(found)}"
+
+
+def root_keysets(slots: Slots) -> Path:
+    """Where root keeps the key lists it accepted (its updater trusts only these)."""
+    return slots.prefix / "keysets"
 
 
 def record(slots: Slots, line: str) -> None:

@@ -170,6 +170,8 @@ class Updates:
                                                    f"than the one in force ({floor})")
             found = keysets.read_key_list(verified, name)
             keysets.keep(self.keysets, verified, verified.raw)
+            if self.slots is not None:  # root keeps its own copy (spool.py)
+                self.spool.install(verified.raw, verified.sha256)
             entry = self.ledger.add("keys", m.version, origin, verified.sha256, "active",
                                     note=keysets.describe(found))
         self.event("update", "info", f"{name}: key list version {m.version} in force: "

@@ -23,7 +23,7 @@ from appliance.updates.ledger import Ledger
 from appliance.updates.service import record_rollback
 from appliance.updates.settings import UpdateSettings
 from appliance.updates.slots import Slots
-from appliance.updates.spool import Box, apply
+from appliance.updates.spool import Box, apply, root_keysets
 from appliance.updates.staging import Updates
 from tests.updates.conftest import SITE
 
@@ -85,7 +85,8 @@ class Root:
 
     def __init__(self, slots: Slots, updates: Updates, office) -> None:
         self.slots, self.updates = slots, updates
-        self.box = Box(lambda: TrustStore.load(office.keys_dir), SITE, None, None)
+        self.box = Box(lambda: TrustStore.load(office.keys_dir, root_keysets(slots)), SITE,
+                       None, None)
         self.restarts: list[str] = []
 
     def updater(self) -> list[str]:
@@ -331,3 +332,27 @@ def test_a_boot_counter_that_cannot_count_fails_the_start(box):
                          env={**os.environ, "PYTHONPATH": str(REPO)})
     assert run.returncode == 1 and "unreadable slot state" in run.stderr
     assert len(run.stderr.strip().splitlines()) == 1
+
+
+def test_a_revocation_root_keeps_is_not_undone_by_the_service_deleting_its_copy(
+        box, tmp_path, office):
+    import shutil as sh
+
+    from appliance.updates.keys import key_id, keygen
+    from appliance.updates.keysets import key_list_bytes
+
+    old_kid = key_id(load_private(office.software).public_key()).hex()
+    new_key, new_pub, _ = keygen(tmp_path / "new", "software")
+    keys = pack(load_private(office.root), "keys", "1", Target(site=SITE),
+                [("keys.json", "keys", key_list_bytes([("software", new_pub)], [old_kid]))])
+    box.updates.receive(keys, "usb:keys.fwb")
+    assert "key list version 1 in force for root" in box.updater()[0]
+    sh.rmtree(box.updates.keysets)  # code running as the service deletes its own copy
+    deb = build_deb(tmp_path / "r", "4.0", GOOD)
+    stale = package_bundle(office, deb, "4.0")  # signed by the revoked software key
+    box.updates.spool.install(stale, "0" * 64)  # dropped straight into the spool
+    assert "refused (revoked_key)" in box.updater()[0]
+    fresh = pack(load_private(new_key), "package", "4.0", Target(site=SITE),
+                 [(deb.name, "package", deb.read_bytes())])
+    box.updates.spool.install(fresh, "1" * 64)
+    assert box.updater()[0].endswith("installed release 4.0")
