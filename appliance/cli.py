@@ -18,6 +18,7 @@ COMMAND_MODULES = (
     "appliance.camera.commands",
     "appliance.perception.commands",
     "appliance.state.commands",
+    "appliance.agents.commands",
     "appliance.label.commands",
     "appliance.planning.commands",
     "appliance.execution.commands",

@@ -80,6 +80,7 @@ BACKENDS: dict[str, tuple[str, str]] = {
     "geometric": ("appliance.agents.geometric", "GeometricBackend"),
     "llama_cpp": ("appliance.agents.llama_cpp", "LlamaCppBackend"),
     "openai": ("appliance.agents.openai", "OpenAIBackend"),
+    "onnx": ("appliance.agents.learned.backend", "OnnxBackend"),
     "scripted": ("appliance.agents.scripted", "ScriptedBackend"),
 }
 

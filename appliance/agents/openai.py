@@ -101,14 +101,17 @@ class OpenAIBackend(AgentBackend):
 
     def _body(self, messages: list[dict[str, Any]], schema: dict[str, Any],
               schema_name: str) -> dict[str, Any]:
+        fmt: dict[str, Any] = (
+            {"type": "json_object", "schema": schema}
+            if self.settings.response_format == "json_object" else
+            {"type": "json_schema", "json_schema": {"name": schema_name, "schema": schema,
+                                                    "strict": False}})
         return {
             "model": self.settings.model,
             "messages": messages,
             "max_tokens": self.settings.max_tokens,
             "temperature": 0.0,
-            "response_format": {"type": "json_schema",
-                                "json_schema": {"name": schema_name, "schema": schema,
-                                                "strict": False}},
+            "response_format": fmt,
         }
 
     def complete(self, messages: list[dict[str, Any]], schema: dict[str, Any],

@@ -305,7 +305,8 @@ def match_schema(inputs: AgentInputs) -> dict[str, Any]:
             "component_id": {"type": "string", "enum": ids},
             "match_status": {"type": "string", "enum": list(MATCH_STATUSES)},
             "matched_to": _nullable(rect) if rect else {"type": "null"},
-            "design_rectangle_id": _nullable({"type": "string", "pattern": "^rect_[0-9]+$"}),
+            "design_rectangle_id": _nullable({"type": "string", "enum": [
+                design_rectangle_id(i) for i in range(len(ids))]}),
             "inference_type": _nullable({"type": "string", "enum": list(INFERENCE_TYPES)}),
             "reason": {"type": "string", "maxLength": REASON_MAX},
         },

@@ -44,6 +44,18 @@ class OpenAISettings(_Backend):
     breaker_reset_s: float = Field(60.0, gt=0, le=3600, description="open time before a retry")
     max_tokens: int = Field(4096, ge=16, le=32768)
     vision: bool = Field(True, description="send images (a VLM); false: SCM and rectangles as text")
+    response_format: Literal["json_schema", "json_object"] = Field(
+        "json_schema", description="json_schema: OpenAI's form; json_object: the schema in "
+        "llama.cpp's form (llama-cpp-python's llama_cpp.server accepts only this one)")
+
+
+class OnnxSettings(_Backend):
+    """The learned Match agent: an ONNX model run by onnxruntime (Filter: the geometric one)."""
+
+    type: Literal["onnx"] = "onnx"
+    model: str = Field("match-mlp", description="model name in models/manifest.yaml")
+    threshold: float = Field(0.5, gt=0, lt=1, description="P(installed) that counts as installed")
+    n_threads: int = Field(1, ge=1, le=64)
 
 
 class ScriptedSettings(_Backend):
@@ -56,7 +68,7 @@ class ScriptedSettings(_Backend):
 
 
 BackendSettings = Annotated[
-    GeometricSettings | LlamaCppSettings | OpenAISettings | ScriptedSettings,
+    GeometricSettings | LlamaCppSettings | OpenAISettings | OnnxSettings | ScriptedSettings,
     Field(discriminator="type"),
 ]
 

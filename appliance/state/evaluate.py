@@ -35,6 +35,12 @@ SETTINGS = ("indoor", "outdoor")
 #: extra cells, not columns of Table III: the cluttered indoor frames on their own
 SUBSETS = ("indoor_cluttered",)
 MAX_MISTAKES = 50
+#: rows that are a back-end with fixed settings rather than the site's chain entry: the
+#: PyPI Gemma 3 270M in text form (SCM and rectangles as text), one thread, room to answer
+PRESETS: dict[str, dict[str, Any]] = {
+    "gemma-270m": {"type": "llama_cpp", "model": "gemma3-270m-q4-k-m", "n_ctx": 16384,
+                   "n_threads": 1, "max_tokens": 8192, "temperature": 0.0},
+}
 
 
 @dataclass
@@ -86,6 +92,7 @@ class EvalResult:
     not_run: dict[str, str] = field(default_factory=dict)
     frames: dict[str, int] = field(default_factory=dict)
     synth_ms: list[float] = field(default_factory=list)
+    backend_ms: dict[str, list[float]] = field(default_factory=dict)  # M+F, per frame
     perceive_ms: list[float] = field(default_factory=list)
     pose: PoseStats = field(default_factory=PoseStats)
     refused: dict[str, int] = field(default_factory=dict)
@@ -99,6 +106,8 @@ class EvalResult:
             "misplaced": {k: {"reported_misplaced": v[0], "truth": v[1]}
                           for k, v in self.misplaced.items()},
             "pose": self.pose.as_dict(),
+            "ms_per_frame_mf": {k: round(sum(v) / len(v), 1) for k, v in self.backend_ms.items()
+                                if v},
             "backends": {
                 name: ({"not_run": self.not_run[name]} if name in self.not_run else {
                     col: {s: cell.as_dict() for s, cell in by_set.items()}
@@ -140,9 +149,12 @@ def backend_for(name: str, config: AppConfig) -> tuple[AgentBackend | None, str]
     from appliance.agents.base import BACKENDS
     from appliance.agents.settings import BackendSettings
 
-    if name not in BACKENDS:
-        return None, f"unknown back-end (known: {', '.join(sorted(BACKENDS))})"
+    if name not in BACKENDS and name not in PRESETS:
+        known = ", ".join(sorted([*BACKENDS, *PRESETS]))
+        return None, f"unknown back-end (known: {known})"
     settings = next((s for s in config.agents.chain if s.type == name), None)
+    if name in PRESETS:
+        settings = TypeAdapter(BackendSettings).validate_python(PRESETS[name])
     if settings is None:
         try:
             settings = TypeAdapter(BackendSettings).validate_python({"type": name})
@@ -225,8 +237,11 @@ def evaluate(design: Design, dataset: Path, backends: list[str], config: AppConf
                         cell.failed += 1
                         cell.reason = str(exc)[:200]
                         continue
-                    if name == "geometric" and col == "M+F":
-                        result.synth_ms.append((time.perf_counter() - t1) * 1000)
+                    if col == "M+F":
+                        ms = (time.perf_counter() - t1) * 1000
+                        result.backend_ms.setdefault(name, []).append(ms)
+                        if name == "geometric":
+                            result.synth_ms.append(ms)
                     if col == "M+F" and misplaced:
                         said = {c.component_id for c in state.components
                                 if c.match_status == "misplaced"}
@@ -289,6 +304,10 @@ def format_table(result: EvalResult) -> str:
     for name, (said, total) in result.misplaced.items():
         lines.append(f"{name} M+F misplaced boards: {said} of {total} reported misplaced "
                      "(all scored as not installed)")
+    for name, ms in result.backend_ms.items():
+        if ms:
+            lines.append(f"{name} M+F time per frame (agents and reconciliation): "
+                         f"{sum(ms) / len(ms):.0f} ms mean over {len(ms)} frames")
     lines += ["", "exact frames / false installed / false uninstalled:"]
     for name, cols in result.cells.items():
         for s in SETTINGS:

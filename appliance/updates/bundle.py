@@ -35,11 +35,11 @@ MAX_BUNDLE = 256 * 1024 * 1024
 VERSION_RE = r"^[0-9]{1,9}(\.[0-9]{1,9}){0,3}$"
 NAME_RE = r"^[A-Za-z0-9][A-Za-z0-9._-]{0,119}$"
 #: what a bundle carries; #: the file roles inside it
-Kind = Literal["design", "config", "package", "keys"]
-Role = Literal["design", "config", "package", "keys"]
+Kind = Literal["design", "config", "package", "keys", "model"]
+Role = Literal["design", "config", "package", "keys", "model"]
 #: the key role that must sign each kind of bundle (a key signs only its roles: keys.py)
 KIND_ROLE: dict[str, str] = {"design": "design", "config": "config", "package": "software",
-                             "keys": "root"}
+                             "keys": "root", "model": "model"}
 SigningRole = Literal["root", "design", "config", "software", "model"]
 #: a bundle's life when `bundle create` is given no --expires
 DEFAULT_LIFE_DAYS = 30
@@ -101,6 +101,11 @@ class Manifest(_M):
             raise ValueError("a config bundle holds exactly one site configuration")
         if self.kind != "package" and "package" in roles:
             raise ValueError("only a package bundle carries a .deb")
+        if (self.kind == "model") != ("model" in roles) or (
+                self.kind == "model" and (roles not in (["model"], ["model"] * 2)
+                                          or not all(n.endswith(".gguf") for n in names))):
+            raise ValueError("a model bundle holds a .gguf model and, optionally, its "
+                             ".gguf projector, and nothing else")
         if self.kind == "keys" and roles != ["keys"]:
             raise ValueError("a keys bundle holds exactly one key list")
         if KIND_ROLE.get(self.kind) != self.role:

@@ -44,6 +44,9 @@ class UpdateSettings(BaseModel):
         "(frame not started or complete, robots idle); else only when the crew accepts")
     good_after_cycles: int = Field(20, ge=1, le=100_000,
                                    description="healthy cycles before a design is marked good")
+    models_dir: Path = Field(Path("/var/lib/framewright/models"),
+                             description="where accepted model bundles put their GGUF files "
+                             "(a search dir of models/manifest.yaml)")
     releases_prefix: Path = Field(Path("/opt/framewright"),
                                   description="software slots: <prefix>/releases/<version>")
     healthy_deadline_s: float = Field(300.0, gt=0, le=86400,

@@ -79,7 +79,7 @@ class Updates:
     def installed(self) -> dict[str, str]:
         """kind -> the highest version staged so far (bundles not newer are refused)."""
         out = {}
-        for kind in ("design", "config", "package", "keys"):
+        for kind in ("design", "config", "package", "keys", "model"):
             top = self.ledger.highest(kind)
             if top is not None:
                 out[kind] = top
@@ -135,6 +135,8 @@ class Updates:
                                                    f"than the installed {floor}")
             if m.kind == "package":
                 return self._stage_package(verified, origin, name)
+            if m.kind == "model":
+                return self._stage_model(verified, origin, name)
             if m.kind != "design":
                 raise BundleRefused(name, "malformed", f"{m.kind} bundles are not applied by "
                                     "this version of the box")
@@ -197,6 +199,40 @@ class Updates:
                                                              "version": m.version})
         return Staged(entry)
 
+    def _stage_model(self, verified: Verified, origin: str, name: str) -> Staged:
+        """Write a model (and its projector) beside the models folder; pending until accepted."""
+        from appliance.agents.models import stage_files
+
+        m = verified.manifest
+        try:
+            stage_files(self.settings.models_dir, verified.sha256,
+                        [(f.name, f.sha256, verified.payload[f.name]) for f in m.files])
+        except OSError as exc:
+            raise BundleRefused(name, "unreadable", f"cannot stage the model in "
+                                f"{self.settings.models_dir}: {exc.strerror or exc}") from None
+        entry = self.ledger.add("model", m.version, origin, verified.sha256, "pending",
+                                frame_id=None, note=m.note or None)
+        self.attention(ATTENTION_PENDING, f"model {m.files[0].name} version {m.version} from "
+                       f"{origin} waits for the crew to accept it")
+        self.event("update", "info", f"{name}: model {m.files[0].name} version {m.version} "
+                   "staged, waiting for acceptance", {"entry": entry.id, "version": m.version})
+        return Staged(entry)
+
+    def _activate_model(self, entry: Entry, who: str) -> Entry | None:
+        from appliance.agents.models import deliver_staged
+
+        try:
+            name = deliver_staged(self.settings.models_dir, entry.bundle_sha256)
+        except (OSError, BadInputError) as exc:
+            self.event("update", "attention", f"model version {entry.version} could not be "
+                       f"put in place: {exc}", {"entry": entry.id})
+            return None
+        self.ledger.activate(entry.id, None, who)
+        self._pending_attention()
+        self.event("update", "info", f"model {name} version {entry.version} in "
+                   f"{self.settings.models_dir}, accepted by {who}", {"entry": entry.id})
+        return self.ledger.get(entry.id)
+
     def _import(self, verified: Verified, name: str) -> Design:
         f = verified.manifest.file("design")
         assert f is not None
@@ -224,8 +260,8 @@ class Updates:
         """Queue an entry for activation at the next safe point (crew accept or re-activate).
         Software older than the floor needs `downgrade` naming its version (audited)."""
         entry = self.ledger.get(entry_id)
-        if entry is None or entry.kind not in ("design", "package"):
-            raise BadInputError("update", f"no design or software entry {entry_id}")
+        if entry is None or entry.kind not in ("design", "package", "model"):
+            raise BadInputError("update", f"no design, software or model entry {entry_id}")
         if entry.status not in ("pending", "inactive", "active"):
             raise BadInputError("update", f"entry {entry_id} is {entry.status}; it cannot be "
                                           "activated")
@@ -283,6 +319,8 @@ class Updates:
 
     def _activate(self, entry_id: int, who: str) -> Entry | None:
         entry = self.ledger.get(entry_id)
+        if entry is not None and entry.kind == "model":
+            return self._activate_model(entry, who)
         data = self.ledger.design(entry_id)
         if entry is None or data is None or self.switch is None:
             return None
