@@ -13,6 +13,7 @@ from appliance.execution.driver import (
     CobotEmergencyStopError,
     CobotError,
     CobotFaultError,
+    CobotFollowingError,
     CobotLostError,
     CobotProtectiveStopError,
     CobotTimeoutError,
@@ -27,7 +28,7 @@ from appliance.execution.settings import ActionDurations, ExecutionSettings
 from appliance.planning.settings import RobotSettings
 
 #: what `inject` can do to a virtual cobot (the same faults the real drivers' twins can raise)
-INJECTABLE = ("fault", "protective_stop", "emergency_stop", "lost")
+INJECTABLE = ("fault", "protective_stop", "emergency_stop", "lost", "following_error")
 
 
 @dataclass
@@ -66,6 +67,10 @@ class VirtualCobot(CobotDriver):
         self.pose: Pose | None = None  # where the tool last arrived (base frame)
         self.stall_next: set[str] = set()  # motion kinds that never finish (timeout tests)
         self.timeout_factor = 3.0
+        self.speed_scaled = True
+        self.publishes_changes = True
+        self.seconds = clock is None  # a clock in seconds (not the simulator's cycles)
+        self.acks: list[tuple[str, str]] = []  # (action, by) the crew acknowledged
         self._next = 0
 
     @classmethod
@@ -83,16 +88,34 @@ class VirtualCobot(CobotDriver):
         return cobot
 
     def connect(self, timeout_s: float = 2.0) -> None:
-        """Nothing to reach: the cobot is in-process."""
+        """Nothing to reach: the cobot is in-process. A stop it had stays (the crew clears it)."""
         self.connected = True
-        if self.mode is RobotMode.DISCONNECTED:
-            self.mode = RobotMode.READY
+        if self.mode in (RobotMode.DISCONNECTED, RobotMode.LOST):
+            self._set(self._mode_of(self.error) if self.error is not None else RobotMode.READY,
+                      self.error)
 
     def close(self) -> None:
-        """Halt, then disconnect."""
+        """Halt, then disconnect (the error behind a stop is kept for the next connect)."""
         self.halt()
         self.connected = False
-        self.mode = RobotMode.DISCONNECTED
+        if self.mode is RobotMode.LOST:
+            self.error = None
+        self._set(RobotMode.DISCONNECTED, self.error)
+
+    def _set(self, mode: RobotMode, error: CobotError | None) -> None:
+        changed = (mode, error) != (self.mode, self.error)
+        self.mode, self.error = mode, error
+        if changed:
+            self._publish()
+
+    @staticmethod
+    def _mode_of(error: CobotError) -> RobotMode:
+        for kind, mode in ((CobotProtectiveStopError, RobotMode.PROTECTIVE_STOP),
+                           (CobotEmergencyStopError, RobotMode.EMERGENCY_STOP),
+                           (CobotLostError, RobotMode.LOST)):
+            if isinstance(error, kind):
+                return mode
+        return RobotMode.FAULT
 
     def start(self, motion: Motion) -> int:
         """Begin a motion; a motion kind in `fail_next` fails once (for failure tests)."""
@@ -104,11 +127,13 @@ class VirtualCobot(CobotDriver):
         )
         self.fail_next.discard(motion.kind)
         duration = self.durations.of(motion.kind)
+        if motion.duration_s is not None and self.seconds:
+            duration = max(duration, motion.duration_s)  # one time base with its partners
         if motion.kind in self.stall_next:
             self.stall_next.discard(motion.kind)
             duration = float("inf")
         now = self.clock()
-        self.motions[self._next] = _Running(motion, now + duration, fails, now)
+        self.motions[self._next] = _Running(motion, now + duration / self.speed, fails, now)
         self.history.append(("start", motion))
         return self._next
 
@@ -125,7 +150,7 @@ class VirtualCobot(CobotDriver):
     def _advance(self, run: _Running) -> None:
         now = self.clock()
         if now < run.end:
-            limit = self.durations.of(run.motion.kind) * self.timeout_factor
+            limit = self.durations.of(run.motion.kind) * self.timeout_factor / self.speed
             if now >= run.started + limit:
                 run.state = MotionState.FAILED
                 run.error = CobotTimeoutError(
@@ -136,7 +161,11 @@ class VirtualCobot(CobotDriver):
             run.error = CobotCommandError(self.name, f"{run.motion.kind} failed (simulated)")
             return
         run.state = MotionState.SUCCEEDED
-        self.pose = run.motion.target
+        if not run.motion.in_place:
+            self.pose = run.motion.target
+        retreat = run.motion.retreat_m or 0.0
+        if retreat > 0 and self.pose is not None:
+            self.pose = self.pose.raised(retreat)
         if run.motion.grip == "close":
             self.holding = run.motion.component_id
         elif run.motion.grip == "open":
@@ -160,20 +189,54 @@ class VirtualCobot(CobotDriver):
         """Mode, the error behind it and the held member (LOST while it does not answer)."""
         if not self.connected and self.mode is RobotMode.READY:
             return RobotStatus(RobotMode.LOST, CobotLostError(self.name, "not answering", 0.0),
-                               self.holding)
-        return RobotStatus(self.mode, self.error, self.holding)
+                               self.holding, tcp=self.pose)
+        return RobotStatus(self.mode, self.error, self.holding, tcp=self.pose)
 
     def reset(self) -> None:
         """Clear a recoverable stop or fault (an e-stop or a lost robot stays)."""
         if self.error is not None and not self.error.recoverable:
             raise self.error
-        if self.mode is RobotMode.LOST:
+        if self.mode is RobotMode.LOST or not self.connected:
             raise self.error or CobotLostError(self.name, "lost", 0.0)
-        if self.connected:
-            self.mode, self.error = RobotMode.READY, None
+        self._set(RobotMode.READY, None)
+
+    def hold(self) -> None:
+        """Stop every running motion; the gripper stays as it is."""
+        self.halt()
+
+    def set_speed(self, fraction: float) -> None:
+        """Scale the running motions' remaining time and every later motion."""
+        old = self.speed
+        super().set_speed(fraction)
+        now = self.clock()
+        for run in self.motions.values():
+            if run.state is MotionState.RUNNING and run.end > now:
+                run.end = now + (run.end - now) * old / self.speed
+
+    def acknowledge(self, action: str, by: str) -> None:
+        """The crew's acknowledgement: reset / unlock clear a recoverable stop; an e-stop must
+        be released on the robot first (`release_estop`)."""
+        self.acks.append((action, by))
+        if action == "home":
+            if self.mode is not RobotMode.READY:
+                raise self.error or CobotCommandError(self.name, f"not ready ({self.mode.value})")
+            return
+        if action in ("reset_fault", "unlock_protective_stop", "enable", "power_on",
+                      "release_brakes") and self.error is not None:
+            self.reset()
+        status = self.status()
+        if not status.available:
+            raise status.error or CobotCommandError(self.name, status.why)
+
+    def release_estop(self) -> None:
+        """Someone pulled the e-stop button back up: the robot can now be reset by the crew."""
+        if isinstance(self.error, CobotEmergencyStopError):
+            self.error = CobotProtectiveStopError(self.name, "emergency stop released; reset needed")
+            self._set(RobotMode.PROTECTIVE_STOP, self.error)
 
     def inject(self, kind: str) -> None:
-        """Make the robot stop as a real one would: fault, protective/emergency stop, or go silent."""
+        """Make the robot stop as a real one would: fault, protective/emergency stop, a
+        following error, or go silent."""
         errors: dict[str, tuple[RobotMode, CobotError]] = {
             "fault": (RobotMode.FAULT, CobotFaultError(self.name, "drive fault (simulated)", 0x5530)),
             "protective_stop": (RobotMode.PROTECTIVE_STOP,
@@ -181,13 +244,16 @@ class VirtualCobot(CobotDriver):
             "emergency_stop": (RobotMode.EMERGENCY_STOP,
                                CobotEmergencyStopError(self.name, "emergency stop (simulated)")),
             "lost": (RobotMode.LOST, CobotLostError(self.name, "heartbeat lost (simulated)", 0.0)),
+            "following_error": (RobotMode.FAULT, CobotFollowingError(
+                self.name, "following error: the arm did not follow its path (simulated)", 0x8611)),
         }
         if kind not in errors:
             raise ValueError(f"unknown fault {kind!r}; use one of {INJECTABLE}")
-        self.mode, self.error = errors[kind]
+        mode, error = errors[kind]
         for run in self.motions.values():
             if run.state is MotionState.RUNNING:
-                run.state, run.error = MotionState.FAILED, self.error
+                run.state, run.error = MotionState.FAILED, error
+        self._set(mode, error)
 
     def moving(self) -> bool:
         """Whether a motion is running (the peer's view)."""

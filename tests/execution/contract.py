@@ -18,11 +18,13 @@ from appliance.execution.driver import (
     CobotDriver,
     CobotError,
     CobotFaultError,
+    CobotHeldError,
     CobotLostError,
     CobotProtectiveStopError,
     Motion,
     MotionState,
     RobotMode,
+    RobotStatus,
 )
 from appliance.execution.poses import TOOL_DOWN, Pose
 
@@ -50,6 +52,7 @@ class Rig(Protocol):
 
 
 TARGET = Pose(0.45, -0.12, 0.30, TOOL_DOWN, 0.0, math.radians(30), frame="r")
+ELSEWHERE = Pose(0.30, 0.20, 0.40, TOOL_DOWN, 0.0, 0.0, frame="r")  # far from TARGET
 
 
 def _running(rig: Rig, handle: int) -> bool:
@@ -141,7 +144,7 @@ class CobotContract:
         with pytest.raises(CobotError):
             rig.driver.start(Motion("move", "stud_1", TARGET))
         assert not rig.peer_moving()
-        rig.driver.reset()
+        rig.driver.acknowledge("reset_fault", "contract test")
         assert rig.wait_for(lambda: rig.driver.status().available, self.motion_s)
 
     def test_a_protective_stop_is_its_own_error(self, rig: Rig) -> None:
@@ -151,9 +154,9 @@ class CobotContract:
         assert rig.wait_for(lambda: not _running(rig, handle), self.motion_s)
         assert isinstance(rig.driver.poll(handle).error, CobotProtectiveStopError)
         assert rig.driver.status().mode is RobotMode.PROTECTIVE_STOP
-        rig.driver.halt()  # halting does not release a protective stop; a reset does
+        rig.driver.halt()  # halting does not release a protective stop; the crew's ack does
         assert not rig.wait_for(lambda: rig.driver.status().available, 4 * rig.heartbeat_s)
-        rig.driver.reset()
+        _acknowledge_when_allowed(rig, "unlock_protective_stop", self.motion_s)
         assert rig.wait_for(lambda: rig.driver.status().available, self.motion_s)
 
     def test_a_silent_robot_is_lost_within_two_heartbeats(self, rig: Rig) -> None:
@@ -176,3 +179,95 @@ class CobotContract:
 
     def test_an_unknown_handle_reads_failed(self, rig: Rig) -> None:
         assert rig.driver.poll(987_654).state is MotionState.FAILED
+
+    # --- the safety extension: subscribe, hold, set_speed, acknowledge, a passive connect ---
+
+    def _needs_acknowledge(self, rig: Rig) -> None:
+        if type(rig.driver).acknowledge is CobotDriver.acknowledge:
+            pytest.skip(f"{type(rig.driver).__name__} does not implement acknowledge yet")
+
+    def test_subscribers_hear_a_fault_from_the_drivers_own_thread(self, rig: Rig) -> None:
+        heard: list[RobotStatus] = []
+        rig.driver.subscribe(heard.append)
+        handle = rig.driver.start(Motion("move", "stud_1", TARGET))
+        assert rig.wait_for(rig.peer_moving, self.motion_s)
+        rig.inject("fault")
+        # nobody polls: the driver itself must tell its subscribers
+        assert rig.wait_for(lambda: any(s.mode is RobotMode.FAULT for s in heard), self.motion_s)
+        fault = next(s for s in heard if s.mode is RobotMode.FAULT)
+        assert isinstance(fault.error, CobotFaultError)
+        assert rig.wait_for(lambda: not _running(rig, handle), self.motion_s)
+
+    def test_a_held_robot_stops_keeps_its_grip_and_refuses_motions_until_acknowledged(
+        self, rig: Rig,
+    ) -> None:
+        pick = rig.driver.start(Motion("pick", "stud_1", TARGET, 0.05))
+        assert rig.wait_for(lambda: not _running(rig, pick), self.motion_s)
+        assert rig.driver.status().holding == "stud_1"
+        handle = rig.driver.start(Motion("move", "stud_1", ELSEWHERE))
+        assert rig.wait_for(rig.peer_moving, self.motion_s)
+        rig.driver.hold_for("partner cobot_2 faulted")
+        assert rig.wait_for(lambda: not rig.peer_moving(), self.motion_s)
+        assert rig.driver.poll(handle).state is not MotionState.RUNNING
+        assert rig.driver.status().holding == "stud_1"  # the gripper stays closed
+        assert rig.driver.held == "partner cobot_2 faulted"
+        assert rig.driver.health()["ok"] is False and rig.driver.health()["held"]
+        with pytest.raises(CobotHeldError):
+            rig.driver.start(Motion("move", "stud_1", TARGET))
+        assert not rig.wait_for(rig.peer_moving, 2 * rig.heartbeat_s)
+        rig.driver.acknowledge("resume", "crew:anna")
+        assert not rig.driver.held
+        again = rig.driver.start(Motion("move", "stud_1", TARGET))
+        assert rig.wait_for(lambda: not _running(rig, again), self.motion_s)
+        assert rig.driver.poll(again).state is MotionState.SUCCEEDED, rig.driver.poll(again)
+
+    def test_set_speed_takes_a_fraction_and_motions_still_finish(self, rig: Rig) -> None:
+        for bad in (0.0, -0.5, 1.5):
+            with pytest.raises(ValueError):
+                rig.driver.set_speed(bad)
+        rig.driver.set_speed(0.5)
+        assert rig.driver.speed == 0.5
+        handle = rig.driver.start(Motion("move", "stud_1", TARGET))
+        assert rig.wait_for(lambda: not _running(rig, handle), 2 * self.motion_s)
+        assert rig.driver.poll(handle).state is MotionState.SUCCEEDED, rig.driver.poll(handle)
+        rig.driver.set_speed(1.0)
+
+    def test_an_unknown_acknowledgement_is_refused(self, rig: Rig) -> None:
+        with pytest.raises(ValueError):
+            rig.driver.acknowledge("format_disk", "crew:anna")
+
+    def test_acknowledging_a_robot_that_is_still_silent_raises_what_remains(self, rig: Rig) -> None:
+        rig.inject("lost")
+        assert rig.wait_for(lambda: rig.driver.status().mode is RobotMode.LOST,
+                            2.5 * rig.heartbeat_s)
+        with pytest.raises(CobotError):
+            rig.driver.acknowledge("reset_fault", "crew:anna")
+        assert not rig.driver.status().available
+
+    def test_connect_again_clears_no_fault(self, rig: Rig) -> None:
+        self._needs_acknowledge(rig)
+        rig.inject("fault")
+        assert rig.wait_for(lambda: rig.driver.status().mode is RobotMode.FAULT, self.motion_s)
+        rig.driver.close()
+        rig.driver.connect(5.0)
+        assert rig.wait_for(lambda: rig.driver.status().mode is not RobotMode.DISCONNECTED,
+                            self.motion_s)
+        assert not rig.wait_for(lambda: rig.driver.status().available, 4 * rig.heartbeat_s)
+        assert rig.driver.status().mode is RobotMode.FAULT
+        rig.driver.acknowledge("reset_fault", "crew:anna")
+        assert rig.wait_for(lambda: rig.driver.status().available, self.motion_s)
+
+
+def _acknowledge_when_allowed(rig: Rig, action: str, timeout_s: float) -> None:
+    """Acknowledge; a robot may refuse for a while after its stop (UR: 5 s, the emulator 1 s)."""
+    errors: list[CobotError] = []
+
+    def attempt() -> bool:
+        try:
+            rig.driver.acknowledge(action, "contract test")
+            return True
+        except CobotError as exc:
+            errors.append(exc)
+            return False
+
+    assert rig.wait_for(attempt, timeout_s), errors[-1:]
