@@ -221,9 +221,10 @@ class Recovery(py_trees.composites.Sequence):
         if self.status is Status.FAILURE:
             self.stop(Status.INVALID)
             self.ctx.failure = None
-        if not self.driver.status().available:
+        if not self.driver.status().available or self.driver.held:
             self.status = Status.RUNNING
-            self.feedback_message = f"waiting for {self.robot}: {self.driver.status().why}"
+            why = self.driver.held or self.driver.status().why
+            self.feedback_message = f"waiting for {self.robot}: {why}"
             yield self
             return
         yield from super().tick()

@@ -15,10 +15,15 @@ def register(sub: Any) -> None:
     cobot_sub = cobot.add_subparsers(dest="cobot_command", metavar="COBOT_COMMAND")
     cobot.set_defaults(func=lambda args: (cobot.print_help(), 2)[1])
 
-    probe = cobot_sub.add_parser("probe", help="connect each configured robot; state, firmware, faults")
+    probe = cobot_sub.add_parser(
+        "probe", help="read each configured robot (passive: nothing moves, nothing is reset); "
+        "state, firmware, faults")
     probe.add_argument("--config", type=Path, default=None, help="site YAML (default configs/site.yaml)")
     probe.add_argument("--timeout", type=float, default=3.0, help="seconds per robot to answer")
     probe.add_argument("--json", action="store_true")
+    probe.add_argument("--enable", action="store_true",
+                       help="the active check: reset faults, enable drives, power arms on and "
+                       "release brakes (a person at the cell does this, and is named in the log)")
     probe.set_defaults(func=_probe)
 
     cal = cobot_sub.add_parser(
@@ -37,8 +42,16 @@ def register(sub: Any) -> None:
     twins.set_defaults(func=_twins)
 
 
-def probe_robots(config: Any, timeout_s: float) -> list[dict[str, Any]]:
-    """Connect, read and close every configured robot (errors become the robot's fault line)."""
+#: what `probe --enable` asks of each robot, in order (CobotDriver.acknowledge)
+ENABLE_STEPS = ("reset_fault", "enable", "power_on", "release_brakes")
+
+
+def probe_robots(config: Any, timeout_s: float, enable: bool = False,
+                 by: str = "cobot probe") -> list[dict[str, Any]]:
+    """Connect, read and close every configured robot (errors become the robot's fault line).
+
+    Passive unless `enable`: connecting clears nothing; `enable` then acknowledges each of
+    ENABLE_STEPS as `by` (the active check) and reports what each did."""
     from appliance.execution.driver import CobotError, open_driver
 
     rows = []
@@ -51,6 +64,14 @@ def probe_robots(config: Any, timeout_s: float) -> list[dict[str, Any]]:
             continue
         try:
             driver.connect(timeout_s)
+            if enable:
+                row["enable"] = {}
+                for step in ENABLE_STEPS:
+                    try:
+                        driver.acknowledge(step, by)
+                        row["enable"][step] = "ok"
+                    except CobotError as exc:
+                        row["enable"][step] = exc.message
             status = driver.status()
             row.update(state=status.mode.value, faults=[] if status.available else [status.why],
                        holding=status.holding, **driver.info())
@@ -66,7 +87,14 @@ def _probe(args: argparse.Namespace) -> int:
     from appliance.config import load_config
 
     config, _ = load_config(args.config)
-    rows = probe_robots(config, args.timeout)
+    import getpass
+
+    by = f"cobot probe --enable ({getpass.getuser()})"
+    rows = probe_robots(config, args.timeout, args.enable, by)
+    if not args.json:
+        print("active check (--enable): faults reset, drives enabled, arms powered on, brakes "
+              "released" if args.enable else "passive probe: nothing moved, nothing reset "
+              "(--enable for the active check)")
     if args.json:
         print(json.dumps({"schema": "framewright.cobots/1", "robots": rows}, indent=1, default=str))
     else:

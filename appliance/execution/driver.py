@@ -350,6 +350,9 @@ class CobotDriver(ABC):
 
     #: whether `set_speed` really slows this robot (the safety monitor holds robots that cannot)
     speed_scaled = False
+    #: whether `connect` succeeds to a robot found stopped (its status then says why); a
+    #: driver that refuses instead raises the stop's CobotError from connect (UR)
+    connects_to_a_stopped_robot = True
 
     def acknowledge(self, action: str, by: str) -> None:
         """The crew's acknowledgement `action` (ACK_ACTIONS) by `by`; raises what remains.

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import itertools
+import threading
 import time
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
@@ -14,6 +15,8 @@ from py_trees.common import Status
 from appliance.design.model import Design
 from appliance.execution.behaviours import CobotAction, RobotQueue, TaskContext
 from appliance.execution.driver import CobotDriver, open_driver
+from appliance.execution.safety.comotion import CoMotion, let_go_in_place, lower_together
+from appliance.execution.safety.monitor import AcknowledgeRefused, SafetyMonitor
 from appliance.execution.settings import ExecutionSettings, LivenessSettings
 from appliance.execution.targets import Targets, build_targets
 from appliance.execution.trees import build_branch, build_recovery
@@ -85,6 +88,11 @@ class Executor:
         self.recoveries: list[tuple[str, str]] = []  # (robot, component) recovery subtrees built
         self.tick_count = 0
         self._starts = itertools.count()
+        # a co-lift whose coalition stopped while carrying: held until the crew acknowledges
+        self.frozen: dict[str, _Task] = {}
+        self.resolving: dict[str, CoMotion] = {}  # the crew's way out, running together
+        self.safety = SafetyMonitor(self.drivers)
+        self.lock = threading.RLock()  # the crew's acknowledgements come from HTTP threads
 
     @classmethod
     def from_settings(
@@ -114,10 +122,19 @@ class Executor:
 
     def update(self, plan: Plan) -> UpdateReport:
         """BT_Update: halt removed or reassigned tasks, retry failed ones, build only new ones."""
+        with self.lock:
+            return self._update(plan)
+
+    def _update(self, plan: Plan) -> UpdateReport:
         report = UpdateReport()
         for cid in list(self.tasks):
             task = self.tasks[cid]
             coalition = plan.assignments.get(cid)
+            if coalition != task.ctx.coalition and self._stopped_carrying(task):
+                # replanned because a carrier stopped: nobody takes the member; held for the crew
+                self._freeze(cid, self._cause(task))
+                report.cancelled.append(cid)
+                continue
             if coalition != task.ctx.coalition:
                 self._drop(cid)
                 report.cancelled.append(cid)
@@ -133,6 +150,8 @@ class Executor:
             k: t for k, t in self.awaiting.items() if plan.assignments.get(k[0]) == k[1]
         }
         for cid, coalition in plan.assignments.items():
+            if cid in self.frozen or cid in self.resolving:
+                continue  # held by its coalition until the crew acknowledges
             order = plan.order[cid]
             existing = self.tasks.get(cid)
             if existing is not None:
@@ -212,10 +231,15 @@ class Executor:
 
     def tick(self) -> TickReport:
         """Tick every robot's tree once, open barriers, and report finished tasks."""
+        with self.lock:
+            return self._tick()
+
+    def _tick(self) -> TickReport:
         self.tick_count += 1
         report = TickReport(self.tick_count)
         for queue in self.queues.values():
             queue.tick_once()
+        self._resolve_step()
         # only tasks a robot has begun can open a barrier, finish or fail
         started = [(cid, t) for cid, t in self.tasks.items() if t.ctx.started is not None]
         for _, task in started:
@@ -230,6 +254,13 @@ class Executor:
                 report.completed.append(Completed(cid, robots, self.tick_count))
                 self._drop(cid)
                 self.awaiting[(cid, task.ctx.coalition)] = self._plan_t
+            elif task.ctx.failure is not None and task.ctx.cooperative \
+                    and task.ctx.holding | task.ctx.grasping:
+                # a co-lift partner failed while carrying: everyone holds, nobody lets go
+                why = self._cause(task)
+                self._freeze(cid, why)
+                robots = tuple(sorted(task.ctx.coalition))
+                report.failures.append(RobotFailure(cid, robots, f"{why}; held for the crew"))
             elif task.ctx.failure is not None and not task.ctx.reported:
                 if Status.RUNNING not in statuses:
                     task.ctx.reported = True
@@ -237,7 +268,92 @@ class Executor:
                     robot, action, reason = task.ctx.failure
                     robots = tuple(sorted(task.ctx.coalition))
                     report.failures.append(RobotFailure(cid, robots, f"{robot} {action}: {reason}"))
+        self.safety.carry(self.carried())
         return report
+
+    # -- co-lift faults: hold, then the crew's way out --------------------------------------
+    def carried(self) -> dict[str, frozenset[str]]:
+        """Members a coalition holds (or grasps) now, with the coalition; held ones too."""
+        out = {cid: t.ctx.coalition for cid, t in self.tasks.items()
+               if t.ctx.cooperative and t.ctx.holding | t.ctx.grasping}
+        out.update({cid: t.ctx.coalition for cid, t in self.frozen.items()})
+        return out
+
+    def _stopped_carrying(self, task: _Task) -> bool:
+        """A co-lift that holds the member while one of its robots is stopped or held."""
+        ctx = task.ctx
+        return ctx.cooperative and bool(ctx.holding | ctx.grasping) and any(
+            self.drivers[r].held or not self.drivers[r].status().available for r in ctx.coalition)
+
+    def _cause(self, task: _Task) -> str:
+        """The first failure's root: a robot's own stop when one stopped, else the failure."""
+        for robot in sorted(task.ctx.coalition):
+            stop = self.safety.stops.get(robot)
+            if stop is not None and stop.kind == "fault":
+                return f"{robot} {stop.reason}"
+        robot, action, reason = task.ctx.failure or ("?", "?", "failed")
+        return f"{robot} {action}: {reason}"
+
+    def _freeze(self, cid: str, why: str) -> None:
+        """Every robot of the coalition holds (grip closed); the member waits for the crew."""
+        task = self.tasks.pop(cid)
+        robots = sorted(task.ctx.coalition)
+        for robot in robots:
+            self.safety.hold(robot, "partner", f"co-lift of {cid} stopped ({why}): holding, grip "
+                             "closed, waiting for the crew", cid, tuple(r for r in robots if r != robot))
+        for robot, branch in task.branches.items():
+            if branch in self.queues[robot].children:
+                self.queues[robot].detach(branch)
+        task.ctx.failure = task.ctx.failure or ("executor", "hold", why)
+        self.frozen[cid] = task
+
+    def frozen_members(self) -> set[str]:
+        """Members held by a stopped coalition (the planner must not plan them)."""
+        return set(self.frozen) | set(self.resolving)
+
+    def resolve(self, cid: str, action: str, who: str) -> str:
+        """The crew's way out of a held co-lift (already PIN-checked): "lower_together" (every
+        robot cleared first) or "member_taken" (the crew holds it: grippers open in place)."""
+        with self.lock:
+            return self._resolve(cid, action, who)
+
+    def _resolve(self, cid: str, action: str, who: str) -> str:
+        task = self.frozen.get(cid)
+        if task is None:
+            raise AcknowledgeRefused(cid, "no held co-lift of this member")
+        robots = sorted(task.ctx.coalition)
+        blocked = [f"{r} {self.drivers[r].status().why}" for r in robots
+                   if not self.drivers[r].status().available]
+        if blocked:
+            raise AcknowledgeRefused(cid, "not cleared yet: " + "; ".join(blocked)
+                                     + " (acknowledge each robot's stop first)")
+        targets = {r: task.ctx.targets[r] for r in robots if r in task.ctx.targets}
+        if len(targets) != len(robots):
+            raise AcknowledgeRefused(cid, "no poses for every end of this member")
+        if action == "lower_together":
+            motion = lower_together(cid, self.drivers, targets, task.ctx.placed)
+        elif action == "member_taken":
+            motion = let_go_in_place(cid, self.drivers, targets)
+        else:
+            raise AcknowledgeRefused(cid, f"unknown action {action!r}; use lower_together or member_taken")
+        self.safety.clear(set(robots), who, action)
+        del self.frozen[cid]
+        self.resolving[cid] = motion  # started on the next tick, every end together
+        motion.task = task
+        return f"{action} started for {', '.join(robots)}"
+
+    def _resolve_step(self) -> None:
+        for cid, motion in list(self.resolving.items()):
+            state = motion.step()
+            if state == "running":
+                continue
+            task = self.resolving.pop(cid).task
+            if state == "failed":  # held again: the crew sees why
+                self.tasks[cid] = task
+                self._freeze(cid, motion.reason)
+            else:
+                task.ctx.holding.clear()
+                task.ctx.grasping.clear()
 
     def busy(self) -> dict[str, str | None]:
         """The component each robot is working on (None when idle)."""
@@ -279,6 +395,11 @@ class Executor:
             status = driver.status()
             if not status.available:
                 out[robot] = status.why
+            elif driver.held:
+                out[robot] = f"held by the box: {driver.held}"
+        for cid, motion in self.resolving.items():
+            for robot in motion.segments[0] if motion.segments else ():
+                out.setdefault(robot, f"resolving the held co-lift of {cid}")
         return out
 
     def snapshot(self) -> dict[str, Any]:

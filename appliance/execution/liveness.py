@@ -1,5 +1,8 @@
-"""Keeps robots connected: a robot that went silent (lost) is connected again, and a robot
-that stopped itself only because it lost the box's heartbeat is reset once the box is back.
+"""Keeps robots connected: a robot that went silent (lost) is connected again.
+
+Connecting clears nothing (CobotDriver.connect): a robot that stopped itself because it lost
+the box's heartbeat stays stopped, with its reason on the status page, until the crew
+acknowledges it (appliance/execution/safety/monitor.py). The box never resets it.
 
 (The first connect at start is retried by the service: appliance/service/parts.connect_later.)
 
@@ -13,13 +16,13 @@ import logging
 import threading
 from collections.abc import Mapping
 
-from appliance.execution.driver import CobotDriver, CobotError, CobotLinkFaultError, RobotMode
+from appliance.execution.driver import CobotDriver, CobotError, RobotMode
 
 log = logging.getLogger(__name__)
 
 
 class Reconnector:
-    """Every `check_s`: reset link faults; connect again drivers lost for `every_s` or longer."""
+    """Every `check_s`: connect again drivers lost for `every_s` or longer (never a reset)."""
 
     def __init__(self, drivers: Mapping[str, CobotDriver], every_s: float, timeout_s: float = 2.0,
                  check_s: float = 1.0) -> None:
@@ -48,9 +51,6 @@ class Reconnector:
             if self._stop.is_set():
                 return
             status = driver.status()
-            if status.mode is RobotMode.FAULT and isinstance(status.error, CobotLinkFaultError):
-                self._reset(name, driver)
-                continue
             if status.mode is not RobotMode.LOST or status.silent_s < self.every_s:
                 continue
             self.attempts[name] = self.attempts.get(name, 0) + 1
@@ -59,13 +59,6 @@ class Reconnector:
                 log.info("cobot %s connected again", name)
             except CobotError as exc:
                 log.warning("cobot %s still unreachable: %s", name, exc)
-
-    def _reset(self, name: str, driver: CobotDriver) -> None:
-        try:
-            driver.reset()
-            log.info("cobot %s reset after it lost the box's heartbeat", name)
-        except CobotError as exc:
-            log.warning("cobot %s reset failed: %s", name, exc)
 
     def _run(self) -> None:
         while not self._stop.wait(self.check_s):

@@ -7,6 +7,7 @@ from typing import Literal
 from pydantic import BaseModel, ConfigDict, Field
 
 # the one action model lives in planning (simulator, executor timing, `plan optimal`)
+from appliance.execution.safety.settings import SafetySettings
 from appliance.planning.actions import ActionDurations as ActionDurations
 
 
@@ -179,6 +180,9 @@ class ExecutionSettings(BaseModel):
     targets: TargetSettings = Field(default_factory=TargetSettings)
     liveness: LivenessSettings = Field(default_factory=LivenessSettings)
     people: PeopleSettings = Field(default_factory=PeopleSettings)
+    safety: SafetySettings = Field(
+        default_factory=SafetySettings, description="supplementary safety functions (not "
+        "safety-rated; the cell still needs its own safety-rated devices): docs/safety.md")
 
     def driver_of(self, robot: str) -> str:
         """The driver kind for one robot (its own override, else the site's)."""

@@ -10,10 +10,25 @@ import py_trees
 
 from appliance.execution.behaviours import CobotAction, Recovery, SyncPoint, TaskContext
 from appliance.execution.driver import CobotDriver, Motion
+from appliance.execution.safety.supervision import travel_s
+
+#: a carried member moves at this tool speed (m/s) and acceleration (m/s^2): the co-lift's
+#: shared time base (both ends take the slowest end's time)
+CARRY_SPEED_MPS, CARRY_ACCEL_MPS2 = 0.25, 0.5
+
+
+def carry_duration(task: TaskContext) -> float | None:
+    """The co-install's shared duration: the slowest end, stock to place, at the carry speed."""
+    legs = [t.pick.distance(t.place.raised(t.approach_m)) + t.approach_m
+            for t in task.targets.values()]
+    return max(travel_s(d, CARRY_SPEED_MPS, CARRY_ACCEL_MPS2) for d in legs) if legs else None
 
 
 def motion_for(robot: str, kind: str, task: TaskContext, partners: tuple[str, ...] = ()) -> Motion:
-    """The motion of one action with this robot's poses (base frame) from the task's targets."""
+    """The motion of one action with this robot's poses (base frame) from the task's targets.
+
+    A co-pick grasps and stays at the stock (no lift alone); the co-install leaves the stock
+    with every end on one time base (`duration_s`), after the lift barrier."""
     cid = task.component_id
     t = task.targets.get(robot)
     if t is None:  # no design poses (bare executor in tests): a motion without a target
@@ -22,12 +37,15 @@ def motion_for(robot: str, kind: str, task: TaskContext, partners: tuple[str, ..
     if kind == "move":
         return Motion(kind, cid, t.pick.raised(a), partners=partners,
                       design_target=t.design_pick.raised(a))
-    if kind in ("pick", "co_pick", "put_back"):
+    if kind == "co_pick":
+        return Motion(kind, cid, t.pick, a, "close", 0.0, partners, t.design_pick)
+    if kind in ("pick", "put_back"):
         return Motion(kind, cid, t.pick, a, partners=partners, design_target=t.design_pick)
     if kind == "retreat":
         return Motion(kind, cid, t.home, partners=partners)
     if kind == "co_install":  # place and keep holding: no retreat until all are placed
-        return Motion(kind, cid, t.place, a, "keep", 0.0, partners, t.design_place)
+        return Motion(kind, cid, t.place, a, "keep", 0.0, partners, t.design_place,
+                      duration_s=carry_duration(task))
     if kind == "release":
         return Motion(kind, cid, t.place, 0.0, "open", a, partners, t.design_place)
     return Motion(kind, cid, t.place, a, partners=partners, design_target=t.design_place)

@@ -70,6 +70,18 @@ class ConfirmRequest(BaseModel):
                             description="unique per tap (a replayed id is refused)")
 
 
+class AcknowledgeRequest(BaseModel):
+    """A crew member acknowledges a stopped robot (its fault, a hold) or a held member."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    target: str = Field(..., min_length=1, max_length=120,
+                        description="the robot, or for lower_together / member_taken the member")
+    action: str = Field(..., min_length=1, max_length=40,
+                        description="reset_fault, enable, power_on, release_brakes, "
+                        "unlock_protective_stop, home, resume, lower_together, member_taken")
+
+
 class LoginRequest(BaseModel):
     """A phone logs in with the crew PIN and gets a session cookie."""
 
@@ -318,6 +330,23 @@ def create_app(config: Any, services: AppServices) -> FastAPI:
         except StoreError as exc:
             raise HttpError(503, f"not stored, try again: {exc}") from None
         return {"stored": True, "confirmation": conf.as_dict()}
+
+    @api.get("/stops", dependencies=read, summary="Every stopped or held robot with its reason, and held members")
+    def stops() -> dict[str, Any]:
+        robots = loop.robots if isinstance(loop.robots, dict) else {}
+        return {"stops": robots.get("stops", []), "held_members": robots.get("held_members", [])}
+
+    @api.post("/acknowledge", summary="The crew acknowledges a stop (PIN; audited); refused "
+              "with the reason while the fault has not cleared")
+    def acknowledge(body: AcknowledgeRequest, who: str = Depends(require_write)) -> dict[str, Any]:
+        from appliance.execution.safety.monitor import AcknowledgeRefused
+
+        try:
+            outcome = loop.acknowledge(body.target, body.action, who)
+        except AcknowledgeRefused as exc:
+            raise HttpError(409, f"refused: {exc}") from None
+        return {"acknowledged": True, "target": body.target, "action": body.action,
+                "by": who, "outcome": outcome}
 
     @api.post("/calibrate", status_code=202, summary="Recalibrate from the markers on the next frame")
     def calibrate(who: str = Depends(require_write)) -> dict[str, Any]:

@@ -124,6 +124,26 @@ class ServiceLoop:
                    conf.as_dict(), durable=False)
         return conf
 
+    def acknowledge(self, target: str, action: str, who: str) -> str:
+        """The crew's acknowledgement of a stop (PIN-checked by the caller), stored as an event
+        with who and when; raises AcknowledgeRefused (nothing changed) with the reason."""
+        from appliance.execution.safety.monitor import AcknowledgeRefused
+
+        ack = getattr(self.services.executor, "acknowledge", None)
+        if ack is None:
+            raise AcknowledgeRefused(target, "this executor takes no acknowledgements")
+        data = {"target": target, "action": action, "who": who}
+        with self.lock:
+            try:
+                outcome = ack(target, action, who)
+            except AcknowledgeRefused as exc:
+                self.event("acknowledge", "attention", f"{who}: {action} {target} refused: "
+                           f"{exc.reason}", {**data, "ok": False, "reason": exc.reason})
+                raise
+        self.event("acknowledge", "info", f"{who} acknowledged {action} {target}: {outcome}",
+                   {**data, "ok": True, "outcome": outcome})
+        return outcome
+
     def request_calibration(self) -> None:
         """Recalibrate on the next frame."""
         self.calibration_requested = True
@@ -230,16 +250,18 @@ class ServiceLoop:
         self.frontier = sorted(set(services.frontier(installed)) - self.misplaced)
         self._timed("event", t0)
         t0 = time.perf_counter()
+        frozen = getattr(services.executor, "frozen_members", None)
+        held = self.misplaced | (frozen() if frozen is not None else set())
         feasibility = getattr(services.executor, "feasibility", None)
         working = getattr(services.executor, "working", None)  # robot -> (task, cycles left)
         hint = working(services.planner.model) if working is not None else None
         if feasibility is not None:  # people seen over the frame, robots out of service
             people, unavailable = feasibility(self.people)
             plan = services.planner.update(installed, event, occupancy=people,
-                                           unavailable=unavailable, held=self.misplaced,
+                                           unavailable=unavailable, held=held,
                                            working=hint)
         else:
-            plan = services.planner.update(installed, event, held=self.misplaced, working=hint)
+            plan = services.planner.update(installed, event, held=held, working=hint)
         self._timed("plan", t0)
         plan_json = to_jsonable(plan)
         changed = plan_key(plan_json) != plan_key(self.plan_json) or self.plan is None

@@ -28,6 +28,7 @@ class ExecutionAdapter:
         self.world = world
         self.people = people  # appliance.execution.people.PeopleTracker (None: nobody seen)
         self.reconnector: Any = None  # appliance.execution.liveness.Reconnector, if started
+        self.guard: Any = None  # appliance.execution.safety.ssm.SeparationGuard, if enabled
         self.completed: dict[str, int] = {}  # component -> executor tick it was reported done
         self.failures: list[Any] = []
         self.ticks = 0
@@ -57,6 +58,8 @@ class ExecutionAdapter:
     def feasibility(self, people: list[list[float]] | None) -> tuple[list[Any], list[str]]:
         """People regions (perceived occupancy, robots' own targets left out) and robots out of service."""
         regions = []
+        if self.guard is not None:  # every frame: slow or stop robots near people
+            self.guard.frame(people)
         if self.people is not None:
             regions = self.people.update(people, self.executor.busy())
         return regions, self.executor.unavailable()
@@ -88,11 +91,31 @@ class ExecutionAdapter:
                             "action": _action(self.executor, name) if busy.get(name) else "idle",
                             "fault": None if health.get("ok", True) else
                             str(health.get("error") or "not answering"),
-                            "driver": health.get("driver"),
+                            "driver": health.get("driver"), "held": health.get("held"),
                             "waiting": [{"region": [g.x0, g.y0, g.x1, g.y1], "components": list(c)}
                                         for r, g, c in self.waiting if r == name]}
         people = [[r.x0, r.y0, r.x1, r.y1] for r in getattr(self.people, "regions", [])]
-        return {"robots": robots, "tick": self.executor.tick_count, "people": people}
+        safety = getattr(self.executor, "safety", None)
+        stops = safety.stopped() if safety is not None else []
+        held = [{"component_id": cid, "robots": sorted(t.ctx.coalition),
+                 "reason": " ".join(t.ctx.failure[1:]) if t.ctx.failure else "held"}
+                for cid, t in getattr(self.executor, "frozen", {}).items()]
+        return {"robots": robots, "tick": self.executor.tick_count, "people": people,
+                "stops": stops, "held_members": held}
+
+    def frozen_members(self) -> set[str]:
+        """Members a stopped coalition holds (kept out of the plan until the crew acts)."""
+        frozen = getattr(self.executor, "frozen_members", None)
+        return set(frozen()) if frozen is not None else set()
+
+    def acknowledge(self, target: str, action: str, who: str) -> str:
+        """The crew's acknowledgement (PIN-checked by the caller): a robot's stop, or a held
+        member's way out (lower_together / member_taken). Raises AcknowledgeRefused."""
+        from appliance.execution.safety.monitor import COLIFT_ACTIONS
+
+        if action in COLIFT_ACTIONS:
+            return str(self.executor.resolve(target, action, who))
+        return str(self.executor.safety.acknowledge(target, action, who))
 
     def stop(self) -> None:
         """Halt every tree (cancels running motions) and disconnect the cobots."""

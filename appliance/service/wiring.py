@@ -72,6 +72,16 @@ def build_services(config: Any, design: Design, base: Path) -> Services:
                            sweep=workspace.sweep)
     executor = ExecutionAdapter(
         Executor(drivers, design, targets, liveness=config.execution.liveness), drivers, world, people)
+    separation = config.execution.safety.separation
+    if separation.enabled:
+        import time
+
+        from appliance.execution.safety.ssm import SeparationGuard, SeparationMonitor, arm_polylines
+
+        bases = {r.name: targets.base(r.name).pose for r in config.team.robots}
+        executor.guard = SeparationGuard(
+            SeparationMonitor(separation, time.monotonic), executor.executor.safety,
+            lambda: arm_polylines(drivers, bases), time.perf_counter)
     if any(config.execution.driver_of(r.name) != "virtual" for r in config.team.robots):
         executor.reconnector = Reconnector(drivers, config.execution.liveness.retry_after).start()
 

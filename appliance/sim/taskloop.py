@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 from appliance.design.model import Design
 from appliance.execution.behaviours import CobotAction
 from appliance.execution.executor import Executor
+from appliance.execution.safety.monitor import AcknowledgeRefused
 from appliance.execution.virtual import VirtualCobot
 from appliance.planning.actions import ActionDurations, ActionModel
 from appliance.planning.frontier import prerequisites_of
@@ -140,6 +141,11 @@ def run_episode(
                 result.disruptions.append((why, cost, back))
         dropped = {r: len(q.preempted) for r, q in executor.queues.items()}
         report = executor.tick()
+        for cid in sorted(executor.frozen):  # the simulated crew acknowledges a held co-lift:
+            try:  # the coalition lowers it together (the virtual robots clear by themselves)
+                executor.resolve(cid, "lower_together", "simulated crew")
+            except AcknowledgeRefused:
+                pass
         for robot, queue in executor.queues.items():  # travel dropped for a more urgent task
             for cid in queue.preempted[dropped[robot]:]:
                 task, first = since.get(robot, ("", t))

@@ -2,10 +2,11 @@
 
 A three-robot cell: cobot_1 and cobot_2 lift the bottom plate together, cobot_2 fails
 mid-motion (its heartbeat stops / an EMCY or protective stop / its connection drops). In
-each case: the box sees it in time, the failure is reported and the very next loop cycle's
-plan gives the plate to cobot_1 + cobot_3 (the trees follow), the partner does not wait
-but puts its end back where it picked it and retreats, and cobot_2 stopped by itself, as
-its own side (the twin, the controller) records. The whole service SIGKILLed mid-motion is
+each case: cobot_2's own driver event holds cobot_1 at once (a controlled stop, its grip
+closed), nothing releases or carries the plate, the spare is not sent for it, both robots
+stay out of the plan, the crew sees why, and the way out (lower it together) is refused
+until cobot_2 has cleared; cobot_2 stopped by itself, as its own side (the twin, the
+controller) records. The whole service SIGKILLed mid-motion is
 tests/box/test_cobot_kill.py (real processes, make test-box).
 """
 
@@ -20,7 +21,7 @@ from typing import Any
 import pytest
 
 from appliance.config import AppConfig
-from appliance.execution.driver import RobotMode
+from appliance.execution.safety.monitor import AcknowledgeRefused
 from appliance.planning.settings import load_team
 from appliance.service.led import VirtualLed
 from appliance.service.loop import ServiceLoop
@@ -86,7 +87,7 @@ def _run(tmp_path: Any, cell: Cell) -> Run:
 
 
 @pytest.mark.parametrize("fault", FAULTS)
-def test_a_fault_during_a_co_lift_frees_the_partner_and_the_plate_is_replanned_next_cycle(
+def test_a_fault_during_a_co_lift_holds_the_partner_gripping_and_nothing_moves_until_the_crew(
     tmp_path: Any, cell: Cell, fault: str,
 ) -> None:
     run = _run(tmp_path, cell)
@@ -100,38 +101,39 @@ def test_a_fault_during_a_co_lift_frees_the_partner_and_the_plate_is_replanned_n
         assert run.cycles[-1]["coalition"] == LIFTERS
         picked = {r: cell.grips(r)[-1] for r in LIFTERS}
         assert all(g.closed for g in picked.values())
-        lift = executor.tasks[TASK].ctx
-        pick = lift.targets["cobot_1"].pick
+        pick = executor.tasks[TASK].ctx.targets["cobot_1"].pick
         assert math.dist(picked["cobot_1"].at, (pick.x, pick.y, pick.z)) < 0.005  # at the stock
         t0 = time.monotonic()
         cell.inject("cobot_2", fault)
-        if fault != "stop":  # silent: lost within its bound (heartbeat periods / RTDE state age)
-            driver = executor.drivers["cobot_2"]
-            assert wait_until(run.cycle, lambda: driver.status().mode is RobotMode.LOST, 3)
-            assert time.monotonic() - t0 <= cell.lost_within_s
-        assert wait_until(run.cycle, lambda: "cobot_2" in run.cycles[-1]["unavailable"], 3)
-        seen = run.first("unavailable")
-        # reassigned within one cycle of the box seeing the fault, and the trees follow the plan
-        assert wait_until(run.cycle, lambda: run.cycles[-1]["coalition"] != LIFTERS, 2)
-        moved = next(i for i, c in enumerate(run.cycles) if c["coalition"] != LIFTERS)
-        assert moved - seen <= 1, run.cycles[seen - 1:]
-        assert run.cycles[moved]["coalition"] == {"cobot_1", SPARE}
-        assert executor.tasks[TASK].ctx.coalition == {"cobot_1", SPARE}
-        assert executor.busy()[SPARE] == TASK
-        # the partner does not wait: first it lets go of its end where it was picked (the stock)
-        # or, if it had already laid it at its place, there; then it retreats
-        assert wait_until(run.cycle, lambda: not executor.queues["cobot_1"].recovering(), 15)
-        after = [g for g in cell.grips("cobot_1") if g.t > picked["cobot_1"].t]
-        assert after and not after[0].closed, after
-        place = lift.targets["cobot_1"].place
-        safe = [picked["cobot_1"].at] + [(place.x, place.y, place.z)] * ("cobot_1" in lift.placed)
-        assert min(math.dist(after[0].at, at) for at in safe) < 0.005, (after[0], safe)
-        # cobot_2 stopped by itself (its own side says so), still holds its end, owes its put-back
+        partner = executor.drivers["cobot_1"]
+        # event-driven: cobot_2's own driver thread holds cobot_1; no loop cycle runs meanwhile
+        assert wait_until(lambda: time.sleep(0.002), lambda: bool(partner.held),
+                          cell.lost_within_s + 0.5), executor.drivers["cobot_2"].status()
+        assert time.monotonic() - t0 <= cell.lost_within_s + 0.5
+        assert "partner cobot_2" in partner.held
+        assert wait_until(lambda: time.sleep(0.005), lambda: not cell.moving("cobot_1"), 2)
+        for _ in range(12):  # the loop goes on; nothing may move the member
+            run.cycle()
+        assert "cobot_2" in run.cycles[-1]["unavailable"] and "cobot_1" in run.cycles[-1]["unavailable"]
+        # no grip opened on either end, nobody else was sent for it, nobody travelled
+        assert cell.grips("cobot_1")[-1] == picked["cobot_1"]
+        assert cell.grips("cobot_2")[-1] == picked["cobot_2"]
+        assert all(c["coalition"] != {"cobot_1", SPARE} for c in run.cycles)
+        assert executor.busy()[SPARE] != TASK
+        assert TASK in executor.frozen_members() and not executor.queues["cobot_1"].recovering()
+        assert not cell.moving("cobot_1")
+        # cobot_2 stopped by itself (its own side says so) and still holds its end
         stopped = lambda: not cell.moving("cobot_2") and bool(cell.stopped_why("cobot_2"))  # noqa: E731
         assert wait_until(run.cycle, stopped, 3)
-        assert cell.grips("cobot_2")[-1] == picked["cobot_2"]  # not let go mid-air
-        assert executor.queues["cobot_2"].recovering()
-        assert "cobot_2" in run.cycles[-1]["unavailable"]
-        assert run.loop.robots["robots"]["cobot_2"]["fault"]  # the crew sees why
+        # the crew sees why, and the way out is refused while cobot_2 has not cleared
+        stops = {s["robot"]: s for s in run.loop.robots["stops"]}
+        assert stops["cobot_1"]["component"] == TASK and "cobot_2" in stops["cobot_1"]["reason"]
+        assert [h["component_id"] for h in run.loop.robots["held_members"]] == [TASK]
+        with pytest.raises(AcknowledgeRefused, match="not cleared"):
+            run.loop.acknowledge(TASK, "lower_together", "crew:test")
+        with pytest.raises(AcknowledgeRefused):
+            run.loop.acknowledge("cobot_1", "resume", "crew:test")
+        run.cycle()
+        assert not cell.moving("cobot_1") and cell.grips("cobot_1")[-1] == picked["cobot_1"]
     finally:
         run.loop.shutdown()

@@ -246,6 +246,8 @@ class CobotContract:
 
     def test_connect_again_clears_no_fault(self, rig: Rig) -> None:
         self._needs_acknowledge(rig)
+        if not type(rig.driver).connects_to_a_stopped_robot:
+            pytest.skip(f"{type(rig.driver).__name__}.connect refuses a stopped robot")
         rig.inject("fault")
         assert rig.wait_for(lambda: rig.driver.status().mode is RobotMode.FAULT, self.motion_s)
         rig.driver.close()

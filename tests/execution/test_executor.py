@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import json
 
-from py_trees.common import Status
-
 from appliance.execution.executor import Executor
 from appliance.execution.settings import ActionDurations
 from appliance.execution.virtual import VirtualCobot
@@ -121,8 +119,10 @@ def test_partner_failure_aborts_the_whole_cooperative_task() -> None:
         failures.extend(executor.tick().failures)
         clock.now += 1
     assert len(failures) == 1 and failures[0].robots == ("cobot_1", "cobot_2")
-    branch = executor.tasks["bottom_plate"].branches["cobot_1"]
-    assert branch.status is Status.FAILURE
+    # cobot_1 holds its end at the stock: the whole coalition holds for the crew
+    assert "bottom_plate" in executor.frozen and "bottom_plate" not in executor.tasks
+    assert drivers["cobot_1"].held and drivers["cobot_2"].held
+    assert [m.kind for w, m in drivers["cobot_1"].history if w == "start"] == ["move", "co_pick"]
 
 
 def test_snapshot_is_json_with_documented_fields_and_ascii_names_actions() -> None:

@@ -44,7 +44,9 @@ def run(tmp_path_factory) -> list[Cycle]:  # type: ignore[no-untyped-def]
     config = AppConfig.model_validate({
         "camera": {"type": "sim", "setting": "indoor", "seed": 1, "visits": [visit]},
         "team": load_team("homogeneous").model_dump(mode="json"),  # cobot_1 south, cobot_2 north
-        "execution": {"people": {"hold_cycles": HOLD}},
+        # planning alone here: the speed-and-separation stop (which at its ISO/TS 15066
+        # defaults stops both robots for a person this close) is tests/execution/test_separation.py
+        "execution": {"people": {"hold_cycles": HOLD}, "safety": {"separation": {"enabled": False}}},
         "service": {"store": str(tmp / "fw.db"), "usb": {"enabled": False},
                     "sim_crew": {"enabled": False}}})
     design = provisional_design()

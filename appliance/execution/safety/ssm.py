@@ -19,6 +19,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 from appliance.execution.poses import INCH_M
 from appliance.execution.safety.settings import SeparationSettings
@@ -150,3 +151,67 @@ class SeparationMonitor:
         if track.better_since is not None:
             why += f" (clear for {now - track.better_since:.1f} of {self.settings.resume_clear_s:g} s)"
         return Decision(track.level, why, d)
+
+
+@dataclass
+class SeparationGuard:
+    """Applies the monitor's decisions to the robots every frame: reduced speed
+    (`set_speed`; a robot that cannot scale its speed is held instead), a stop (a person hold,
+    SafetyMonitor.hold_person), and full speed / resume once the person has been clear.
+
+    `arms()` gives each robot's arm polyline in the design frame (metres) from its own report.
+    `stop_latencies` (s): from the frame's hand-over to the stop command (make bench)."""
+
+    monitor: SeparationMonitor
+    safety: Any  # appliance.execution.safety.monitor.SafetyMonitor
+    arms: Callable[[], Mapping[str, Sequence[Point]]]
+    timer: Callable[[], float] = field(default=lambda: 0.0)
+    decisions: dict[str, Decision] = field(default_factory=dict)
+    stop_latencies: list[float] = field(default_factory=list)
+
+    def frame(self, boxes_in: Sequence[Sequence[float]] | None) -> dict[str, Decision]:
+        """One frame's people (None: no detection) -> slow, stop or resume each robot."""
+        t0 = self.timer()
+        decisions = self.monitor.frame(boxes_in, self.arms())
+        reduced = self.monitor.settings.reduced_speed
+        for robot, decision in decisions.items():
+            driver = self.safety.drivers[robot]
+            kind = "detection" if boxes_in is None else "person"
+            if decision.level == STOP or (decision.level == REDUCED and not driver.speed_scaled):
+                before = robot in self.safety.stops
+                self.safety.hold_person(robot, kind, decision.reason)
+                if not before and robot in self.safety.stops:
+                    self.stop_latencies.append(self.timer() - t0)
+            elif decision.level == REDUCED:
+                self.safety.release_person(robot)
+                if driver.speed != reduced:
+                    driver.set_speed(reduced)
+            else:
+                self.safety.release_person(robot)
+                if driver.speed != 1.0:
+                    driver.set_speed(1.0)
+        self.decisions = decisions
+        return decisions
+
+
+def arm_polylines(drivers: Mapping[str, Any], bases: Mapping[str, Any]) -> dict[str, list[Point]]:
+    """Each robot's arm in the design frame (m): its base, the joint origins it reports, its
+    tool (RobotStatus.tcp / joints in its base frame; `bases`: robot -> base Pose in design)."""
+    out: dict[str, list[Point]] = {}
+    for robot, driver in drivers.items():
+        base = bases.get(robot)
+        if base is None:
+            out[robot] = []
+            continue
+        status = driver.status()
+        points = [(base.x, base.y)]
+        for pose in (*status.joints, *((status.tcp,) if status.tcp is not None else ())):
+            x, y = _to_design(base, pose)
+            points.append((x, y))
+        out[robot] = points
+    return out
+
+
+def _to_design(base: Any, pose: Any) -> Point:
+    c, s = math.cos(base.yaw), math.sin(base.yaw)
+    return base.x + c * pose.x - s * pose.y, base.y + s * pose.x + c * pose.y

@@ -30,7 +30,70 @@ function render() {
   att.hidden = notes.length === 0;
   att.replaceChildren(...notes.map((n) => text(document.createElement("p"), n)));
   renderRobots();
+  renderStops();
   renderComponents();
+}
+
+// what acknowledging a robot's stop means, by its mode (the box refuses it, with the
+// reason, while the fault has not cleared)
+const ACK_FOR_MODE = {protective_stop: "unlock_protective_stop", emergency_stop: "reset_fault",
+                      fault: "reset_fault", lost: "reset_fault", disconnected: "reset_fault"};
+
+function ackButton(target, action, label) {
+  const button = document.createElement("button");
+  button.className = "ack";
+  button.dataset.target = target;
+  button.dataset.action = action;
+  text(button, label);
+  button.addEventListener("click", () => acknowledge(target, action, button));
+  return button;
+}
+
+function renderStops() {
+  const robots = status.robots || {};
+  const stops = robots.stops || [], held = robots.held_members || [];
+  $("stops-panel").hidden = stops.length === 0 && held.length === 0;
+  $("stops").replaceChildren(...stops.map((s) => {
+    const li = document.createElement("li");
+    li.dataset.robot = s.robot;
+    const label = text(document.createElement("span"), `${s.robot}: ${s.reason}` +
+      (s.mode ? ` [${s.mode}]` : ""));
+    label.className = "reason";
+    li.append(label);
+    if (!s.cleared && ACK_FOR_MODE[s.mode]) {
+      li.append(ackButton(s.robot, ACK_FOR_MODE[s.mode], "Acknowledge: reset " + s.robot));
+    } else if (!s.component) {
+      li.append(ackButton(s.robot, "resume", "Acknowledge: let " + s.robot + " move again"));
+    }
+    return li;
+  }));
+  $("held-members").replaceChildren(...held.map((h) => {
+    const li = document.createElement("li");
+    li.dataset.component = h.component_id;
+    li.append(text(document.createElement("span"), `${h.component_id} held by ` +
+      `${h.robots.join(" + ")}: ${h.reason}`),
+      ackButton(h.component_id, "lower_together", "Acknowledge: lower it together"),
+      ackButton(h.component_id, "member_taken", "Member taken by the crew"));
+    return li;
+  }));
+}
+
+async function acknowledge(target, action, button) {
+  if (button) button.disabled = true;
+  const r = await fetch(API + "/acknowledge", {method: "POST",
+    headers: {"Content-Type": "application/json"}, credentials: "same-origin",
+    body: JSON.stringify({target, action})});
+  const reply = await r.json().catch(() => ({error: r.statusText}));
+  if (r.status === 401) {
+    showLogin(true);
+    text($("ack-msg"), "Enter the crew PIN to acknowledge.");
+  } else if (r.ok) {
+    text($("ack-msg"), `Acknowledged by ${reply.by}: ${action} ${target} (${reply.outcome})`);
+  } else {
+    text($("ack-msg"), reply.error || "refused");
+  }
+  if (button) button.disabled = false;
+  refresh();
 }
 
 function renderRobots() {
@@ -152,7 +215,8 @@ function connect() {
   let timer = null;
   source.addEventListener("cycle", () => { if (!timer) timer = setTimeout(() => { timer = null; refresh(); }, 300); });
   for (const kind of ["confirmation", "replan", "fault", "recovered", "attention", "done",
-                      "design", "calibration", "resumed", "stopped", "update", "usb", "audit"]) {
+                      "design", "calibration", "resumed", "stopped", "update", "usb", "audit",
+                      "acknowledge"]) {
     source.addEventListener(kind, (m) => { const ev = JSON.parse(m.data); if (kind !== "audit") addEvent(ev); refresh(); });
   }
   source.onopen = () => { refresh(); checkSession(); };

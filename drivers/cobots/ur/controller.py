@@ -288,6 +288,7 @@ class Controller:
         """Back to the start state (for test rigs): normal safety, powered, home pose, outputs off."""
         with self.lock:
             self.stop_program("twin reset")
+            self.silent_until = 0.0  # the cable is back
             self.move = None
             self._cache = None
             self.q = np.array(self.home_q, float)

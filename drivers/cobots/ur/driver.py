@@ -25,6 +25,7 @@ from appliance.execution.driver import (
     CobotConnectionError,
     CobotDriver,
     CobotError,
+    CobotFollowingError,
     CobotLostError,
     CobotTimeoutError,
     Motion,
@@ -34,6 +35,7 @@ from appliance.execution.driver import (
     RobotStatus,
 )
 from appliance.execution.poses import Pose
+from appliance.execution.safety.supervision import reached, segments
 from appliance.execution.settings import ExecutionSettings, URSettings
 from appliance.planning.settings import RobotSettings
 from drivers.cobots.ur import protocol as p
@@ -45,6 +47,25 @@ _MODES = {
     "CobotProtectiveStopError": RobotMode.PROTECTIVE_STOP,
     "CobotEmergencyStopError": RobotMode.EMERGENCY_STOP,
 }
+
+
+#: "reached": within this of the target position (m) and orientation (rad)
+REACHED_M, REACHED_RAD = 0.005, 0.02
+
+
+def _pose_of(tcp: tuple[float, ...] | list[float]) -> Pose:
+    """A UR TCP [x, y, z, rx, ry, rz] (rotation vector) as a Pose."""
+    import numpy as np
+
+    rv = np.asarray(tcp[3:6], float)
+    angle = float(np.linalg.norm(rv))
+    m = np.eye(4)
+    if angle > 1e-12:
+        k = rv / angle
+        kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+        m[:3, :3] = np.eye(3) + np.sin(angle) * kx + (1 - np.cos(angle)) * kx @ kx
+    m[:3, 3] = tcp[:3]
+    return Pose.from_matrix(m)
 
 
 def ur_pose(pose: Pose) -> list[float]:
@@ -86,6 +107,9 @@ class _Shared:
 
 class URCobot(CobotDriver):
     """One UR e-Series robot at `host`, driven through ur-rtde."""
+
+    #: a controller in a protective stop, fault or e-stop refuses the connect with that error
+    connects_to_a_stopped_robot = False
 
     def __init__(self, name: str, host: str, settings: URSettings | None = None,
                  clock: Callable[[], float] = time.monotonic, twin: Twin | None = None) -> None:
@@ -208,14 +232,17 @@ class URCobot(CobotDriver):
                 self._fail_running(sh.error)
             error = sh.error
             holding = sh.holding
+            tcp = _pose_of(sh.snap.tcp) if sh.snap is not None else None
         if error is None:
-            return RobotStatus(RobotMode.READY, None, holding, silent)
+            return RobotStatus(RobotMode.READY, None, holding, silent, tcp)
         if isinstance(error, CobotLostError):
-            return RobotStatus(RobotMode.LOST, error, holding, silent)
-        return RobotStatus(_MODES.get(type(error).__name__, RobotMode.FAULT), error, holding, silent)
+            return RobotStatus(RobotMode.LOST, error, holding, silent, tcp)
+        return RobotStatus(_MODES.get(type(error).__name__, RobotMode.FAULT), error, holding,
+                           silent, tcp)
 
     def reset(self) -> None:
-        """Clear a recoverable stop or fault (unlock, restart safety, power up, restart the script)."""
+        """Clear a recoverable stop or fault (unlock, restart safety, power up, restart the
+        script); only `acknowledge` (a crew action) calls it."""
         if self.worker is None or not self.worker.is_alive() or self.status().mode is RobotMode.LOST:
             # a lost link's worker may sit in a ur-rtde call for seconds: leave it, start anew
             self.requests.put(("close", Future()))
@@ -229,6 +256,19 @@ class URCobot(CobotDriver):
         except FutureTimeout:
             raise CobotTimeoutError(self.name, "reset did not finish", "connect",
                                     self.s.connect_timeout_s) from None
+
+    def acknowledge(self, action: str, by: str) -> None:
+        """The crew's acknowledgement (the only path that clears a stop): unlock a protective
+        stop, restart safety after a fault, power on and release the brakes, restart the
+        control script, all through the dashboard server (URLink.recover); "resume" only
+        checks that nothing remains. Raises the CobotError that remains."""
+        if action == "home":
+            raise CobotCommandError(self.name, "homing is done at the teach pendant")
+        if action != "resume" and not self.status().available:
+            self.reset()
+        status = self.status()
+        if not status.available:
+            raise status.error or CobotCommandError(self.name, status.why)
 
     def info(self) -> dict[str, Any]:
         """Vendor, model, firmware, serial, address."""
@@ -248,17 +288,15 @@ class URCobot(CobotDriver):
 
     # -- the worker ---------------------------------------------------------------------
     def _steps(self, motion: Motion) -> list[tuple[str, Any]]:
-        target = motion.target
-        steps: list[tuple[str, Any]] = []
-        if motion.approach_m > 0:
-            steps += [("movej", target.raised(motion.approach_m)), ("movel", target)]
-        else:
-            steps.append(("movej", target))
-        if motion.grip != "keep":
-            steps.append(("grip", motion.grip == "close"))
-        if motion.approach_m > 0:
-            steps.append(("movel", target.raised(motion.approach_m)))
-        return steps
+        """Approach from `approach_m` above, the target, the gripper, then rise by `retreat_m`
+        (0: stay, e.g. a co-install keeps its end placed); in place: from where it stands."""
+        start = None
+        if motion.in_place:
+            with self.lock:
+                snap = self.shared.snap
+            start = _pose_of(snap.tcp) if snap is not None else motion.target
+        moves = {"travel": "movej", "straight": "movel", "grip": "grip"}
+        return [(moves[kind], arg) for kind, arg in segments(motion, start)]
 
     def _fail_running(self, error: CobotError) -> None:
         for job in self.shared.jobs.values():
@@ -392,12 +430,12 @@ class URCobot(CobotDriver):
             return job
         if link.move_done(job.op_before):
             job.done_at = job.done_at or now
-            reached = max(abs(a - b) for a, b in zip(snap.tcp[:3], target[:3], strict=True))
-            if reached <= 0.005:
+            ok, why = reached(_pose_of(snap.tcp), arg, REACHED_M, REACHED_RAD)
+            if ok:
                 job.index, job.issued, job.done_at = job.index + 1, False, 0.0
-            elif now - job.done_at > 0.2:
-                self._end(job, MotionState.FAILED, f"stopped {reached * 1000:.0f} mm short of {arg}",
-                          CobotCommandError(self.name, f"{kind} did not reach its target"))
+            elif now - job.done_at > 0.2:  # an unexpected stop short of the target is a fault
+                self._end(job, MotionState.FAILED, f"stopped {why} ({arg})",
+                          CobotFollowingError(self.name, f"{kind} stopped {why}"))
                 return None
         return job
 
