@@ -356,3 +356,34 @@ def test_a_revocation_root_keeps_is_not_undone_by_the_service_deleting_its_copy(
                  [(deb.name, "package", deb.read_bytes())])
     box.updates.spool.install(fresh, "1" * 64)
     assert box.updater()[0].endswith("installed release 4.0")
+
+
+def test_over_http_an_older_release_is_409_unless_the_downgrade_names_it(box, tmp_path,
+                                                                         office):
+    import httpx
+    from fastapi import FastAPI, HTTPException
+
+    from appliance.service.runner import start_http
+    from appliance.updates.http import update_routes
+
+    old = box.offer(office, tmp_path, "2.0")
+    box.accept(old)
+    assert box.supervise() == [0]
+    box.accept(box.offer(office, tmp_path, "3.0"))
+    assert box.supervise() == [0] and box.slots.floor() == "3.0"
+    app = FastAPI()
+    app.include_router(update_routes(box.updates, [], lambda: "pin session 4",
+                                     lambda code, msg: HTTPException(code, msg)))
+    http = start_http(app, "127.0.0.1", 0)
+    try:
+        refused = httpx.post(f"{http.url}updates/{old}/accept")
+        assert refused.status_code == 409 and "older than the floor 3.0" in refused.text
+        wrong = httpx.post(f"{http.url}updates/{old}/accept", params={"downgrade": "2.5"})
+        assert wrong.status_code == 409
+        named = httpx.post(f"{http.url}updates/{old}/accept", params={"downgrade": "2.0"})
+        assert named.status_code == 202 and named.json()["downgrade"] == "2.0"
+    finally:
+        http.stop()
+    box.updates.safe_point(idle=False)
+    box.updater()
+    assert box.slots.current() == "2.0" and box.slots.state().downgrade_by == "pin session 4"
