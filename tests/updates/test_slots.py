@@ -124,6 +124,13 @@ class Root:
         self.updates.safe_point(idle=False)
         self.updater()
 
+    def good(self, entry_id: int) -> None:
+        """Accepted, and reported healthy by the service (as the healthy-candidate test)."""
+        self.accept(entry_id)
+        version = self.updates.ledger.get(entry_id).version
+        self.updates.spool.request("good", version)
+        assert self.updater()[0].endswith(f"release {version} marked good; floor {version}")
+
 
 @pytest.fixture
 def box(tmp_path, office):
@@ -213,10 +220,9 @@ def test_the_trial_state_is_written_before_current_moves_and_a_cut_switch_rolls_
 def test_older_software_is_refused_on_accept_unless_the_crew_names_it(box, tmp_path, office):
     slots = box.slots
     old = box.offer(office, tmp_path, "2.0")
-    box.accept(old)
-    assert box.supervise() == [0] and slots.state().good == "2.0"
-    box.accept(box.offer(office, tmp_path, "3.0"))
-    assert box.supervise() == [0] and slots.floor() == "3.0"
+    box.good(old)
+    box.good(box.offer(office, tmp_path, "3.0"))
+    assert slots.floor() == "3.0"
     with pytest.raises(DowngradeRefused, match="older than the floor 3.0"):
         box.updates.accept(old, "pin session 2")  # still present, inactive: not a way back
     box.updates.spool.request("switch", "2.0", who="a forged request")  # the service lying
@@ -367,10 +373,8 @@ def test_over_http_an_older_release_is_409_unless_the_downgrade_names_it(box, tm
     from appliance.updates.http import update_routes
 
     old = box.offer(office, tmp_path, "2.0")
-    box.accept(old)
-    assert box.supervise() == [0]
-    box.accept(box.offer(office, tmp_path, "3.0"))
-    assert box.supervise() == [0] and box.slots.floor() == "3.0"
+    box.good(old)
+    box.good(box.offer(office, tmp_path, "3.0"))
     app = FastAPI()
     app.include_router(update_routes(box.updates, [], lambda: "pin session 4",
                                      lambda code, msg: HTTPException(code, msg)))
