@@ -14,7 +14,7 @@ else
 LLAMA_CMAKE :=
 endif
 
-.PHONY: test-box test-field fleet-soak setup test run bench lint clean apt image image-test lock
+.PHONY: train-match test-box test-field fleet-soak setup test run bench lint clean apt image image-test lock
 
 setup: $(STAMP)
 
@@ -57,6 +57,15 @@ test-field: setup
 
 bench: setup
 	$(PY) -m tests.bench.run_all
+
+# Dev only: the learned Match agent of the `onnx` back-end (models/match-mlp.onnx), fitted on
+# 24 simulator frames of seed 4242 (never an evaluation seed), seeded; then update its sha256
+# in models/manifest.yaml. Minutes on one CPU; the box needs only onnxruntime.
+TRAIN_DIR := build/train-match
+train-match: setup
+	$(VENV)/bin/framewright design import configs/designs/reference-frame.dxf --out $(TRAIN_DIR)/design
+	$(VENV)/bin/framewright sim dataset --design $(TRAIN_DIR)/design/components.json --out $(TRAIN_DIR)/ds --seed 4242 --indoor 16 --outdoor 8
+	$(VENV)/bin/framewright models train-match --design $(TRAIN_DIR)/design/components.json --dataset $(TRAIN_DIR)/ds --out models/match-mlp.onnx --seed 27
 
 lint: setup
 	$(VENV)/bin/ruff check appliance drivers tests

@@ -38,7 +38,7 @@ def _run(args: argparse.Namespace) -> int:
         print(json.dumps(rows, indent=1))
     else:
         for r in rows:
-            size = f"{int(r['size']) / 1e6:.1f} MB" if r["size"] is not None else "-"  # type: ignore[call-overload]
+            size = f"{int(r['size']):,} bytes" if r["size"] is not None else "-"  # type: ignore[call-overload]
             print(f"{r['name']}  {r['kind']}  {size}  sha256 {str(r['sha256'])[:12]}...  "
                   f"{r['found'] or 'not found'}: {r['file']}  {r['status']}")
     return 1 if args.check and any(r["status"] != "ok" for r in rows) else 0

@@ -175,12 +175,13 @@ def resolve_model(name_or_path: str, manifest: ModelManifest | None = None,
 
 
 def model_rows(manifest: ModelManifest, check: bool = False) -> list[dict[str, object]]:
-    """One row per manifest entry: name, file, sha256, size, kind (vision, text or projector),
+    """One row per manifest entry: name, file, sha256, size, kind (vision, text, projector or onnx),
     where it was found, and (with `check`) whether its sha256 matches; never raises."""
     projectors = {e.mmproj for e in manifest.models.values() if e.mmproj}
     rows: list[dict[str, object]] = []
     for name, entry in manifest.models.items():
-        kind = "projector" if name in projectors else "vision" if entry.mmproj else "text"
+        kind = ("onnx" if entry.file.endswith(".onnx") else "projector" if name in projectors
+                else "vision" if entry.mmproj else "text")
         row: dict[str, object] = {"name": name, "file": entry.file, "sha256": entry.sha256,
                                   "size": None, "kind": kind, "found": None, "status": "ok"}
         try:

@@ -33,6 +33,8 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     c.add_argument("--design", type=Path, help="DXF, BTLx, IFC or components.json")
     c.add_argument("--config", type=Path, help="a site configuration (YAML)")
     c.add_argument("--package", type=Path, help="an appliance package (.deb)")
+    c.add_argument("--model", type=Path, action="append", default=[], help="a model .gguf; "
+                   "again for its vision projector .gguf (a model bundle, signed by a model key)")
     c.add_argument("--keys", action="store_true", help="a key list (signed by a root key): "
                    "--add-key ROLE:PUB and --revoke ID")
     c.add_argument("--add-key", action="append", default=[], metavar="ROLE:PUB",
@@ -202,9 +204,17 @@ def _create(args: argparse.Namespace) -> int:
         if args.package.suffix != ".deb":
             raise BadInputError(args.package, "a package is a .deb")
         files.append(_payload(args.package, "package"))
+    if args.model and (files or len(args.model) > 2):
+        raise BadInputError("--model", "a model bundle carries a model and at most its "
+                                       "projector, nothing else")
+    for path in args.model:
+        if path.suffix != ".gguf":
+            raise BadInputError(path, "a model is a .gguf file")
+        files.append(_payload(path, "model"))
     if not files:
-        raise BadInputError("bundle create", "give --design, --config, --package or --keys")
-    kind = ("keys" if args.keys else "package" if args.package else
+        raise BadInputError("bundle create", "give --design, --config, --package, --model "
+                                             "or --keys")
+    kind = ("keys" if args.keys else "package" if args.package else "model" if args.model else
             "design" if args.design else "config")
     if args.role is not None and args.role != KIND_ROLE[kind]:
         raise BadInputError("--role", f"a {kind} bundle is signed by a {KIND_ROLE[kind]} key, "

@@ -100,3 +100,19 @@ def test_a_model_bundle_holds_gguf_files_only(office, model_key, pair):
     with pytest.raises(ValueError, match="a model bundle holds"):
         pack(load_private(office.key_path), "design", "3", Target(site=SITE),
              [("wall.json", "design", b"{}"), (pair[0].name, "model", b"GGUF")])
+
+
+def test_bundle_create_packs_a_model_and_its_projector(box, model_key, pair, tmp_path, capsys):
+    from appliance.cli import main
+
+    out = tmp_path / "tiny-vlm.fwb"
+    assert main(["bundle", "create", "--key", str(model_key), "--model", str(pair[0]),
+                 "--model", str(pair[1]), "--version", "4", "--site", SITE,
+                 "--out", str(out)]) == 0
+    assert "model version 4" in capsys.readouterr().out
+    staged = box.updates.receive(out, "usb:tiny-vlm.fwb")
+    assert staged.entry.kind == "model" and staged.entry.status == "pending"
+    assert main(["bundle", "create", "--key", str(model_key), "--model", str(pair[0]),
+                 "--config", str(pair[1]), "--version", "5", "--site", SITE,
+                 "--out", str(out)]) == 2
+    assert "nothing else" in capsys.readouterr().err

@@ -18,7 +18,7 @@ import numpy as np
 from appliance.agents.base import AgentBackend, AgentInputs, BackendUnavailableError
 from appliance.agents.geometric import GeometricBackend
 from appliance.agents.learned.features import N_FEATURES, member_features, overlaps
-from appliance.agents.models import ModelFileError, resolve_model
+from appliance.agents.models import ModelFileError, ModelManifest, resolve_model
 from appliance.agents.schemas import FilterReply
 
 PREFERRED = ("TensorrtExecutionProvider", "CUDAExecutionProvider", "CPUExecutionProvider")
@@ -37,8 +37,9 @@ class OnnxBackend(AgentBackend):
 
     name: ClassVar[str] = "onnx"
 
-    def __init__(self, settings: Any) -> None:
+    def __init__(self, settings: Any, *, manifest: ModelManifest | None = None) -> None:
         self.settings = settings
+        self._manifest = manifest
         self._session: Any = None
         self._lock = threading.Lock()
         self._filter = GeometricBackend()
@@ -51,7 +52,7 @@ class OnnxBackend(AgentBackend):
         except ImportError as exc:
             return False, f"onnxruntime is not installed ({exc}); pip install 'framewright[onnx]'"
         try:
-            resolve_model(self.settings.model, suffixes=(".onnx",))
+            resolve_model(self.settings.model, self._manifest, suffixes=(".onnx",))
         except ModelFileError as exc:
             return False, str(exc)
         return True, ""
@@ -60,7 +61,7 @@ class OnnxBackend(AgentBackend):
         if self._session is None:
             import onnxruntime as ort
 
-            path = resolve_model(self.settings.model, suffixes=(".onnx",)).path
+            path = resolve_model(self.settings.model, self._manifest, suffixes=(".onnx",)).path
             opts = ort.SessionOptions()
             opts.intra_op_num_threads = self.settings.n_threads
             try:
