@@ -20,6 +20,7 @@ from pathlib import Path
 from pydantic import BaseModel, ConfigDict, Field
 
 from appliance.agents.base import BackendUnavailableError
+from appliance.configfile import DATA_DIR, validate_file
 
 SHA256 = r"^[0-9a-f]{64}$"
 _verified: dict[tuple[str, int, int], str] = {}
@@ -63,8 +64,6 @@ class ResolvedModel:
 
 def manifest_path() -> Path:
     """$FRAMEWRIGHT_MODELS, else the packaged models/manifest.yaml."""
-    from appliance.config import DATA_DIR
-
     env = os.environ.get("FRAMEWRIGHT_MODELS")
     return Path(env) if env else DATA_DIR / "models" / "manifest.yaml"
 
@@ -75,8 +74,6 @@ DELIVERED = "delivered.yaml"
 def load_manifest(path: Path | None = None, delivered: bool = True) -> ModelManifest:
     """Read and validate the manifest (a ConfigError names file, line and key), with the
     models delivered by bundle (``delivered.yaml`` in a search dir) merged over it."""
-    from appliance.config import validate_file
-
     path = path or manifest_path()
     manifest = validate_file(ModelManifest, path)
     manifest.search_dirs = [d if d.startswith("~") or Path(d).is_absolute()

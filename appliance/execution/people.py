@@ -1,10 +1,9 @@
 """People in the loop: what perception sees above the frame becomes regions the planner avoids.
 
-Perception's height surface over the table (design raster) is well above every member top
-where a person leans over or reaches in (arms, hands, a tool held up). Each such blob big
-enough to be a hand becomes a box in design inches (`Perception.people`). Each box becomes a
-`Region` for `Planner.update(occupancy=...)`, whose `blocked()` check keeps each robot whose
-workspace for a task (arm from base over the stock to the place, the member's footprint;
+Perception finds people over the frame as boxes in design inches (`Perception.people`,
+`appliance.perception.people`). Each box becomes a `Region` for
+`Planner.update(occupancy=...)`, whose `blocked()` check keeps each robot whose workspace for
+a task (arm from base over the stock to the place, the member's footprint;
 `execution.workspace`) comes within the team's clearance of it out of that task. A box lying
 wholly where a working robot sweeps for its task is skipped (that is the robot's own arm).
 """
@@ -12,38 +11,13 @@ wholly where a working robot sweeps for its task is skipped (that is the robot's
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Mapping, Sequence
-from typing import Any
 
 from appliance.planning.capability import Region
 
-#: a blob this much above the highest member top is a person or an arm, metres
-ABOVE_TOPS_M = 0.12
 #: without a workspace, a robot's own arm is within this of the member it works on, inches
 OWN_ARM_IN = 6.0
 
 Sweep = Callable[[str, str], Sequence[Sequence[Sequence[float]]]]
-
-
-def people_boxes(surface_m: Any, raster: Any, tops_m: Sequence[float], region: Any = None,
-                 min_area_in2: float = 6.0) -> list[list[float]]:
-    """Boxes [x0, y0, x1, y1] (design inches) of what stands well above the members' tops."""
-    import cv2
-    import numpy as np
-
-    high = np.nan_to_num(surface_m, nan=0.0) > max(tops_m) + ABOVE_TOPS_M
-    if region is not None:
-        high &= region
-    count, _, stats, _ = cv2.connectedComponentsWithStats(high.astype(np.uint8), connectivity=8)
-    ppi = float(raster.px_per_inch)
-    boxes = []
-    for i in range(1, count):
-        x, y, w, h, area = (int(v) for v in stats[i])
-        if area / (ppi * ppi) < min_area_in2:
-            continue
-        corners = raster.to_design(np.array([[x, y], [x + w, y + h]], float))
-        xs, ys = sorted(corners[:, 0]), sorted(corners[:, 1])
-        boxes.append([round(float(v), 2) for v in (xs[0], ys[0], xs[1], ys[1])])
-    return boxes
 
 
 def _iou(a: Sequence[float], b: Sequence[float]) -> float:

@@ -28,6 +28,7 @@ from appliance.perception.evidence import component_evidence
 from appliance.perception.model import Perception, Rectangle
 from appliance.perception.paper import paper_rectangles
 from appliance.perception.paper_align import Realign
+from appliance.perception.people import people_boxes
 from appliance.perception.profile import detect_profile
 from appliance.perception.refinement import shape_of
 from appliance.perception.registration import Placement, registration
@@ -223,8 +224,6 @@ def perceive(frame: Frame, design: Design, settings: PerceptionSettings | None =
                                   reg if settings.placement_search else None)
     times["evidence"] = (time.perf_counter() - t) * 1000
     times["total"] = (time.perf_counter() - t0) * 1000
-    from appliance.execution.people import people_boxes  # people over the frame (planning)
-
     people = people_boxes(surf.surface, raster, tops, region)
     return Perception(design=design.frame_id, profile=profile, rectangles=rectangles, people=people,
                       evidence=evidence, timings_ms={k: round(v, 2) for k, v in times.items()},

@@ -15,15 +15,17 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 from appliance.agents.base import AgentBackend, AgentChain, AgentError, create_backend
+from appliance.agents.settings import AgentsSettings
 from appliance.camera.frame import read_frame_dir
-from appliance.config import AppConfig
 from appliance.design.model import Design
 from appliance.errors import BadInputError
+from appliance.perception.settings import PerceptionSettings
 from appliance.state.eval_pose import PoseStats, frame_pose
 from appliance.state.rules import build_rules
+from appliance.state.settings import StateSettings
 from appliance.state.synthesis import synthesize
 
 log = logging.getLogger(__name__)
@@ -142,7 +144,23 @@ def dataset_frames(root: Path) -> list[Path]:
     return frames
 
 
-def backend_for(name: str, config: AppConfig) -> tuple[AgentBackend | None, str]:
+class EvalConfig(Protocol):
+    """The sections of the site configuration an evaluation reads (`AppConfig` has them)."""
+
+    @property
+    def workcell(self) -> Path | None: ...
+
+    @property
+    def perception(self) -> PerceptionSettings: ...
+
+    @property
+    def agents(self) -> AgentsSettings: ...
+
+    @property
+    def state(self) -> StateSettings: ...
+
+
+def backend_for(name: str, config: EvalConfig) -> tuple[AgentBackend | None, str]:
     """The named back-end from the configuration (or its defaults), or why it cannot run."""
     from pydantic import TypeAdapter, ValidationError
 
@@ -172,7 +190,7 @@ def backend_for(name: str, config: AppConfig) -> tuple[AgentBackend | None, str]
     return backend, ""
 
 
-def evaluate(design: Design, dataset: Path, backends: list[str], config: AppConfig,
+def evaluate(design: Design, dataset: Path, backends: list[str], config: EvalConfig,
              max_frames: int | None = None,
              progress: Callable[[int, int], None] | None = None, pose: str = "site",
              workcell: Any = None) -> EvalResult:

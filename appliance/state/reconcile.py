@@ -33,6 +33,7 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 
 from appliance.agents.schemas import INSTALLED_STATUSES, ComponentMatch, InferenceType
+from appliance.perception.coverage import covered, depth_shares
 from appliance.perception.model import ComponentEvidence
 from appliance.state.model import AuditEntry
 from appliance.state.rules import RuleSet
@@ -51,22 +52,6 @@ class Observation:
     observable: bool = True  # enough of its footprint is visible to judge
     note: str = ""
     empty: bool = False  # its unoccluded footprint shows the table: a visible empty slot
-
-
-def depth_shares(ev: ComponentEvidence) -> tuple[float, float]:
-    """(visible share, share of visible pixels at the member's top height)."""
-    visible = max(0.0, 1.0 - ev.occluded - ev.no_depth)
-    top = ev.at_top / visible if visible > 1e-6 else 0.0
-    return visible, min(1.0, top)
-
-
-def covered(ev: ComponentEvidence, top_in: float | None, margin_in: float = 0.75) -> bool:
-    """Whether the footprint's surface stands above the member's top (a layer lies on it)."""
-    height = getattr(ev, "height_in", None)
-    if top_in is None or height is None:
-        return False
-    visible, top = depth_shares(ev)
-    return float(height) > top_in + margin_in and top < 0.5
 
 
 def observe(match: ComponentMatch, ev: ComponentEvidence | None,

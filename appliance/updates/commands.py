@@ -137,7 +137,7 @@ def _apply(args: argparse.Namespace) -> int:
     import subprocess
 
     from appliance.config import load_config
-    from appliance.updates.keys import TrustStore
+    from appliance.updates.keysets import load_trust
     from appliance.updates.spool import Box, apply, root_keysets
 
     config, _ = load_config(args.config)
@@ -148,7 +148,7 @@ def _apply(args: argparse.Namespace) -> int:
         device = None
     slots = _slots(args)
     keysets = root_keysets(slots)  # root's own copies, never the service's
-    box = Box(lambda: TrustStore.load(settings.keys_dir, keysets), config.site_name,
+    box = Box(lambda: load_trust(settings.keys_dir, keysets), config.site_name,
               settings.fleet, device)
 
     def restart(version: str) -> None:

@@ -114,9 +114,9 @@ class TrustStore:
         return kid
 
     @classmethod
-    def load(cls, path: Path, keysets: Path | None = None) -> TrustStore:
+    def load(cls, path: Path) -> TrustStore:
         """A keys folder (*.pub and an optional `revoked` list) or a single .pub file (trusted
-        for every role: a desk check), then the key lists kept in `keysets`."""
+        for every role: a desk check); `keysets.load_trust` adds the key lists kept in-band."""
         trust = cls(source=str(path))
         if path.is_file():
             trust.add(load_public(path), frozenset(ROLES))
@@ -128,10 +128,6 @@ class TrustStore:
         revoked = path / REVOKED_FILE
         if revoked.exists():
             trust.revoked = read_revoked(revoked)
-        if keysets is not None and keysets.is_dir():
-            from appliance.updates.keysets import apply_kept
-
-            apply_kept(trust, keysets)
         return trust
 
     def check(self, kid: bytes, signature: bytes, message: bytes) -> frozenset[str]:

@@ -93,6 +93,14 @@ def kept(folder: Path) -> list[Path]:
     return sorted(files, key=lambda p: version_key(p.stem.split("-", 1)[1]))
 
 
+def load_trust(keys_dir: Path, keysets: Path | None) -> TrustStore:
+    """The keys folder's trust (`TrustStore.load`), then the key lists kept in `keysets`."""
+    trust = TrustStore.load(keys_dir)
+    if keysets is not None and keysets.is_dir():
+        apply_kept(trust, keysets)
+    return trust
+
+
 def apply_kept(trust: TrustStore, folder: Path) -> None:
     """Re-verify and apply the kept chain of key lists, oldest first."""
     for path in kept(folder):

@@ -21,6 +21,7 @@ from appliance.updates.bundle import Verified, verify, version_key
 from appliance.updates.checks import design_problems
 from appliance.updates.errors import BundleRefused, DowngradeRefused, UpdateError
 from appliance.updates.keys import TrustStore
+from appliance.updates.keysets import load_trust
 from appliance.updates.ledger import Entry, Ledger
 from appliance.updates.settings import UpdateSettings
 from appliance.updates.slots import Slots
@@ -71,7 +72,7 @@ class Updates:
         if self._trust is not None:
             return self._trust
         try:
-            return TrustStore.load(self.settings.keys_dir, self.keysets)
+            return load_trust(self.settings.keys_dir, self.keysets)
         except BadInputError as exc:
             log.error("no trusted keys: %s", exc.one_line())
             return TrustStore(source=str(self.settings.keys_dir))

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from appliance.execution.people import PeopleTracker, people_boxes
+from appliance.execution.people import PeopleTracker
+from appliance.perception.people import people_boxes
 from appliance.planning.capability import Region
 from appliance.service.led import VirtualLed
 from appliance.service.loop import ServiceLoop

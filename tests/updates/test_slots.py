@@ -19,6 +19,7 @@ import pytest
 from appliance.updates.bundle import Target, pack, verify
 from appliance.updates.errors import BundleRefused, DowngradeRefused, SlotError
 from appliance.updates.keys import TrustStore, load_private
+from appliance.updates.keysets import load_trust
 from appliance.updates.ledger import Ledger
 from appliance.updates.service import record_rollback
 from appliance.updates.settings import UpdateSettings
@@ -85,7 +86,7 @@ class Root:
 
     def __init__(self, slots: Slots, updates: Updates, office) -> None:
         self.slots, self.updates = slots, updates
-        self.box = Box(lambda: TrustStore.load(office.keys_dir, root_keysets(slots)), SITE,
+        self.box = Box(lambda: load_trust(office.keys_dir, root_keysets(slots)), SITE,
                        None, None)
         self.restarts: list[str] = []
 

@@ -12,7 +12,7 @@ from appliance.cli import main
 from appliance.updates.bundle import Target, pack, verify
 from appliance.updates.errors import BundleRefused
 from appliance.updates.keys import TrustStore, keygen, load_private
-from appliance.updates.keysets import key_list_bytes
+from appliance.updates.keysets import key_list_bytes, load_trust
 from appliance.updates.ledger import Ledger
 from appliance.updates.settings import UpdateSettings
 from appliance.updates.staging import Updates
@@ -120,7 +120,7 @@ def test_key_rotation_in_band_is_accepted_and_a_revoked_key_is_refused(tmp_path)
                              [("keys.json", "keys", key_list_bytes([], []))]), "usb:k9")
     assert err.value.reason == "wrong_role"
     # after a restart the kept chain is verified again from the root keys in /etc
-    again = TrustStore.load(office.keys_dir, updates.keysets)
+    again = load_trust(office.keys_dir, updates.keysets)
     assert again.keys_version == "2" and bytes.fromhex(office.kid) in again.revoked
     assert verify(by_new_key, again, site=SITE)
     assert [e.status for e in ledger.entries() if e.kind == "keys"] == ["active", "active"]

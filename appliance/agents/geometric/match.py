@@ -25,8 +25,8 @@ from appliance.agents.geometric.geometry import (
 )
 from appliance.agents.schemas import ComponentMatch, MatchReply
 from appliance.design.model import Component, Design
+from appliance.perception.coverage import covered
 from appliance.perception.model import ComponentEvidence, Rectangle
-from appliance.state.reconcile import covered
 
 #: Appendix A 3.2: the order in which member kinds are matched.
 STAGES: tuple[tuple[str, tuple[str, ...]], ...] = (
