@@ -167,7 +167,7 @@ def test_a_server_killed_mid_call_falls_back_to_geometric_and_later_frames_cost_
     server.proc.send_signal(signal.SIGSTOP)  # hold the next request in flight
     result: dict[str, object] = {}
     call = threading.Thread(target=lambda: result.update(zip(("reply", "name"),
-                                                             chain.match(inp))))
+                                                             chain.match(inp), strict=True)))
     call.start()
     deadline = time.monotonic() + 20
     while not server.waiting_request():  # the request has reached the server's socket

@@ -5,7 +5,7 @@ the synthetic workcell -> perception -> agents -> state -> planning -> execution
 paper's planning experiment -> the service and the box around it (updates, fleet, provision,
 labelling, the whole site configuration). A module may import its own layer and the layers
 below it, never one above. Each subsystem's `commands.py` and `appliance/cli.py` are the
-command line, on top of everything: nothing else imports them. Drivers implement their
+command line, on top of everything (with the desk tools they run): nothing else imports them. Drivers implement their
 subsystem's interface and are chosen by name and imported late (style.md 1), so nothing but
 the command line imports `drivers` directly.
 """
@@ -46,8 +46,12 @@ def graph(with_tests: bool = False) -> grimp.ImportGraph:
     return grimp.build_graph(*packages, cache_dir=None)
 
 
+#: desk tools run only from a command (not on the box's loop): they sit with the command line
+DESK_TOOLS = ("appliance.agents.learned.train",)
+
+
 def is_command_line(module: str) -> bool:
-    return module == "appliance.cli" or module.endswith(".commands")
+    return module in ("appliance.cli", *DESK_TOOLS) or module.endswith(".commands")
 
 
 def where(importer: str, imported: str) -> str:
