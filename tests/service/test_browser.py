@@ -148,6 +148,15 @@ def page(browser):
     return css, click, until_text, until_not_text
 
 
+def visible_actions(browser) -> list[str]:
+    """The labels of the buttons a person can see and press, the login's own aside (read in
+    one script: the page redraws its lists on every update)."""
+    return browser.execute_script(
+        "return Array.from(document.querySelectorAll('main button'))"
+        ".filter((b) => b.checkVisibility() && b.textContent !== 'Log in')"
+        ".map((b) => b.textContent);")
+
+
 def test_phone_logs_in_accepts_a_design_confirms_an_install_and_recovers_after_restart(
         box, browser):
     url = box.start()
@@ -156,9 +165,14 @@ def test_phone_logs_in_accepts_a_design_confirms_an_install_and_recovers_after_r
     browser.get(url)
     until_text("#title", SITE)  # the read-only view loads for a LAN client without a login
     until_text("#update-list li.pending", "design 2 W2 from usb:wall-two.fwb: pending")
+    css("li[data-component] button")  # the components' list is drawn ...
+    assert visible_actions(browser) == []  # ... and shows state, not actions, before a login
     css("#pin").send_keys(PIN)
     click("#pin-form button")
     until_text("#who", "logged in")
+    shown = visible_actions(browser)
+    assert "Roll back to the previous design" in shown and "Accept" in shown
+    assert "I installed it" in shown
     click("#update-list li.pending button.accept")
     until_text("#title", "Wall two")  # switched in at the loop's next safe point
     until_text("#update-list li.active", "accepted by pin session 1")

@@ -164,8 +164,9 @@ async function confirm(componentId, action, button) {
 
 function showLogin(needed) {
   loggedIn = !needed;
+  document.body.classList.toggle("crew", loggedIn);  // the action buttons show only to the crew
   $("pin-form").hidden = !needed;
-  text($("who"), needed ? "read-only view: log in with the crew PIN to confirm or accept"
+  text($("who"), needed ? "read-only view: log in with the crew PIN to confirm, accept or roll back"
                         : "logged in: you can confirm and accept updates");
   if (needed) $("login").scrollIntoView({block: "nearest"});
 }
