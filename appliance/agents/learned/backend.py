@@ -92,8 +92,8 @@ class OnnxBackend(AgentBackend):
     def match(self, inputs: AgentInputs) -> dict[str, Any]:
         """One decision per member: installed when P(installed) >= the threshold."""
         if inputs.mode == "base":
-            raise BackendUnavailableError("the learned Match agent reads the design-aligned "
-                                          "inputs, not the raw RGB alone (Base)")
+            raise BackendUnavailableError("Base (raw RGB alone) is not served; the learned "
+                                          "Match agent reads the design-aligned inputs")
         share = overlaps(inputs.design, inputs.perception)
         p = self.installed_probability(inputs, share)
         rect_ids = [r.id for r in inputs.perception.rectangles]
