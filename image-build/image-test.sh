@@ -96,23 +96,45 @@ as_service() { in_root setpriv --reuid=framewright --regid=framewright --init-gr
 ownership_scan() {  # $1: when
   local found
   found=$(as_service find /opt/framewright /usr /etc -xdev ! -type l -writable 2>/dev/null \
-          | head -20)
+          | head -20 || true)
   if [ -n "$found" ]; then echo "$found"; echo "ownership scan ($1): the service user can write the above"; exit 1; fi
   echo "  ownership scan ($1): nothing under /opt/framewright, /usr, /etc writable by framewright"
 }
 ownership_scan "after install"
-step "root's updater carries out the service's requests"
-as_service /opt/framewright/venv/bin/python -c "
-import sys; from pathlib import Path; from appliance.updates.spool import Spool
-Spool(Path('/var/lib/framewright/spool')).request('switch', sys.argv[1], who='image-test')
-" "$VERSION"
-in_root framewright update apply --restart '' | sed 's/^/  /'
+step "root's updater, with no capabilities as its unit runs it, carries out the service's requests"
+# as framewright-updater.service runs it: uid 0, an empty capability set, group framewright
+updater() {
+  in_root setpriv --groups "$(in_root id -g framewright)" --bounding-set -all --inh-caps -all \
+    framewright update apply --restart '' | sed 's/^/  /'
+}
+spool() {  # $1: python statement on `s`, a Spool of the service's; run as the service user
+  as_service /opt/framewright/venv/bin/python -c "import sys; from pathlib import Path
+from appliance.updates.spool import Spool; s = Spool(Path('/var/lib/framewright/spool')); $1" \
+    "${@:2}"
+}
+# a signed software bundle (a tiny release, no venv), re-verified and unpacked by root
+in_root framewright bundle keygen --out /root/office --name software > /dev/null
+in_root framewright provision --trust-key software:/root/office/software.pub | grep "trusted update key" | sed 's/^/  /'
+TINY="$VERSION.9"
+mkdir -p "$ROOT/root/tiny/DEBIAN" "$ROOT/root/tiny/opt/framewright"
+printf 'Package: framewright\nVersion: %s\nArchitecture: all\nMaintainer: t <t@localhost>\nDescription: tiny\n' \
+  "$TINY" > "$ROOT/root/tiny/DEBIAN/control"
+echo "$TINY" > "$ROOT/root/tiny/opt/framewright/VERSION"
+in_root dpkg-deb --root-owner-group --build /root/tiny /root/tiny.deb > /dev/null
+site=$(in_root /opt/framewright/venv/bin/python -c "from pathlib import Path; from appliance.config import load_config
+print(load_config(Path('/etc/framewright/site.yaml'))[0].site_name)")
+in_root framewright bundle create --key /root/office/software.key --package /root/tiny.deb \
+  --version "$TINY" --site "$site" --out /tmp/sw.fwb | sed 's/^/  /'
+chmod 644 "$ROOT/tmp/sw.fwb"
+spool "s.install(open('/tmp/sw.fwb', 'rb').read(), 'a' * 64)"
+updater
+[ "$(in_root stat -c %U:%G "/opt/framewright/releases/$TINY")" = root:root ] \
+  || { echo "release $TINY is not root's"; exit 1; }
+spool "s.request('switch', sys.argv[1], who='image-test')" "$VERSION"
+updater
 [ "$(in_root python3 -c 'import json; print(json.load(open("/opt/framewright/slots.json"))["trying"])')" = "$VERSION" ]
-as_service /opt/framewright/venv/bin/python -c "
-import sys; from pathlib import Path; from appliance.updates.spool import Spool
-Spool(Path('/var/lib/framewright/spool')).request('good', sys.argv[1])
-" "$VERSION"
-in_root framewright update apply --restart '' | sed 's/^/  /'
+spool "s.request('good', sys.argv[1])" "$VERSION"
+updater
 in_root framewright update status | grep -q "\"good\": \"$VERSION\", \"trying\": null"
 ownership_scan "after the updater ran"
 step "security exposure of every shipped unit (at most $MAX_EXPOSURE)"
@@ -144,7 +166,7 @@ dpkg_in_root() {
 }
 WANTS=/etc/systemd/system/multi-user.target.wants/framewright.service
 in_root test -L "$WANTS" || { echo "the service is not enabled after the first install"; exit 1; }
-in_root deb-systemd-helper disable framewright.service
+systemctl --root="$ROOT" disable framewright.service  # offline, as an admin would
 rm -f "$ROOT/tmp/systemctl.log"
 dpkg_in_root -i /tmp/framewright-next.deb > "$WORK/upgrade.log" 2>&1 || { cat "$WORK/upgrade.log"; exit 1; }
 [ "$(in_root readlink /opt/framewright/current)" = "releases/$NEXT" ]
@@ -156,7 +178,7 @@ in_root test -f "/opt/framewright/releases/$NEXT/venv/.complete"
 ! grep -q "restart framewright.service" "$ROOT/tmp/systemctl.log" \
   || { echo "the upgrade restarted a disabled service"; exit 1; }
 echo "  $VERSION -> $NEXT: current -> releases/$NEXT, site.yaml kept, no prompt, disabled service left alone"
-in_root deb-systemd-helper enable framewright.service
+systemctl --root="$ROOT" enable framewright.service
 rm -f "$ROOT/tmp/systemctl.log"
 dpkg_in_root -i /tmp/framewright-next.deb > "$WORK/upgrade.log" 2>&1 || { cat "$WORK/upgrade.log"; exit 1; }
 grep -q "restart framewright.service" "$ROOT/tmp/systemctl.log" \
