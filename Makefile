@@ -14,7 +14,7 @@ else
 LLAMA_CMAKE :=
 endif
 
-.PHONY: train-match test-box test-field fleet-soak setup test run bench lint clean apt image image-test lock
+.PHONY: train-match test-box test-field fleet-soak fleet-load setup test run bench lint clean apt image image-test lock
 
 setup: $(STAMP)
 
@@ -44,6 +44,11 @@ run: setup
 # The fleet outage test with the one-minute outage of issue 16 (make test uses 3 s).
 fleet-soak: setup
 	FLEET_OUTAGE_S=60 $(PY) -m pytest -q tests/fleet/test_link.py -k outage
+
+# A thousand cells through Debian's mosquitto on loopback (real TLS), the broker restarted and
+# the fleet page SIGKILLed once each; ends with "fleet load: C cells, S sent, L lost, D duplicates shown".
+fleet-load: setup
+	$(PY) -m tests.bench.fleet_load
 
 # The service as real processes booting with a part missing (no camera, no CAN bus, a damaged
 # store, a root-owned LED delay_on): HTTP within 10 s, /health names the part. And SIGKILLed

@@ -81,13 +81,14 @@ class Board:
 
     def __init__(self, prefix: str = "framewright", events_kept: int = 20,
                  stale_after_s: float = 120.0, history: Path | str = ":memory:",
-                 history_kept: int = 2000) -> None:
+                 history_kept: int = 2000, autocommit: bool = True) -> None:
         self.prefix, self.events_kept, self.stale_after_s = prefix, events_kept, stale_after_s
-        self.history = History(history, history_kept)
+        self.history = History(history, history_kept, autocommit)
         self.cells: dict[tuple[str, str], Cell] = {}
         self.ignored = 0
         self.malformed = 0
         self.duplicates = 0
+        self.events_taken = self.history.event_count()
         self._lock = threading.Lock()
         for site, cell_id, doc, events in self.history.cells():
             cell = self._cell(site, cell_id)
@@ -146,6 +147,7 @@ class Board:
             setattr(cell, key, getattr(new, key))
         if event is not None:
             cell.events.append(event)
+            self.events_taken += 1
 
     def _apply(self, cell: Cell, name: str, doc: dict[str, Any],
                data: dict[str, Any]) -> dict[str, Any] | None:
@@ -169,6 +171,10 @@ class Board:
         elif name == "events":
             return {**data, "type": doc.get("kind"), "seq": doc.get("seq")}
         return None
+
+    def commit(self) -> None:
+        """Make what was taken durable (the link acknowledges the messages after this)."""
+        self.history.commit()
 
     def page(self, offset: int = 0, limit: int = 100,
              site: str | None = None) -> tuple[int, list[dict[str, Any]]]:

@@ -165,9 +165,12 @@ class CellLink:
                 continue
             self._stop.wait(self.settings.tick_s)
 
-    def start(self) -> None:
-        """Connect in the background and start the fleet thread."""
-        self.link.start()
+    def start(self, background: bool = True) -> None:
+        """Connect in the background and start the fleet thread (without ``background`` the
+        caller drives the link and calls :meth:`step`)."""
+        self.link.start(background)
+        if not background:
+            return
         self._thread = threading.Thread(target=self._run, name="fleet", daemon=True)
         self._thread.start()
 

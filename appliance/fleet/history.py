@@ -1,9 +1,10 @@
 """The fleet page's memory in SQLite: each cell's picture, its last events and the message ids
 already taken (de-duplication), kept across restarts and bounded per cell.
 
-One transaction per message holds its id and its effect together, and the MQTT
-acknowledgement is sent only after it (manual ack): a page killed mid-message gets the message
-again from its broker session and recognises it if it had already been taken."""
+A savepoint per message holds its id and its effect together; messages are committed in
+groups (:meth:`History.commit`, called by the link before it sends their MQTT acknowledgements,
+paho's manual ack): a page killed before a commit gets those messages again from its broker
+session, and recognises any it had already taken."""
 
 from __future__ import annotations
 
@@ -31,8 +32,8 @@ CREATE INDEX IF NOT EXISTS fleet_events_cell ON fleet_events (site, cell, id);
 class History:
     """Cells, events and seen message ids of the fleet page (thread-safe)."""
 
-    def __init__(self, path: str | Path, kept: int = 2000) -> None:
-        self.path, self.kept = Path(path), kept
+    def __init__(self, path: str | Path, kept: int = 2000, autocommit: bool = True) -> None:
+        self.path, self.kept, self.autocommit = Path(path), kept, autocommit
         try:
             self._db = open_db(self.path, _SCHEMA)
             self._n = {(str(s), str(c)): int(n) for s, c, n in self._db.execute(
@@ -60,13 +61,17 @@ class History:
         key = (site, cell)
         with self._lock:
             try:
-                self._db.execute("BEGIN IMMEDIATE")
+                if not self._db.in_transaction:
+                    self._db.execute("BEGIN IMMEDIATE")
+                self._db.execute("SAVEPOINT message")
                 if msg_id is not None:
                     n = self._n.get(key, 0) + 1
                     cur = self._db.execute("INSERT OR IGNORE INTO fleet_seen VALUES (?, ?, ?, ?)",
                                            (site, cell, msg_id, n))
                     if cur.rowcount == 0:
-                        self._db.execute("ROLLBACK")
+                        self._db.execute("RELEASE message")
+                        if self.autocommit:
+                            self._db.execute("COMMIT")
                         return False
                     self._n[key] = n
                     if n % max(1, self.kept // 4) == 0:
@@ -77,12 +82,24 @@ class History:
                     self._db.execute("INSERT INTO fleet_events (site, cell, msg_id, doc) "
                                      "VALUES (?, ?, ?, ?)", (site, cell, msg_id,
                                                              json.dumps(event, separators=(",", ":"))))
-                self._db.execute("COMMIT")
+                self._db.execute("RELEASE message")
+                if self.autocommit:
+                    self._db.execute("COMMIT")
             except sqlite3.Error as exc:
                 if self._db.in_transaction:
-                    self._db.execute("ROLLBACK")
+                    self._db.execute("ROLLBACK TO message")
+                    self._db.execute("RELEASE message")
                 raise FleetError(f"{self.path}: cannot record a fleet message: {exc}") from None
         return True
+
+    def commit(self) -> None:
+        """Make the messages taken so far durable (before they are acknowledged)."""
+        with self._lock:
+            try:
+                if self._db.in_transaction:
+                    self._db.execute("COMMIT")
+            except sqlite3.Error as exc:
+                raise FleetError(f"{self.path}: cannot commit fleet messages: {exc}") from None
 
     def _prune(self, site: str, cell: str, n: int) -> None:
         self._db.execute("DELETE FROM fleet_seen WHERE site = ? AND cell = ? AND n <= ?",
@@ -101,12 +118,18 @@ class History:
                 "ORDER BY id LIMIT ?", (site, cell, after, limit)).fetchall()
         return [{**json.loads(d), "history_id": int(i), "msg_id": m} for i, m, d in rows]
 
+    def event_count(self) -> int:
+        """Events kept (all cells)."""
+        with self._lock:
+            return int(self._db.execute("SELECT COUNT(*) FROM fleet_events").fetchone()[0])
+
     def seen_count(self) -> int:
         """Message ids kept (all cells)."""
         with self._lock:
             return int(self._db.execute("SELECT COUNT(*) FROM fleet_seen").fetchone()[0])
 
     def close(self) -> None:
-        """Close the file."""
+        """Commit and close the file."""
+        self.commit()
         with self._lock:
             self._db.close()

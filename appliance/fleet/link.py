@@ -23,6 +23,10 @@ from appliance.fleet.settings import BrokerSettings
 log = logging.getLogger(__name__)
 
 OnMessage = Callable[[str, bytes, bool], None]
+#: with a ``commit`` hook, received messages are committed and acknowledged in groups of this
+#: many (below mosquitto's default 20 in flight to a client), or after this long
+COMMIT_EVERY = 16
+COMMIT_AFTER_S = 0.05
 
 
 def make_client(settings: BrokerSettings, client_id: str) -> Any:
@@ -62,7 +66,8 @@ class MqttLink:
                  will: tuple[str, bytes] | None = None,
                  on_connect: Callable[[], None] | None = None,
                  session_expiry_s: int = 0,
-                 on_pre_connect: Callable[[], None] | None = None) -> None:
+                 on_pre_connect: Callable[[], None] | None = None,
+                 commit: Callable[[], None] | None = None) -> None:
         self.settings = settings
         self.session_expiry_s = session_expiry_s
         self.client = make_client(settings, client_id)
@@ -70,6 +75,10 @@ class MqttLink:
         self._on_message = on_message
         self._on_connect_hook = on_connect
         self._on_pre_connect = on_pre_connect
+        self._commit = commit
+        self._unacked: list[tuple[int, int]] = []
+        self._commit_lock = threading.Lock()
+        self._stopping = threading.Event()
         self.connected = threading.Event()
         self.last_error = ""
         self.connects = 0
@@ -137,7 +146,35 @@ class MqttLink:
             if self._on_message is not None:
                 self._on_message(str(msg.topic), bytes(msg.payload), bool(msg.retain))
         finally:
-            client.ack(msg.mid, msg.qos)
+            if self._commit is None:
+                client.ack(msg.mid, msg.qos)
+            else:
+                with self._commit_lock:
+                    self._unacked.append((msg.mid, msg.qos))
+                    full = len(self._unacked) >= COMMIT_EVERY
+                if full:
+                    self.flush()
+
+    def flush(self) -> None:
+        """Commit what the receiver took, then acknowledge those messages (group commit)."""
+        with self._commit_lock:
+            if not self._unacked:
+                return
+            assert self._commit is not None
+            try:
+                self._commit()
+            except Exception as exc:  # noqa: BLE001 - unacknowledged: the broker sends them again
+                self.callback_errors += 1
+                self.last_callback_error = f"commit: {type(exc).__name__}: {exc}"[:300]
+                log.exception("fleet messages not committed (they stay unacknowledged)")
+                return
+            done, self._unacked = self._unacked, []
+        for mid, qos in done:
+            self.client.ack(mid, qos)
+
+    def _flusher(self) -> None:
+        while not self._stopping.wait(COMMIT_AFTER_S):
+            self.flush()
 
     def _published(self, _client: Any, _userdata: Any, mid: int, reason: Any = None,
                    _props: Any = None) -> None:
@@ -163,11 +200,13 @@ class MqttLink:
             done[0]()
 
     # -- use ------------------------------------------------------------------------------
-    def start(self) -> None:
+    def start(self, background: bool = True) -> None:
         """Connect in the background; paho reconnects with back-off after any loss.
 
         With ``session_expiry_s`` the broker keeps this client's subscriptions and queues its
-        QoS 1 messages while it is away (and, with persistence, across a broker restart)."""
+        QoS 1 messages while it is away (and, with persistence, across a broker restart).
+        Without ``background`` the caller drives the client (``reconnect``, ``loop_read``,
+        ``loop_write``, ``loop_misc``): many links share one thread (the load test)."""
         from paho.mqtt.packettypes import PacketTypes
         from paho.mqtt.properties import Properties
 
@@ -176,7 +215,10 @@ class MqttLink:
         self.client.connect_async(self.settings.host, self.settings.port,
                                   keepalive=self.settings.keepalive_s,
                                   clean_start=self.session_expiry_s == 0, properties=props)
-        self.client.loop_start()
+        if background:
+            self.client.loop_start()
+        if self._commit is not None:
+            threading.Thread(target=self._flusher, name="mqtt-commit", daemon=True).start()
 
     def wait_connected(self, timeout_s: float) -> None:
         """Block until connected, or raise BrokerUnreachableError."""
@@ -229,6 +271,9 @@ class MqttLink:
                 info.wait_for_publish(timeout_s)
             except (RuntimeError, ValueError):
                 pass
+        self._stopping.set()
+        if self._commit is not None:
+            self.flush()
         self.client.disconnect()
         self.client.loop_stop()
 

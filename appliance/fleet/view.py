@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import signal
 import threading
 from pathlib import Path
@@ -18,7 +19,7 @@ PAGES = {"index.html": "text/html", "fleet.js": "text/javascript", "fleet.css": 
 def create_fleet_app(board: Board, link: MqttLink | None = None) -> Any:
     """The fleet page's HTTP app: the page, its assets, ``/cells`` and ``/health``."""
     from fastapi import FastAPI, HTTPException, Query
-    from fastapi.responses import FileResponse
+    from fastapi.responses import FileResponse, Response
 
     app = FastAPI(title="Framewright fleet", docs_url=None, redoc_url=None, openapi_url=None)
 
@@ -34,10 +35,13 @@ def create_fleet_app(board: Board, link: MqttLink | None = None) -> Any:
 
     @app.get("/cells")
     def cells(offset: int = Query(0, ge=0), limit: int = Query(100, ge=1, le=500),
-              site: str | None = Query(None, max_length=64)) -> dict[str, Any]:
+              site: str | None = Query(None, max_length=64)) -> Response:
         total, page = board.page(offset, limit, site)
-        return {"cells": page, "total": total, "offset": offset, "limit": limit,
+        body = {"cells": page, "total": total, "offset": offset, "limit": limit,
                 "broker_connected": link is not None and link.connected.is_set()}
+        # plain json.dumps: FastAPI's own encoder walks every value in Python (slow at scale)
+        return Response(json.dumps(body, separators=(",", ":"), default=str),
+                        media_type="application/json")
 
     @app.get("/cells/{site}/{cell}/events")
     def events(site: str, cell: str, after: int = Query(0, ge=0),
@@ -54,6 +58,7 @@ def create_fleet_app(board: Board, link: MqttLink | None = None) -> Any:
         return {"status": "ok" if connected else "degraded",
                 "broker_connected": connected, **state, "cells": len(board.cells),
                 "malformed": board.malformed, "duplicates": board.duplicates,
+                "events": board.events_taken,
                 "ignored": board.ignored}
 
     return app
@@ -63,7 +68,7 @@ def subscribe(settings: FleetViewSettings, board: Board) -> MqttLink:
     """The office's subscription to every cell's topics."""
     prefix = settings.broker.topic_prefix
     link = MqttLink(settings.broker, settings.client_id, (f"{prefix}/+/+/#",), board.on_message,
-                    session_expiry_s=settings.session_expiry_s)
+                    session_expiry_s=settings.session_expiry_s, commit=board.commit)
     link.start()
     return link
 
@@ -73,7 +78,7 @@ def run_fleet_view(settings: FleetViewSettings, say: Any = print) -> int:
     from appliance.service.runner import start_http
 
     board = Board(settings.broker.topic_prefix, settings.events_kept, settings.offline_after_s,
-                  settings.history_file, settings.history_kept)
+                  settings.history_file, settings.history_kept, autocommit=False)
     link = subscribe(settings, board)
     http = start_http(create_fleet_app(board, link), settings.host, settings.port)
     say(f"fleet page: {http.url}")
