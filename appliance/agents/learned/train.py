@@ -93,8 +93,8 @@ def fit(x: np.ndarray, y: np.ndarray, seed: int = 27, hidden: int = 16, epochs: 
             v[i] = 0.999 * v[i] + 0.001 * g * g
             params[i] = params[i] - lr * (m[i] / (1 - 0.9 ** step)) / (
                 np.sqrt(v[i] / (1 - 0.999 ** step)) + 1e-8)
-    w1, b1, w2, b2 = (p.astype(np.float32) for p in params)
-    return Mlp(mean, std, w1, b1, w2, b2)
+    f1, c1, f2, c2 = (p.astype(np.float32) for p in params)
+    return Mlp(mean, std, f1, c1, f2, c2)
 
 
 def export(mlp: Mlp, path: Path, note: str = "") -> Path:
