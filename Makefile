@@ -60,6 +60,12 @@ test-box: setup
 test-field: setup
 	FRAMEWRIGHT_FIELD_TESTS=1 $(PY) -m pytest -q tests/updates -k field
 
+# Faults x phases x robot kinds (CANopen twins, UR emulators) plus people at a co-lift, each
+# cell as real processes, two side by side; ends `fault matrix: N cells, M unsafe` (docs/safety.md).
+.PHONY: fault-matrix
+fault-matrix: setup
+	$(PY) -m tests.faultmatrix.run --jobs 2
+
 bench: setup
 	$(PY) -m tests.bench.run_all
 

@@ -298,9 +298,11 @@ class Executor:
         """Every robot of the coalition holds (grip closed); the member waits for the crew."""
         task = self.tasks.pop(cid)
         robots = sorted(task.ctx.coalition)
+        fresh = [r for r in robots if not self.drivers[r].held]
         for robot in robots:
             self.safety.hold(robot, "partner", f"co-lift of {cid} stopped ({why}): holding, grip "
                              "closed, waiting for the crew", cid, tuple(r for r in robots if r != robot))
+        self.safety.note_halt(robots, fresh)
         for robot, branch in task.branches.items():
             if branch in self.queues[robot].children:
                 self.queues[robot].detach(branch)

@@ -152,16 +152,32 @@ class SafetyMonitor:
                 self.stops[robot] = Stop(robot, kind, reason, self.wall(), component, partners,
                                          now, self.clock())
 
-    def hold_person(self, robot: str, kind: str, reason: str) -> None:
-        """The separation monitor stops a robot for a person (or for no detection)."""
+    def partners_of(self, robot: str) -> set[str]:
+        """The robots carrying a member together with `robot` now."""
         with self.lock:
-            if robot in self.stops:
-                if self.stops[robot].kind in ("person", "detection"):
-                    self.stops[robot].reason = reason
-                return
-            self.stops[robot] = Stop(robot, kind, reason, self.wall(), seen_at=self.clock())
-            self.drivers[robot].hold_for(reason)
-            self.stops[robot].held_at = self.clock()
+            return {r for co in self.carrying.values() if robot in co for r in co} - {robot}
+
+    def note_halt(self, coalition: list[str], newly_held: list[str]) -> None:
+        """The executor held a coalition on its tick (it saw the failure first): the halt
+        latency from the moment the box saw the robot's own stop."""
+        with self.lock:
+            seen = [s.seen_at for r, s in self.stops.items() if r in coalition and s.kind == "fault"]
+            if seen and newly_held:
+                self.halt_latencies.append(self.clock() - min(seen))
+
+    def hold_person(self, robot: str, kind: str, reason: str) -> None:
+        """The separation monitor stops a robot for a person (or for no detection); its
+        co-lift partners stop with it (one member, one time base)."""
+        with self.lock:
+            for who in [robot, *sorted(self.partners_of(robot))]:
+                why = reason if who == robot else f"partner {robot} stopped: {reason}"
+                if who in self.stops:
+                    if self.stops[who].kind in ("person", "detection"):
+                        self.stops[who].reason = why
+                    continue
+                self.stops[who] = Stop(who, kind, why, self.wall(), seen_at=self.clock())
+                self.drivers[who].hold_for(why)
+                self.stops[who].held_at = self.clock()
 
     def release_person(self, robot: str, by: str = "separation monitor") -> bool:
         """Lift a person stop once the person has been clear long enough (nothing else)."""

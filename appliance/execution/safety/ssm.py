@@ -173,6 +173,11 @@ class SeparationGuard:
         """One frame's people (None: no detection) -> slow, stop or resume each robot."""
         t0 = self.timer()
         decisions = self.monitor.frame(boxes_in, self.arms())
+        for robot in list(decisions):  # a co-lift moves as one: its worst decision for all
+            for partner in self.safety.partners_of(robot):
+                if partner in decisions and _RANK[decisions[partner].level] > _RANK[decisions[robot].level]:
+                    decisions[robot] = Decision(decisions[partner].level,
+                                                f"partner {partner}: {decisions[partner].reason}")
         reduced = self.monitor.settings.reduced_speed
         for robot, decision in decisions.items():
             driver = self.safety.drivers[robot]
