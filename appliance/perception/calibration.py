@@ -129,7 +129,7 @@ def _depth_at(depth_m: np.ndarray, uv: np.ndarray, r: int = 3) -> np.ndarray:
     return out
 
 
-def _region(workcell: Any, layout: dict[int, np.ndarray]) -> tuple[float, float, float, float]:
+def table_region(workcell: Any, layout: dict[int, np.ndarray]) -> tuple[float, float, float, float]:
     """The table top (x0, y0, x1, y1) metres: the workcell's table, else the markers' extent."""
     table = _get(workcell, "table")
     xr = _get(table, "x_range") if table is not None else None
@@ -139,6 +139,9 @@ def _region(workcell: Any, layout: dict[int, np.ndarray]) -> tuple[float, float,
     allc = np.concatenate(list(layout.values()))
     return (float(allc[:, 0].min()), float(allc[:, 1].min()), float(allc[:, 0].max()),
             float(allc[:, 1].max()))
+
+
+_region = table_region  # the name the service's calibration keeper imports
 
 
 def _initial_pose(found: dict[int, np.ndarray], layout: dict[int, np.ndarray], ids: list[int],
@@ -180,7 +183,7 @@ def calibrate(frame: Frame, workcell: Any, settings: CalibrationSettings | None 
             f"(ids {sorted(found)}); at least {settings.min_markers} are needed")
     ids = sorted(found)
     K = frame.camera.K()
-    region = _region(workcell, layout)
+    region = table_region(workcell, layout)
     T, obj, img = _initial_pose(found, layout, ids, K)
     depth_m = frame.depth_m()
     plane: TablePlane | None = None

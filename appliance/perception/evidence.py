@@ -34,6 +34,18 @@ def _fill(poly_px: np.ndarray, raster: DesignRaster, erode_px: int = 0) -> np.nd
     return m.astype(bool)
 
 
+def interior_mask(poly_px: np.ndarray, raster: DesignRaster) -> np.ndarray:
+    """A footprint's cells less two all round (fillPoly takes a cell more on the right and
+    bottom): footprints that merely touch (boards side by side, a trimmer under a header)
+    share none, stacked layers and crossing members still do."""
+    import cv2
+
+    m: np.ndarray = np.zeros((raster.height, raster.width), np.uint8)
+    fill_cells(m, poly_px)
+    eroded = cv2.erode(m, np.ones((5, 5), np.uint8))
+    return (eroded if eroded.any() else m).astype(bool)
+
+
 def footprint_pixels(design: Design, raster: DesignRaster) -> dict[str, np.ndarray]:
     """Flat raster indices of each component's exclusive footprint (cached per design/raster)."""
     key = (id(design), tuple(design.ids()), raster)
@@ -66,13 +78,16 @@ def local_levels(design: Design, raster: DesignRaster) -> dict[str, list[float]]
     whose footprints overlap it (itself included), in metres, ascending.
 
     A level elsewhere on the design (a third header layer across the wall) cannot be seen
-    inside this footprint, so it must not tighten this member's height tolerance.
+    inside this footprint, so it must not tighten this member's height tolerance; nor can
+    the top of a member that only touches it along an edge (a 3.0 in header ply beside the
+    3.5 in king studs of a 2x4 wall): only footprints whose interiors overlap (stacked
+    layers, a crossing brace) count.
     """
     key = (id(design), tuple(design.ids()), raster)
     hit = _LEVEL_CACHE.get(key)
     if hit is not None:
         return hit
-    masks = {c.component_id: _fill(raster.to_px(np.asarray(c.geometry.corners)), raster)
+    masks = {c.component_id: interior_mask(raster.to_px(np.asarray(c.geometry.corners)), raster)
              for c in design.components}
     tops = {c.component_id: round(c.geometry.z_range[1] * INCH, 5) for c in design.components}
     out = {cid: sorted({0.0} | {tops[oid] for oid, om in masks.items() if (m & om).any()})

@@ -34,7 +34,7 @@ from appliance.perception.refinement import shape_of
 from appliance.perception.registration import Placement, registration
 from appliance.perception.segmentation import lab_image
 from appliance.perception.settings import PerceptionSettings
-from appliance.perception.surface import Surface, level_maps, measure_surface
+from appliance.perception.surface import Surface, level_cells, level_maps, measure_surface
 from appliance.perception.tracking import Tracker
 
 INCH = geo.INCH
@@ -173,11 +173,13 @@ def perceive(frame: Frame, design: Design, settings: PerceptionSettings | None =
         raise BadInputError(None, f"unknown perception profile {profile!r} (auto|indoor|outdoor)")
     w = settings.weights(profile)
 
+    cells = level_cells(design, raster)
+
     def measure(depth_m: np.ndarray, expected: list[np.ndarray] | None = None) -> Surface:
         return measure_surface(depth_m, K, T, raster, tops, settings.height_tol_in * INCH,
                                expected, settings.low_tol_in * INCH, None if
                                w.depth_consistency_in is None else w.depth_consistency_in * INCH,
-                               w.depth_min_support)
+                               w.depth_min_support, cells)
 
     surf = measure(frame.depth_m(), expected)
     m1, m2, _ = level_maps(raster, K, T, max(tops))

@@ -31,6 +31,7 @@ from appliance.errors import BadInputError
 from appliance.perception.calibration import (
     Calibration,
     CalibrationError,
+    table_region,
     calibrate,
     marker_layout,
     marker_shift,
@@ -144,9 +145,7 @@ class PoseSolver:
 
     def table_moved(self, frame: Frame, T: np.ndarray) -> str:
         """Why the table no longer lies at T's z = 0 ("" when it does or cannot be seen)."""
-        from appliance.perception.calibration import _region
-
-        region = _region(self.workcell, marker_layout(self.workcell)[1])
+        region = table_region(self.workcell, marker_layout(self.workcell)[1])
         extent = None
         if self.design is not None:
             extent = tuple(v * 0.0254 for v in self.design.extent())
@@ -196,9 +195,10 @@ class PoseSolver:
             candidates.append((cached.T_camera_design, "cached", cached))
         candidates.append((frame.camera.T(), "camera.json", None))
         depth, K = frame.depth_m(), frame.camera.K()
+        table = table_region(self.workcell, marker_layout(self.workcell)[1])
         refusals = []
         for T, label, cal_used in candidates:
-            chk = check_pose(depth, K, T, self.design)
+            chk = check_pose(depth, K, T, self.design, table)
             if chk.verdict == "ok":
                 return PoseDecision(T, label, False, f"no calibration ({why}); the {label} pose "
                                     f"fits the depth to about an inch: {chk.reason}", cal_used,

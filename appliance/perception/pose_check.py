@@ -38,6 +38,11 @@ SHIFT_OK_IN = 1.0
 SHIFT_WRONG_IN = 2.0
 SEARCH_IN = 8.0  # the registration looks this far
 PX_PER_IN = 2.0
+TABLE_EDGE_M = 0.05  # the table plane is looked for this far inside the table's edges
+MEMBER_GROW_IN = 2.0  # ... and this far off the design's footprints (boards lie a little off)
+MIN_TABLE_BLOCKS = 200  # fewer bare-table depth blocks (8 x 8 px) under the pose: cannot tell
+
+Table = tuple[float, float, float, float]
 
 
 @dataclass
@@ -61,10 +66,18 @@ class PoseCheck:
 
 
 def dominant_plane(depth_m: np.ndarray, K: np.ndarray, iterations: int = 120,
-                   band_m: float = 0.015) -> tuple[np.ndarray, float, float] | None:
+                   band_m: float = 0.015, keep: np.ndarray | None = None,
+                   cam_spread: tuple[np.ndarray, np.ndarray] | None = None,
+                   ) -> tuple[np.ndarray, float, float] | None:
     """The table as seen in depth: unit normal (towards the camera), camera height above it
-    and the share of flat depth on it; the nearest of the large planes (the floor is farther)."""
-    cam, spread = _blocks(depth_m, K)
+    and the share of flat depth on it; the nearest of the large planes (the floor is farther).
+
+    ``keep`` (bool per depth block of :func:`_blocks`, or ``cam_spread`` given with it) limits
+    the search to the blocks that may show the table; without it the whole image is searched.
+    """
+    cam, spread = cam_spread if cam_spread is not None else _blocks(depth_m, K)
+    if keep is not None:
+        cam, spread = cam[keep], spread[keep]
     if len(cam) < 200:
         return None
     flat = spread < 3.0 * max(float(np.median(spread)), 1e-3)
@@ -102,9 +115,54 @@ def dominant_plane(depth_m: np.ndarray, K: np.ndarray, iterations: int = 120,
     return n, h, share
 
 
-def plane_check(depth_m: np.ndarray, K: np.ndarray, T: np.ndarray) -> tuple[Verdict, str, float | None, float | None]:
-    """Tilt (mrad) and camera-height error of the pose against the table plane in depth."""
-    found = dominant_plane(depth_m, K)
+def table_blocks(cam: np.ndarray, T: np.ndarray, table: Table,
+                 design: Design | None = None, edge_m: float = TABLE_EDGE_M,
+                 member_grow_in: float = MEMBER_GROW_IN) -> np.ndarray:
+    """Which depth blocks (camera points) lie where the pose puts the bare table top: inside
+    the table rectangle (``edge_m`` in from its edges) and off the design's footprints
+    (members stand on the table: their tops are a plane too)."""
+    import cv2
+
+    pts = (cam - T[:3, 3]) @ T[:3, :3]  # design metres under the pose
+    x0, y0, x1, y1 = table
+    keep = ((pts[:, 0] >= x0 + edge_m) & (pts[:, 0] <= x1 - edge_m)
+            & (pts[:, 1] >= y0 + edge_m) & (pts[:, 1] <= y1 - edge_m))
+    if design is None or not keep.any():
+        return keep
+    raster = DesignRaster.around(design.extent(), member_grow_in + 1.0, 1.0)
+    mask = np.zeros((raster.height, raster.width), np.uint8)
+    for c in design.components:
+        px = raster.to_px(np.asarray(c.geometry.corners, float))
+        cv2.fillConvexPoly(mask, np.round(px * 16).astype(np.int32), 1, shift=4)
+    g = int(round(member_grow_in))
+    mask = cv2.dilate(mask, np.ones((2 * g + 1, 2 * g + 1), np.uint8))
+    cells = raster.to_px(pts[:, :2] / INCH)
+    col, row = np.floor(cells[:, 0]).astype(int), np.floor(cells[:, 1]).astype(int)
+    on = (col >= 0) & (col < raster.width) & (row >= 0) & (row < raster.height)
+    member = np.zeros(len(pts), bool)
+    member[on] = mask[row[on], col[on]].astype(bool)
+    return keep & ~member
+
+
+def plane_check(depth_m: np.ndarray, K: np.ndarray, T: np.ndarray,
+                table: Table | None = None, design: Design | None = None,
+                ) -> tuple[Verdict, str, float | None, float | None]:
+    """Tilt (mrad) and camera-height error of the pose against the table plane in depth.
+
+    The table is looked for where the pose puts it (``table``, x0 y0 x1 y1 design metres:
+    the workcell's table or the markers' extent), off the members: a floor around a small
+    table, or walls filling much of the view, is not taken for it. Without ``table`` the
+    nearest large plane of the whole image is used.
+    """
+    if table is None:
+        found = dominant_plane(depth_m, K)
+    else:
+        cam, spread = _blocks(depth_m, K)
+        keep = table_blocks(cam, T, table, design)
+        if int(keep.sum()) < MIN_TABLE_BLOCKS:
+            return ("unverified", f"too little bare table where the pose puts it "
+                    f"({int(keep.sum())} depth blocks)", None, None)
+        found = dominant_plane(depth_m, K, keep=keep, cam_spread=(cam, spread))
     if found is None:
         return "unverified", "no table plane in the depth", None, None
     n, h, _ = found
@@ -216,9 +274,10 @@ def member_check(depth_m: np.ndarray, K: np.ndarray, T: np.ndarray,
 
 
 def check_pose(depth_m: np.ndarray, K: np.ndarray, T: np.ndarray,
-               design: Design | None) -> PoseCheck:
-    """Both tests; ``ok`` only when both confirm the pose."""
-    verdict, reason, tilt, err = plane_check(depth_m, K, T)
+               design: Design | None, table: Table | None = None) -> PoseCheck:
+    """Both tests; ``ok`` only when both confirm the pose. ``table``: where the table top
+    lies (design metres, x0 y0 x1 y1), see :func:`plane_check`."""
+    verdict, reason, tilt, err = plane_check(depth_m, K, T, table, design)
     if verdict == "wrong":
         return PoseCheck("wrong", reason, tilt, err)
     if design is None:

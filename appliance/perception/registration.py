@@ -328,13 +328,18 @@ class Registration:
         about as empty as a board moved by the tolerance leaves it (a board seen on its
         footprint is there, whatever lies beside it). Turned: only if the turned pose
         explains clearly more. Either only for a board clearly seen where it lies (a board
-        barely found, at the image border or half hidden, is not called misplaced)."""
+        barely found, at the image border or half hidden, is not called misplaced). A turn
+        counts only when it moves the member's ends beyond the offset tolerance too: a short
+        member's (a cripple, a block) turn is not measurable to a few degrees, and a block
+        turned so little that its ends stay within the tolerance is where it belongs."""
         p = self.p
         if best < p.misplaced_seen:
             return False
         left = max(p.found, 1.0 - p.tol_offset_in / max(w.width, 1e-6)) + 0.05
+        turned = abs(theta) > p.tol_angle_deg and (
+            w.half * math.sin(math.radians(abs(theta))) > p.tol_offset_in)
         return (abs(shift) > p.tol_offset_in and design_cov <= left) or (
-            abs(theta) > p.tol_angle_deg and best >= design_cov + p.misplaced_gain)
+            turned and best >= design_cov + p.misplaced_gain)
 
     def placed(self, w: Window, best: float, design_cov: float, theta: float, shift: float,
                 along: float) -> Placement:

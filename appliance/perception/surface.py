@@ -98,6 +98,57 @@ def level_tolerance(level: float, levels: list[float], tol_m: float) -> float:
     return min(tol_m, 0.5 * min(gaps)) if gaps else tol_m
 
 
+_CELLS: dict[tuple, dict[float, np.ndarray]] = {}
+
+
+def level_cells(design, raster: DesignRaster, grow_in: float = 1.0) -> dict[float, np.ndarray]:  # noqa: ANN001
+    """Per member-top level (m), the cells where a surface at it can be seen: the footprints
+    of the members with that top, grown by ``grow_in`` (boards lie a little off)."""
+    import cv2
+
+    from appliance.perception.geometry import fill_cells
+
+    key = (id(design), tuple(design.ids()), raster, grow_in)
+    hit = _CELLS.get(key)
+    if hit is not None:
+        return hit
+    out: dict[float, np.ndarray] = {}
+    for c in design.components:
+        lv = round(c.geometry.z_range[1] * INCH, 5)
+        m = out.setdefault(lv, np.zeros((raster.height, raster.width), np.uint8))
+        fill_cells(m, raster.to_px(np.asarray(c.geometry.corners, float)))
+    g = max(int(round(grow_in * raster.px_per_inch)), 0)
+    cells = {lv: cv2.dilate(m, np.ones((2 * g + 1, 2 * g + 1), np.uint8)).astype(bool)
+             for lv, m in out.items()}
+    if len(_CELLS) > 8:
+        _CELLS.clear()
+    _CELLS[key] = cells
+    return cells
+
+
+def cell_tolerance(level: float, levels: list[float], tol_m: float,
+                   cells: dict[float, np.ndarray] | None) -> float | np.ndarray:
+    """The tolerance about a member-top level, per cell: half the gap to each other level
+    that can be seen there (the table everywhere, another member top only where such
+    members lie), at most ``tol_m``. Without ``cells`` (or for the table): one figure, the
+    half gap to the nearest level anywhere on the design.
+
+    A level elsewhere must not tighten it: in a 2x4 wall a 3.0 in header (two plies) lies
+    beside 3.5 in king studs, and a half gap of 0.25 in there, well inside the depth noise,
+    would read every stud of the wall as off its top.
+    """
+    if cells is None or level == 0.0:
+        return level_tolerance(level, levels, tol_m)
+    out: float | np.ndarray = level_tolerance(level, [0.0, level], tol_m)
+    for other in levels:
+        gap = 0.5 * abs(level - other)
+        where = cells.get(other)
+        if other == 0.0 or gap < 1e-9 or where is None or gap >= np.max(out):
+            continue
+        out = np.where(where, np.minimum(out, np.float32(gap)), out).astype(np.float32)
+    return out
+
+
 def shift_image(a: np.ndarray, dx: int, dy: int, fill: float) -> np.ndarray:
     """out[y, x] = a[y + dy, x + dx] (fill outside): a misregistration of (dx, dy) pixels removed."""
     if dx == 0 and dy == 0:
@@ -113,13 +164,15 @@ def shift_image(a: np.ndarray, dx: int, dy: int, fill: float) -> np.ndarray:
 def measure_surface(depth_m: np.ndarray, K: np.ndarray, T: np.ndarray, raster: DesignRaster,
                     tops_m: list[float], tol_m: float, expected_top: list[np.ndarray] | None = None,
                     low_tol_m: float | None = None, consistency_m: float | None = None,
-                    min_support: float = 0.0) -> Surface:
+                    min_support: float = 0.0,
+                    cells: dict[float, np.ndarray] | None = None) -> Surface:
     """Sample the smoothed height image at every level and decide each cell's surface.
 
     ``expected_top`` (the design's top-level footprints, inches) lets the depth-to-colour
     shift be estimated and removed (:mod:`appliance.perception.depth_shift`); ``low_tol_m`` caps the tolerance below a member level (a side
     face seen obliquely stands just below the top, beside the member); ``consistency_m``
-    and ``min_support`` mask inconsistent depth (see :func:`smoothed_height`).
+    and ``min_support`` mask inconsistent depth (see :func:`smoothed_height`); ``cells``
+    (:func:`level_cells`) makes each member level's tolerance local (:func:`cell_tolerance`).
     """
     import cv2
 
@@ -132,7 +185,7 @@ def measure_surface(depth_m: np.ndarray, K: np.ndarray, T: np.ndarray, raster: D
         m1, m2, _ = level_maps(raster, K, T, top)
         raw_top = cv2.remap(h_cam, m1, m2, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT,
                             borderValue=float("nan"))
-        tol = level_tolerance(top, levels, tol_m)
+        tol = cell_tolerance(top, levels, tol_m, cells)
         with np.errstate(invalid="ignore"):
             at_top = np.abs(raw_top - np.float32(top)) <= tol
         offset = depth_shift(at_top, edge_model(expected_top, raster, K, T, top, eye))
@@ -150,8 +203,8 @@ def measure_surface(depth_m: np.ndarray, K: np.ndarray, T: np.ndarray, raster: D
     heights, at = {}, {}
     for lv in levels:
         hl = raw[lv]
-        tol = level_tolerance(lv, levels, tol_m)
-        lo = tol if low_tol_m is None or lv == 0.0 else min(tol, low_tol_m)
+        tol = cell_tolerance(lv, levels, tol_m, cells)
+        lo = tol if low_tol_m is None or lv == 0.0 else np.minimum(tol, np.float32(low_tol_m))
         with np.errstate(invalid="ignore"):
             d = hl - np.float32(lv)
             ok = (d <= tol) & (d >= -lo)

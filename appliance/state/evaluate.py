@@ -196,7 +196,7 @@ def evaluate(design: Design, dataset: Path, backends: list[str], config: EvalCon
              workcell: Any = None) -> EvalResult:
     """Run every back-end in every configuration on every frame of the dataset, each frame
     perceived with the pose ``pose`` gives (site: solved on its own, as a site would)."""
-    from appliance.perception.calibration import _region, marker_layout
+    from appliance.perception.calibration import marker_layout, table_region
     from appliance.perception.pipeline import perceive
     from appliance.perception.pose import PoseRefusedError, PoseSolver
     from appliance.workcell import load_workcell
@@ -205,7 +205,7 @@ def evaluate(design: Design, dataset: Path, backends: list[str], config: EvalCon
     result = EvalResult(pose=PoseStats(mode=pose))
     workcell = workcell or load_workcell(getattr(config, "workcell", None))
     solver = PoseSolver(workcell, config.perception.calibration, None, design)
-    region = _region(workcell, marker_layout(workcell)[1])
+    region = table_region(workcell, marker_layout(workcell)[1])
     chains: dict[str, AgentChain] = {}
     for name in backends:
         backend, why = backend_for(name, config)

@@ -6,6 +6,10 @@ temp dir) and reused. Each frame is calibrated from its markers first; perceptio
 on the calibrated pose. Scoring: appliance.perception.scoring (one-to-one matches of
 rectangles to the visible footprints of installed members). Times are CPU time
 (time.process_time) and wall time with cv2 on one thread; run pinned (taskset -c 1).
+
+A frame whose markers do not calibrate is never scored with the simulator's true pose: the
+box's own pose check (appliance.perception.pose.PoseSolver) decides camera.json's pose, and
+those frames are reported on their own lines (scored with the checked pose, or refused).
 """
 
 from __future__ import annotations
@@ -81,6 +85,7 @@ def main(argv: list[str] | None = None) -> None:
     from appliance.camera.frame import read_frame_dir
     from appliance.perception.calibration import CalibrationError, calibrate
     from appliance.perception.pipeline import perceive
+    from appliance.perception.pose import PoseRefusedError, PoseSolver
     from appliance.perception.scoring import Score, score_frame
     from appliance.perception.settings import PerceptionSettings
     from appliance.perception.tracking import Tracker
@@ -99,6 +104,10 @@ def main(argv: list[str] | None = None) -> None:
     cal_err, fast_cpu, fast_wall, paper_cpu, paper_wall, profiles = [], [], [], [], [], []
     paper_scores: dict[str, Score] = {}
     refused: list[str] = []
+    checked: list[str] = []  # no calibration: camera.json's pose, checked against the depth
+    refused_right: list[str] = []  # refused although camera.json's pose was right
+    checked_score = Score()
+    solver = PoseSolver(workcell, design=design)
     unsure: list[bool] = []
     trackers: dict[str, Tracker] = {}
     paper_trackers: dict[str, Tracker] = {}
@@ -115,12 +124,21 @@ def main(argv: list[str] | None = None) -> None:
         try:
             cal, c_ms, _ = _timed(calibrate, frame, workcell)
             cal_ms.append(c_ms)
-        except CalibrationError:  # markers hidden (crew, clutter): a cell keeps its last pose
-            refused.append(fd.name)
-            frame.camera.T_camera_design = T_true.tolist()
-        else:
-            cal_err.append(_table_error_in(cal.T_camera_design, T_true, frame.camera.K(), design))
-            frame.camera.T_camera_design = cal.T_camera_design.tolist()
+        except CalibrationError:  # markers hidden (crew, clutter): the box checks camera.json
+            try:
+                decision = solver.solve(frame, fd / "camera.json")
+            except PoseRefusedError:
+                refused.append(fd.name)
+                if _table_error_in(frame.camera.T(), T_true, frame.camera.K(), design) < 0.5:
+                    refused_right.append(fd.name)
+                continue
+            checked.append(fd.name)
+            frame.camera.T_camera_design = decision.T.tolist()
+            p = perceive(frame, design, tracker=Tracker())
+            checked_score = checked_score + score_frame(design, p, truth)[0]
+            continue
+        cal_err.append(_table_error_in(cal.T_camera_design, T_true, frame.camera.K(), design))
+        frame.camera.T_camera_design = cal.T_camera_design.tolist()
         tracker = trackers.setdefault(name, Tracker())
         perceive(frame, design)  # builds the pose's sampling maps (fixed camera: done once)
         p, c_ms, w_ms = _timed(perceive, frame, design, tracker=tracker)
@@ -153,7 +171,13 @@ def main(argv: list[str] | None = None) -> None:
           f"{paper.good}/{paper.total})")
     print(f"calibration_error_p50: {statistics.median(cal_err):.3f} in (target < 0.25)")
     print(f"calibration_error_max: {max(cal_err):.3f} in (target < 0.25)")
-    print(f"calibration_refused: {len(refused)} of {len(profiles)} frames (markers hidden; true pose used)")
+    frames = len(profiles) + len(checked) + len(refused)
+    print(f"frames_calibrated: {len(profiles)} of {frames} (scored above)")
+    print(f"frames_pose_checked: {len(checked)} of {frames} (markers hidden; camera.json's pose "
+          f"checked against the depth; recall {100 * checked_score.recall:.1f} %, precision "
+          f"{100 * checked_score.precision:.1f} %, not in the figures above)")
+    print(f"frames_pose_refused: {len(refused)} of {frames} (not scored; {len(refused_right)} "
+          f"of them had a correct pose in camera.json, target 0)")
     print(f"calibration_time_p50: {statistics.median(cal_ms):.0f} ms cpu (target < 300, from scratch)")
     print(f"calibration_time_max: {max(cal_ms):.0f} ms cpu (target < 300)")
     print(f"auto_profile_correct: {100 * sum(profiles) / len(profiles):.0f} % (target 100; "

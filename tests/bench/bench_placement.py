@@ -105,7 +105,8 @@ def bench_frame(design, workcell, seed: int, kind: str):  # noqa: ANN001, ANN201
     return frame
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
+    """The figures on ``--frames`` frames from ``--seed`` on."""
     import cv2
 
     from appliance.agents.base import AgentChain
@@ -118,7 +119,7 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--frames", type=int, default=60)
     ap.add_argument("--seed", type=int, default=7000)
-    args = ap.parse_args()
+    args = ap.parse_args(argv)
     cv2.setNumThreads(1)
     design = import_design("configs/designs/reference-frame.dxf")
     workcell = load_workcell()
@@ -193,4 +194,6 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    import sys
+
+    main(sys.argv[1:])

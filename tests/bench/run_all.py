@@ -30,8 +30,13 @@ def pin_one_core() -> None:
 
 
 def run_one(name: str) -> int:
-    """Run one benchmark module in this process (pinned to one core)."""
+    """Run one benchmark module in this process (pinned to one core), with its defaults.
+
+    The module sees a command line of its own name only: a benchmark that parses
+    ``sys.argv`` must not read run_all's ``--one NAME``.
+    """
     pin_one_core()
+    sys.argv = [f"tests.bench.{name}"]
     importlib.import_module(f"tests.bench.{name}").main()
     return 0
 
