@@ -52,6 +52,9 @@ class SimCamera(_Cam):
     clutter: bool = False
     people: bool = False
     seed: int = Field(0, ge=0)
+    placement: Literal["crew", "exact"] = Field(
+        "crew", description="boards laid as a crew lays them (small errors, now and then a "
+        "slip past the tolerance), or exactly on their footprints")
     visits: list[SimVisit] = Field(
         default_factory=list, max_length=100,
         description="a timeline of crew members coming to the table and leaving (by frame)")

@@ -46,7 +46,10 @@ class SimulatedCamera(Camera):
         # One fixed scene (table, light, camera pose) for the whole stream, as on a real site.
         self._scene = SceneSpec.model_validate(
             {"setting": s.setting, "clutter": s.clutter, "people": int(s.people), "seed": s.seed,
-             "reported_pose": "nominal"}  # the frames carry the nominal pose; the box solves it
+             "reported_pose": "nominal",  # the frames carry the nominal pose; the box solves it
+             # crew error within the tolerance; no slips: nobody in the simulation would set
+             # a slipped board right, and the loop holds a misplaced board until one does
+             "placement": {"crew": s.placement == "crew", "slip_share": 0.0}}
         )
         if self.workcell is None:
             from appliance.workcell import load_workcell

@@ -192,7 +192,7 @@ def perceive(frame: Frame, design: Design, settings: PerceptionSettings | None =
     placements: dict[str, Placement] = {}
     if settings.placement_search:
         t = time.perf_counter()
-        reg = registration(design, raster)
+        reg = registration(design, raster, settings.placement)
         placements = reg.run(surf)
         times["registration"] = (time.perf_counter() - t) * 1000
         t = time.perf_counter()

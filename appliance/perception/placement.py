@@ -81,8 +81,8 @@ class Params:
     found: float = 0.5  # band coverage at which a member is found
     near_best: float = 0.03  # poses within this coverage of the best count as as good
     near_best_fine: float = 0.01  # the same among the fine turns
-    tol_offset_in: float = 1.25  # a crew's tolerance: beyond it the member is misplaced
-    tol_angle_deg: float = 3.5
+    tol_offset_in: float = 1.0  # a site's tolerance (PlacementSettings): beyond it, misplaced
+    tol_angle_deg: float = 3.0
     misplaced_seen: float = 0.55  # band coverage a board needs to be called misplaced
     misplaced_gain: float = 0.15  # the off pose must explain this much more than the design
     min_candidate: float = 0.5  # unclaimed share a candidate band needs

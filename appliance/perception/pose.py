@@ -31,10 +31,10 @@ from appliance.errors import BadInputError
 from appliance.perception.calibration import (
     Calibration,
     CalibrationError,
-    table_region,
     calibrate,
     marker_layout,
     marker_shift,
+    table_region,
 )
 from appliance.perception.pose_check import PoseCheck, check_pose, table_drift
 from appliance.perception.settings import CalibrationSettings

@@ -30,6 +30,10 @@ Verdict = Literal["ok", "wrong", "unverified"]
 
 TILT_OK_MRAD = 1.5  # a pose within this of the table's tilt is fine (0.2 in at 3.8 m)
 TILT_WRONG_MRAD = 3.0
+# ... plus this many standard errors of the table plane's fitted tilt (a small table seen by
+# a D435 at 3.8 m is fitted to 1-2 mrad; the whole reference table to a few tenths)
+TILT_SIGMAS_OK = 2.0
+TILT_SIGMAS_WRONG = 4.0
 HEIGHT_WRONG_REL = 0.015  # camera height vs the table: the depth scale is good to ~1 %
 # Member tops registered within this: the pose fits. Depth alone cannot do much better: the
 # colour/depth registration of a RealSense is good to a pixel or two (~0.5 in at 3.8 m) and
@@ -68,9 +72,10 @@ class PoseCheck:
 def dominant_plane(depth_m: np.ndarray, K: np.ndarray, iterations: int = 120,
                    band_m: float = 0.015, keep: np.ndarray | None = None,
                    cam_spread: tuple[np.ndarray, np.ndarray] | None = None,
-                   ) -> tuple[np.ndarray, float, float] | None:
+                   ) -> tuple[np.ndarray, float, float, float] | None:
     """The table as seen in depth: unit normal (towards the camera), camera height above it
-    and the share of flat depth on it; the nearest of the large planes (the floor is farther).
+    and the share of flat depth on it, and the standard error of its tilt (mrad); the nearest
+    of the large planes (the floor is farther).
 
     ``keep`` (bool per depth block of :func:`_blocks`, or ``cam_spread`` given with it) limits
     the search to the blocks that may show the table; without it the whole image is searched.
@@ -105,14 +110,26 @@ def dominant_plane(depth_m: np.ndarray, K: np.ndarray, iterations: int = 120,
     if best is None:
         return None
     _, n, h = best
+    sv = np.ones(3)
+    count = 0
     for _ in range(3):  # least squares over every flat block near the plane
-        inl = pts[np.abs(pts @ n + h) < band_m]
+        # within three robust sigmas of the blocks' scatter about it: a band narrower than the
+        # depth noise (a D435 at 3.8 m) would keep the first guess's tilt
+        r = np.abs(pts @ n + h)
+        near = r[r < 0.1]
+        band = max(band_m, 3.0 * 1.4826 * float(np.median(near))) if len(near) else band_m
+        inl = pts[r < band]
         centroid = inl.mean(axis=0)
-        _, _, vt = np.linalg.svd(inl - centroid, full_matrices=False)
+        _, sv, vt = np.linalg.svd(inl - centroid, full_matrices=False)
         n = vt[2] if vt[2][2] < 0 else -vt[2]
         h = -float(n @ centroid)
-    share = float(np.mean(np.abs(pts @ n + h) < band_m))
-    return n, h, share
+        count = len(inl)
+    share = float(np.mean(np.abs(pts @ n + h) < band))
+    # the fitted normal's standard error: residual RMS over the blocks' in-plane spread (a
+    # small table, or noisy depth, pins the tilt less)
+    se_mrad = 1000 * float(sv[2]) / (max(float(np.sqrt(max(count - 3, 1))), 1.0)
+                                     * max(float(sv[1]), 1e-9))
+    return n, h, share, se_mrad
 
 
 def table_blocks(cam: np.ndarray, T: np.ndarray, table: Table,
@@ -130,7 +147,7 @@ def table_blocks(cam: np.ndarray, T: np.ndarray, table: Table,
     if design is None or not keep.any():
         return keep
     raster = DesignRaster.around(design.extent(), member_grow_in + 1.0, 1.0)
-    mask = np.zeros((raster.height, raster.width), np.uint8)
+    mask: np.ndarray = np.zeros((raster.height, raster.width), np.uint8)
     for c in design.components:
         px = raster.to_px(np.asarray(c.geometry.corners, float))
         cv2.fillConvexPoly(mask, np.round(px * 16).astype(np.int32), 1, shift=4)
@@ -165,19 +182,20 @@ def plane_check(depth_m: np.ndarray, K: np.ndarray, T: np.ndarray,
         found = dominant_plane(depth_m, K, keep=keep, cam_spread=(cam, spread))
     if found is None:
         return "unverified", "no table plane in the depth", None, None
-    n, h, _ = found
+    n, h, _, se = found
     up = T[:3, 2]  # the design z axis in camera coordinates
     tilt = float(np.arccos(np.clip(float(n @ up), -1, 1))) * 1000
     height = float((-T[:3, :3].T @ T[:3, 3])[2])
     err = height - h
-    if tilt > TILT_WRONG_MRAD:
+    if tilt > TILT_WRONG_MRAD + TILT_SIGMAS_WRONG * se:
         return "wrong", (f"the table in depth is tilted {np.degrees(tilt / 1000):.2f} deg from the pose's "
                          "table plane"), tilt, err
     if abs(err) > HEIGHT_WRONG_REL * h:
         return "wrong", (f"the pose puts the camera {height:.3f} m above the table, the depth "
                          f"{h:.3f} m"), tilt, err
-    if tilt > TILT_OK_MRAD:
-        return "unverified", f"the table tilt disagrees by {tilt:.1f} mrad", tilt, err
+    if tilt > TILT_OK_MRAD + TILT_SIGMAS_OK * se:
+        return "unverified", (f"the table tilt disagrees by {tilt:.1f} mrad (fit to "
+                              f"{se:.1f} mrad)"), tilt, err
     return "ok", "", tilt, err
 
 

@@ -31,6 +31,7 @@ from appliance.perception.geometry import DesignRaster, fill_cells
 from appliance.perception.lay import Frame, explained
 from appliance.perception.placement import Params, Placement, Window
 from appliance.perception.refinement import shape_of
+from appliance.perception.settings import PlacementSettings
 from appliance.perception.surface import Surface
 
 BIN_IN = 0.25
@@ -315,12 +316,31 @@ class Registration:
 
     def _along(self, w: Window, ends: Seen, theta: float, shift: float) -> float:
         """The shift along the member where its whole extent fits its ends clearly better
-        than on its footprint (:mod:`appliance.perception.ends`), else 0."""
+        than on its footprint (:mod:`appliance.perception.ends`), else 0. Never towards an
+        end that abuts another member's footprint where the board lies across (a block
+        between studs, a stud between plates): it cannot slide into an installed one, and a
+        board in an empty neighbour's slot is that neighbour."""
         p = self.p
         s, gain, left = along_fit(ends, w.center, w.axis, w.normal, w.half, w.width, theta,
                                   shift, p.along_search_in, BIN_IN)
         clear = gain >= p.along_evidence_in and left >= p.along_left * abs(s)
-        return s if abs(s) >= p.min_along_in and clear else 0.0
+        if not (abs(s) >= p.min_along_in and clear) or self._abuts(w, shift, 1 if s > 0 else -1):
+            return 0.0
+        return s
+
+    def _abuts(self, w: Window, shift: float, end: int) -> bool:
+        """Whether the member's ``end`` (+1 / -1 along its axis), at ``shift`` across, touches
+        another member's footprint."""
+        import cv2
+
+        tip = w.center + shift * w.normal + end * (w.half + 0.4) * w.axis
+        pts = [tip + f * w.width * w.normal for f in (-0.25, 0.0, 0.25)]
+        for cid in w.near:
+            poly = self.design_corners[cid].astype(np.float32)
+            if any(cv2.pointPolygonTest(poly, (float(q[0]), float(q[1])), False) >= 0
+                   for q in pts):
+                return True
+        return False
 
     def _far(self, w: Window, best: float, design_cov: float, theta: float,
              shift: float) -> bool:
@@ -362,14 +382,25 @@ class Registration:
 _CACHE: dict[tuple, Registration] = {}
 
 
-def registration(design: Design, raster: DesignRaster) -> Registration:
-    """The design's registration windows on this raster (cached)."""
-    key = (id(design), tuple(design.ids()), raster)
+def params_for(site: PlacementSettings | None) -> Params:
+    """The registration's parameters with a site's placement tolerance and search range."""
+    if site is None:
+        return Params()
+    return replace(Params(), tol_offset_in=site.misplaced_offset_in,
+                   tol_angle_deg=site.misplaced_angle_deg, max_shift_in=site.search_shift_in,
+                   max_turn_deg=site.search_turn_deg)
+
+
+def registration(design: Design, raster: DesignRaster,
+                 site: PlacementSettings | None = None) -> Registration:
+    """The design's registration windows on this raster with a site's tolerances (cached)."""
+    params = params_for(site)
+    key = (id(design), tuple(design.ids()), raster, params)
     hit = _CACHE.get(key)
     if hit is None:
         if len(_CACHE) > 4:
             _CACHE.clear()
-        hit = _CACHE[key] = Registration(design, raster)
+        hit = _CACHE[key] = Registration(design, raster, params)
     return hit
 
 

@@ -61,6 +61,7 @@ class ServiceLoop:
         self.plan_json: Any = None
         self.frontier: list[str] = []
         self.misplaced: set[str] = set()
+        self.occluded: dict[str, str] = {}  # hidden now -> last known status ("" unknown)
         self.robots: dict[str, Any] = {}
         self.done = False
         self.started = time.time()
@@ -318,11 +319,13 @@ class ServiceLoop:
         previous = set(self.installed)
         if estimate is not None:
             with self.lock:
-                self.perceived = set(estimate.state.installed)
+                self.perceived = set(estimate.state.known_installed())
         self.people = estimate.people if estimate is not None else None
         if estimate is not None:  # boards lying far off their footprints: the crew fixes them
             self.misplaced = {c.component_id for c in estimate.state.components
                               if c.match_status == "misplaced"}
+            self.occluded = {c.component_id: str(getattr(c, "last_known", "") or "")
+                             for c in estimate.state.components if c.status == "occluded"}
         installed, confirmed = self._overlay(observed=estimate is not None)
         self._plan_and_execute(installed, previous, confirmed)
         with self.lock:
@@ -354,12 +357,15 @@ class ServiceLoop:
         for comp in state.get("components", []):
             cid = comp["component_id"]
             conf = self.overlay.active.get(cid)
-            comp["status"] = "installed" if cid in installed else "uninstalled"
+            hidden = comp.get("status") == "occluded" and conf is None
+            comp["status"] = ("occluded" if hidden else
+                              "installed" if cid in installed else "uninstalled")
             if conf is not None:
                 comp["confirmed"] = conf.action
         ids = self.services.design.ids()
-        state["installed"] = [c for c in ids if c in installed]
-        state["uninstalled"] = [c for c in ids if c not in installed]
+        hidden = {c["component_id"] for c in state.get("components", []) if c["status"] == "occluded"}
+        state["installed"] = [c for c in ids if c in installed and c not in hidden]
+        state["uninstalled"] = [c for c in ids if c not in installed and c not in hidden]
         return dict(state)
 
     # -- what the HTTP interface reads ----------------------------------------------------
@@ -388,10 +394,22 @@ class ServiceLoop:
                 "uninstalled": [c for c in ids if c not in self.installed],
                 "frontier": list(self.frontier), "assignments": self.assignments(),
                 "misplaced": sorted(self.misplaced),
+                "occluded": dict(sorted(self.occluded.items())),
+                "calibration": self._calibration_summary(),
                 "confirmed": {c: v.action for c, v in self.overlay.active.items()},
                 "robots": self.robots, "attention": dict(self.health.attention),
                 "components": [{"component_id": c, "type": by_id[c].type} for c in ids],
             }
+
+    def _calibration_summary(self) -> dict[str, Any] | None:
+        """The calibration in force (source, error bound, when), for the status page."""
+        try:
+            cal = self.store.calibration()
+        except StoreError:
+            return None
+        if cal is None:
+            return None
+        return {k: cal[k] for k in ("source", "error_in", "created")}
 
     # -- running --------------------------------------------------------------------------
     def run(self, stop: threading.Event, max_cycles: int | None = None,

@@ -7,6 +7,8 @@ from typing import Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
+from appliance.perception.settings import PlacementSettings
+
 
 class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid")
@@ -46,11 +48,24 @@ class PlacementSpec(_Strict):
     """Members as a crew places them before nailing (error drawn from the seed) and overrides."""
 
     crew: bool = Field(False, description="Draw crew placement error; False = exactly on footprints")
-    max_offset_in: float = Field(0.5, ge=0, le=6, description="Largest centre shift, in")
-    max_angle_deg: float = Field(2.0, ge=0, le=15, description="Largest turn, degrees")
+    max_offset_in: float = Field(0.6, ge=0, le=6, description="Largest centre shift of a board "
+                                 "laid with care, in (normal, sigma half this)")
+    max_angle_deg: float = Field(1.5, ge=0, le=15, description="Largest turn of a board laid "
+                                 "with care, degrees")
     max_end_shift_in: float = Field(
-        1.0, ge=0, le=12, description="Largest sideways shift of a member's end from the turn, in "
+        0.8, ge=0, le=12, description="Largest sideways shift of a member's end from the turn, in "
         "(a long board lies along the boards it abuts)")
+    slip_share: float = Field(
+        0.06, ge=0, le=1, description="Share of board groups laid with a slip: an error drawn "
+        "uniformly over the whole range below (so tolerances and false rates are measured "
+        "across it, not across a gap)")
+    slip_offset_in: float = Field(3.0, ge=0, le=6, description="Largest slip shift, in")
+    slip_angle_deg: float = Field(10.0, ge=0, le=15, description="Largest slip turn, degrees")
+    slip_end_shift_in: float = Field(
+        3.0, ge=0, le=12, description="Largest end shift a slip turn gives a long board, in")
+    tolerance: PlacementSettings = Field(
+        default_factory=PlacementSettings, description="Truth: the tolerance a board is judged "
+        "misplaced by (the product's default perception.placement)")
     width_tolerance: float = Field(0.02, ge=0, le=0.1, description="Largest relative width error")
     max_bow_in: float = Field(0.25, ge=0, le=1.5, description="Largest bow of a long vertical, in")
     overrides: dict[str, MemberPlacement] = Field(
@@ -99,6 +114,9 @@ class SceneSpec(_Strict):
     tarp_color: tuple[float, float, float] | None = Field(None, description="Outdoor tarp RGB 0..1")
     lumber_tone: float | None = Field(None, ge=-1, le=1, description="-1 pale .. 1 dark/red lumber")
     sensor_effects: bool = Field(True, description="Noise, blur, JPEG, depth holes; off = ideal")
+    depth_subpixel_px: float | None = Field(
+        None, gt=0, le=0.5, description="Stereo subpixel error, px (depth noise); None = the "
+        "setting's camera (0.08 px, D435 indoors / D455 outdoors)")
     placement: PlacementSpec = Field(default_factory=PlacementSpec)
     reported_pose: Literal["true", "nominal", "error"] = Field(
         "true", description="Pose the frame carries: the true one (an oracle, for unit tests), "

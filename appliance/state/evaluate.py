@@ -4,6 +4,9 @@ Accuracy is the share of design components whose installed/uninstalled status is
 per frame, averaged over frames; also the share of frames entirely right and the counts of
 false installed and false uninstalled (a misplaced board, in truth.json's `misplaced` and
 `status`, is scored as not installed; how many were reported `misplaced` is counted apart).
+A member reported ``occluded`` (too little of it seen to tell) is neither right nor wrong:
+it is left out of that frame's accuracy and counted in a column of its own, with how many
+of those the truth shows mostly visible (an occluded verdict that hides a mistake).
 A back-end that cannot run is reported with the reason, never as a number. Each frame's pose is solved as a site would solve it
 (:mod:`appliance.state.eval_pose`); a refused frame is counted as refused, not scored.
 """
@@ -55,11 +58,23 @@ class Cell:
     false_installed: int = 0
     false_uninstalled: int = 0
     failed: int = 0
+    occluded: int = 0  # member verdicts "occluded" (neither right nor wrong)
+    occluded_visible: int = 0  # ... of installed members the truth shows mostly visible
+    decisions: int = 0  # member verdicts installed / uninstalled
     reason: str = ""
     mistakes: list[dict[str, Any]] = field(default_factory=list)
 
-    def add(self, truth: set[str], installed: set[str], ids: list[str], frame: str = "") -> None:
-        """Score one frame (the first MAX_MISTAKES wrong frames are kept by name)."""
+    def add(self, truth: set[str], installed: set[str], ids: list[str], frame: str = "",
+            occluded: set[str] | None = None, visible: dict[str, float] | None = None) -> None:
+        """Score one frame (the first MAX_MISTAKES wrong frames are kept by name); members
+        in ``occluded`` are counted apart, ``visible`` (truth's visible shares) checks them."""
+        hidden = (occluded or set()) & set(ids)
+        ids = [c for c in ids if c not in hidden]
+        installed = installed - hidden
+        self.occluded += len(hidden)
+        self.occluded_visible += sum(1 for c in hidden if c in truth
+                                     and float((visible or {}).get(c, 0.0)) >= 0.6)
+        self.decisions += len(ids)
         wrong_in = sorted(installed - truth)
         wrong_out = sorted((truth - installed) & set(ids))
         fi, fu = len(wrong_in), len(wrong_out)
@@ -67,7 +82,7 @@ class Cell:
             self.mistakes.append({"frame": frame, "false_installed": wrong_in,
                                   "false_uninstalled": wrong_out})
         self.frames += 1
-        self.accuracy_sum += 1.0 - (fi + fu) / len(ids)
+        self.accuracy_sum += 1.0 - (fi + fu) / max(len(ids), 1)
         self.exact += int(fi + fu == 0)
         self.false_installed += fi
         self.false_uninstalled += fu
@@ -81,6 +96,10 @@ class Cell:
             "exact_frames": round(self.exact / self.frames, 6) if ran else None,
             "false_installed": self.false_installed if ran else None,
             "false_uninstalled": self.false_uninstalled if ran else None,
+            "occluded": self.occluded if ran else None,
+            "occluded_share": (round(self.occluded / max(self.occluded + self.decisions, 1), 6)
+                               if ran else None),
+            "occluded_mostly_visible": self.occluded_visible if ran else None,
             "reason": self.reason or None,
             "mistakes": self.mistakes if ran else [],
         }
@@ -132,6 +151,28 @@ def truth_installed(truth: dict) -> set[str]:
     if isinstance(status, dict):
         return {c for c, s in status.items() if s == "installed"}
     return truth_set_all(truth) - set(truth.get("misplaced", []))
+
+
+def judged_truth(truth: dict, tolerance: Any) -> dict:
+    """The truth with ``misplaced`` and ``status`` judged by the site's tolerance
+    (``perception.placement``) from each board's true offset and turn, where the truth
+    records them: a site with a tighter tolerance is scored against its own rule."""
+    placement = truth.get("placement")
+    if not isinstance(placement, dict) or tolerance is None:
+        return truth
+    off = set()
+    for cid, p in placement.items():
+        if not isinstance(p, dict) or "half_length_in" not in p:
+            return truth  # an older dataset: its own verdicts stand
+        dx, dy = p.get("offset_in", (0.0, 0.0))
+        if tolerance.misplaced((float(dx) ** 2 + float(dy) ** 2) ** 0.5,
+                               float(p.get("angle_deg", 0.0)), float(p["half_length_in"])):
+            off.add(cid)
+    status = truth.get("status")
+    if isinstance(status, dict):
+        status = {c: ("uninstalled" if s == "uninstalled" else "misplaced" if c in off
+                      else "installed") for c, s in status.items()}
+    return truth | {"misplaced": sorted(off), "status": status}
 
 
 def dataset_frames(root: Path) -> list[Path]:
@@ -220,7 +261,7 @@ def evaluate(design: Design, dataset: Path, backends: list[str], config: EvalCon
     try:
         for number, path in enumerate(frames, 1):
             frame = read_frame_dir(path)
-            truth = frame.truth or {}
+            truth = judged_truth(frame.truth or {}, config.perception.placement)
             setting = str(truth.get("setting", "indoor"))
             setting = setting if setting in SETTINGS else "indoor"
             result.frames[setting] = result.frames.get(setting, 0) + 1
@@ -266,10 +307,13 @@ def evaluate(design: Design, dataset: Path, backends: list[str], config: EvalCon
                         result.misplaced.setdefault(name, [0, 0])
                         result.misplaced[name][0] += len(misplaced & said & set(scored))
                         result.misplaced[name][1] += len(misplaced & set(scored))
-                    cell.add(truth_set, set(state.installed) & set(scored), scored, path.name)
+                    hidden, seen = set(state.occluded()), truth.get("visible") or {}
+                    cell.add(truth_set, set(state.installed) & set(scored), scored, path.name,
+                             hidden, seen)
                     if setting == "indoor" and truth.get("clutter"):
                         result.cells[name][col]["indoor_cluttered"].add(
-                            truth_set, set(state.installed) & set(scored), scored, path.name)
+                            truth_set, set(state.installed) & set(scored), scored, path.name,
+                            hidden, seen)
             if progress is not None:
                 progress(number, len(frames))
     finally:
@@ -326,6 +370,14 @@ def format_table(result: EvalResult) -> str:
         if ms:
             lines.append(f"{name} M+F time per frame (agents and reconciliation): "
                          f"{sum(ms) / len(ms):.0f} ms mean over {len(ms)} frames")
+    lines += ["", "occluded (neither right nor wrong; left out of accuracy): share of member "
+              "verdicts, and how many the truth shows mostly visible:"]
+    for name, cols in result.cells.items():
+        for s in SETTINGS:
+            d = cols["M+F"][s].as_dict()
+            if d["accuracy"] is not None:
+                lines.append(f"  {name} {s} M+F: {100 * d['occluded_share']:.2f}% occluded "
+                             f"({d['occluded']}), {d['occluded_mostly_visible']} mostly visible")
     lines += ["", "exact frames / false installed / false uninstalled:"]
     for name, cols in result.cells.items():
         for s in SETTINGS:

@@ -3,7 +3,9 @@
 Hysteresis: a member becomes installed after ``frames_to_install`` consecutive frames that
 say so, and uninstalled after ``frames_to_remove`` consecutive frames that say so. A frame in
 which the member's footprint is hidden (a person leaning over it, a cobot arm, no depth)
-carries no vote: the last known state is kept and the run of votes is not broken.
+carries no vote: the last known state is kept and the run of votes is not broken. A member
+the frame reports ``occluded`` stays ``occluded`` in the fused state (in neither list), with
+``last_known`` set when an earlier frame decided it.
 """
 
 from __future__ import annotations
@@ -38,6 +40,8 @@ class TemporalFusion:
 
     def _hidden(self, state: ComponentState, ev: ComponentEvidence | None) -> bool:
         """Whether this frame cannot vote on the member."""
+        if state.status == "occluded":
+            return True
         if ev is not None and ev.pixels > 0 and ev.occluded + ev.no_depth >= self.settings.occluded_share:
             return True
         return state.match_status == "unclear" and state.status == "uninstalled"
@@ -51,6 +55,9 @@ class TemporalFusion:
             cid = comp.component_id
             vote = comp.status == "installed"
             track = self.tracks.get(cid)
+            if track is None and comp.status == "occluded":
+                fused.append(comp)  # nothing known yet
+                continue
             if track is None:
                 track = self.tracks[cid] = _Track(vote, comp, 0, self.frames)
             elif self._hidden(comp, ev_by.get(cid)):
@@ -63,6 +70,12 @@ class TemporalFusion:
                 need = self.settings.frames_to_install if vote else self.settings.frames_to_remove
                 if track.run >= need:
                     track.installed, track.state, track.run, track.since = vote, comp, 0, self.frames
+            if comp.status == "occluded":
+                fused.append(comp.model_copy(update={
+                    "last_known": "installed" if track.installed else "uninstalled",
+                    "reason": (f"{comp.reason}; last known {'installed' if track.installed else 'uninstalled'} "
+                               f"(frame {track.since})")[:400]}))
+                continue
             out = track.state
             if (out.status == "installed") != track.installed or out is not comp:
                 out = out.model_copy(update={

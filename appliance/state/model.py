@@ -17,7 +17,7 @@ class ComponentState(BaseModel):
     component_id: str
     type: str
     bounding_box: list[float]
-    status: Literal["installed", "uninstalled"]
+    status: Literal["installed", "uninstalled", "occluded"]
     match_status: MatchStatus
     matched_to: str | None = None
     inference_type: InferenceType | None = None
@@ -44,6 +44,17 @@ class StateResult(BaseModel):
     components: list[ComponentState]
     audit: list[AuditEntry] = Field(default_factory=list)
     backend: str | None = None
+
+    def known_installed(self) -> list[str]:
+        """``installed`` plus the occluded members last known installed: what a planner
+        may build on (a member hidden under a person has not gone)."""
+        return self.installed + [c.component_id for c in self.components
+                                 if c.status == "occluded" and getattr(c, "last_known", None)
+                                 == "installed"]
+
+    def occluded(self) -> list[str]:
+        """The members too little seen in this frame to tell (in neither list)."""
+        return [c.component_id for c in self.components if c.status == "occluded"]
 
     def save(self, path: str | Path) -> None:
         Path(path).write_text(json.dumps(self.model_dump(mode="json"), indent=1) + "\n")

@@ -31,6 +31,10 @@ class EvidenceSettings(BaseModel):
         0.5, ge=0.0, le=1.0, description="an empty slot has at most this visible share at the top")
     empty_max_occluded: float = Field(
         0.1, ge=0.0, le=1.0, description="an empty slot is occluded at most this much")
+    occluded_below: float = Field(
+        0.4, ge=0.0, le=1.0,
+        description="a member with less of its footprint visible than this and no rectangle of "
+                    "its own is reported occluded (neither installed nor uninstalled)")
 
 
 class ReconcileSettings(BaseModel):

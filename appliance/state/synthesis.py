@@ -1,12 +1,13 @@
 """State synthesis: Filter agent, Match agent, then the reconciliation operator Gamma_rules.
 
-The result gives every design component a status (installed or uninstalled), the paper's
-match vocabulary, and the audit of every change reconciliation made.
+The result gives every design component a status (installed, uninstalled, or occluded: too
+little of its footprint seen to tell, and no rectangle of its own), the paper's match
+vocabulary, and the audit of every change reconciliation made.
 """
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
@@ -45,6 +46,44 @@ def _placement(ev: object) -> dict:
         return {}
     return {"placement": status, "offset_in": getattr(ev, "offset_in", None),
             "angle_deg": getattr(ev, "angle_deg", None)}
+
+
+def hidden_share(ev: object) -> float | None:
+    """The share of a member's footprint not seen (nearer the camera than its top, or
+    without depth); None without evidence."""
+    if ev is None or getattr(ev, "pixels", 0) <= 0:
+        return None
+    return min(1.0, float(getattr(ev, "occluded", 0.0)) + float(getattr(ev, "no_depth", 0.0)))
+
+
+def too_hidden(ev: object, own_rectangle: bool, seen_absent: bool, below: float) -> bool:
+    """Whether a member is reported ``occluded``: less than ``below`` of its footprint seen,
+    and neither a rectangle of its own (installed) nor decisive evidence of its own that it
+    is absent (a board lying off its mark, depth below its top). Inference from the members
+    around it (a header seen above a trimmer) is not evidence of its own."""
+    hidden = hidden_share(ev)
+    if hidden is None or 1.0 - hidden >= below:
+        return False
+    return not own_rectangle and not seen_absent
+
+
+def _hidden(rules: RuleSet, rec: Any, claimed: set[str], decisions: dict, evidence: dict,
+            obs: dict, settings: ReconcileSettings) -> set[str]:
+    """The members reported ``occluded`` (:func:`too_hidden`). A lower layer under a layer
+    of its own group that is seen (multi-layer inference) is hidden by design, not by
+    the crew: it stays inferred unless every layer of its group is occluded too."""
+    below = settings.evidence.occluded_below
+    out = set()
+    for cid in rules.ids:
+        own = cid in claimed and cid in rec.installed and decisions[cid].matched_to is not None
+        if too_hidden(evidence.get(cid), own, obs[cid].absent and obs[cid].observable, below):
+            out.add(cid)
+    for cid in sorted(out):
+        group = rules.group_of(cid)
+        if rec.inferred.get(cid) == "multi_layer_inference" and group and any(
+                m in rec.installed and m not in out for m in rules.layer_groups[group] if m != cid):
+            out.discard(cid)
+    return out
 
 
 def synthesize(design: Design, frame: Frame | None, perception: Perception, chain: AgentChain,
@@ -96,6 +135,7 @@ def synthesize(design: Design, frame: Frame | None, perception: Perception, chai
     claimed = {cid for cid, o in obs.items() if o.present}
     rec = reconcile(rules, claimed, obs, facts, prune_isolated=settings.prune_isolated,
                     sibling_completion=settings.sibling_completion)
+    hidden = _hidden(rules, rec, claimed, decisions, evidence, obs, settings)
     components = []
     for c in design.components:
         cid = c.component_id
@@ -110,10 +150,14 @@ def synthesize(design: Design, frame: Frame | None, perception: Perception, chai
             reason = f"removed by reconciliation: {rec.reasons.get(cid, '')}"
         elif not installed and status == "inferred_installed":
             status, inference = "not_matched", None
+        verdict = "installed" if installed else "uninstalled"
+        if cid in hidden:
+            verdict, status, inference = "occluded", "unclear", None
+            reason = f"occluded: {obs[cid].note or 'too little of it seen'}"
         components.append(ComponentState(
             component_id=cid, type=c.type, bounding_box=list(c.geometry.bounding_box),
-            status="installed" if installed else "uninstalled", match_status=status,
-            matched_to=m.matched_to if installed else None, inference_type=inference,
+            status=verdict, match_status=status,
+            matched_to=m.matched_to if verdict == "installed" else None, inference_type=inference,
             reason=reason[:400], **_placement(evidence.get(cid))))
     result = StateResult(
         design=design.frame_id,

@@ -37,7 +37,7 @@ def drawing(tmp_path_factory):
 
 
 def _wrong(design, installed: list[str], seed: int) -> list[str]:
-    scene = SceneSpec(seed=seed, reported_pose="true", placement=PlacementSpec(crew=True))
+    scene = SceneSpec(seed=seed, reported_pose="true", placement=PlacementSpec(crew=True, slip_share=0.0))
     frame = render_frame(design, installed, scene)
     state = synthesize(design, frame, perceive(frame, design), AgentChain([GeometricBackend()]))
     return [f"{c.component_id}: {c.status} ({c.reason[:90]})" for c in state.components

@@ -88,7 +88,7 @@ def test_depth_shift_is_found_under_a_crews_lay(design):
     got = []
     for seed in (3, 4, 5):
         scene = random_scene(seed, "indoor").model_copy(update={
-            "placement": PlacementSpec(crew=True), "reported_pose": "true"})
+            "placement": PlacementSpec(crew=True, slip_share=0.0), "reported_pose": "true"})
         frame = render_frame(design, set(design.ids()), scene)
         K, T = frame.camera.K(), frame.camera.T()
         for shift in ((2, -1), (-2, 1)):

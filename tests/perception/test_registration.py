@@ -148,7 +148,9 @@ def test_a_board_beside_a_neighbours_turned_lay_is_not_misplaced(design):
     moved = {"window_1_sill_plate": MemberPlacement(offset_in=(-0.234, 2.452)),
              "window_1_cripple_down_1": MemberPlacement(angle_deg=9.31)}
     scene = random_scene(21011, "outdoor").model_copy(update={
-        "reported_pose": "nominal", "placement": PlacementSpec(crew=True, overrides=moved)})
+        "reported_pose": "nominal", "placement": PlacementSpec(
+            crew=True, max_offset_in=0.5, max_angle_deg=2.0, max_end_shift_in=1.0,
+            slip_share=0.0, overrides=moved)})  # the lay this frame was found with
     wc = load_workcell()
     frame = render_frame(design, installed, scene, wc)
     frame.camera.T_camera_design = calibrate(frame, wc).T_camera_design.tolist()
@@ -175,7 +177,7 @@ def test_bench_frames_flag_only_the_misplaced_boards(seed, kind):
 
     cv2.setNumThreads(1)
     reference = import_design("configs/designs/reference-frame.dxf")
-    frame = bench_frame(reference, load_workcell(), seed, kind)
+    frame = bench_frame(reference, load_workcell(), seed, kind, slips=None)
     assert frame is not None
     state = synthesize(reference, frame, perceive(frame, reference), AgentChain([GeometricBackend()]))
     truth, by = frame.truth, {c.component_id: c for c in state.components}

@@ -66,7 +66,7 @@ def test_every_state_of_a_short_build_has_tables_and_member_tops_at_their_height
         depth = frame.depth_m()
         h = frame.camera.T()[2, 3]
         sigma = float(depth_sigma(h, frame.camera.fx, "indoor"))
-        assert 0.015 < sigma < 0.03
+        assert 0.025 < sigma < 0.045  # a D435 at 3.8 m, 0.08 px subpixel: 3.6 cm
         for cid in design.ids():
             comp = by_id[cid]
             top = comp.geometry.z_range[1] * INCH

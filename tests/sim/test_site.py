@@ -38,8 +38,8 @@ def _height_at(frame, xy_in: np.ndarray, z_m: float) -> float:
     return float((T[:3, :3].T @ (p_cam - T[:3, 3]))[2])
 
 
-def test_crew_placement_stays_within_half_an_inch_and_two_degrees(design):
-    spec = PlacementSpec(crew=True)
+def test_a_careful_crew_lay_stays_within_the_default_tolerance(design):
+    spec = PlacementSpec(crew=True, slip_share=0.0)
     offsets, turns, widths = [], [], []
     for seed in range(20):
         for p in place(design, spec, np.random.default_rng(seed)).values():
@@ -47,11 +47,43 @@ def test_crew_placement_stays_within_half_an_inch_and_two_degrees(design):
             turns.append(abs(p.angle_deg))
             widths.append(abs(p.width_scale - 1))
             assert not p.misplaced
-    assert 0.05 < np.median(offsets) and max(offsets) <= 0.5 + 0.2  # a pair turns about its middle
-    assert max(turns) <= 2.0 and max(turns) > 0.3
+    assert 0.05 < np.median(offsets) and max(offsets) <= 0.6 + 0.2  # a pair turns about its middle
+    assert max(turns) <= 1.5 and max(turns) > 0.3
     assert max(widths) <= 0.02 and max(widths) > 0.01
     bows = [p.bow_in for p in place(design, spec, np.random.default_rng(3)).values()]
     assert any(abs(b) > 0.05 for b in bows)
+
+
+def test_slips_cover_the_whole_error_range_and_never_pass_through_another_member(design):
+    import cv2
+
+    spec = PlacementSpec(crew=True, slip_share=1.0)
+    by = design.by_id()
+    offsets, turns, off = [], [], 0
+    for seed in range(12):
+        placed = place(design, spec, np.random.default_rng(seed))
+        for p in placed.values():
+            offsets.append(np.hypot(*p.offset_in))
+            turns.append(abs(p.angle_deg))
+            off += int(p.misplaced)
+    assert max(offsets) > 2.5 and max(turns) > 6.0
+    hist = np.histogram(offsets, bins=[0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.2])[0]
+    assert (hist > 0).all(), hist  # no gap anywhere in the range
+    assert 0 < off < len(offsets)
+    for seed in range(3):  # a lone stud slipped never lies on another member's footprint
+        placed = place(design, spec, np.random.default_rng(seed))
+        for cid, p in placed.items():
+            if not cid.startswith("stud_") or np.hypot(*p.offset_in) < 0.5:
+                continue
+            area = by[cid].geometry.length * by[cid].geometry.width
+            mark = np.asarray(by[cid].geometry.corners, np.float32)
+            for o in design.components:
+                theirs = np.asarray(o.geometry.corners, np.float32)
+                if o.component_id == cid or cv2.intersectConvexConvex(mark, theirs)[0] > 1.0:
+                    continue  # itself, or a brace it crosses by design
+                inter, _ = cv2.intersectConvexConvex(p.corners.astype(np.float32),
+                                                     theirs)
+                assert inter <= min(1.5, 0.1 * area) + 1e-6, (seed, cid, o.component_id)
 
 
 def test_touching_boards_move_together_and_never_overlap(design):
@@ -104,7 +136,7 @@ def test_sim_render_cli_writes_the_site_view(design, tmp_path):
                  "--cover-markers", "1"]) == 0
     frame = read_frame_dir(out)
     truth = json.loads((out / "truth.json").read_text())
-    assert truth["pose_source"] == "bumped" and truth["misplaced"] == ["stud_2"]
+    assert truth["pose_source"] == "bumped" and "stud_2" in truth["misplaced"]
     assert np.abs(frame.camera.T() - np.asarray(truth["T_camera_design"])).max() > 1e-3
     assert main(["sim", "render", "--design", str(comps), "--out", str(out),
                  "--misplace", "nope"]) == 2

@@ -61,3 +61,34 @@ def test_unclear_member_keeps_its_state_without_evidence():
     out = fusion.update(_frame(set(), unclear={"stud_1"}))
     assert out.installed == ["stud_1"]
     assert fusion.installed() == {"stud_1"}
+
+
+def _hidden_frame(installed: set[str], hidden: str) -> StateResult:
+    """A frame that reports ``hidden`` occluded (in neither list)."""
+    out = _frame(installed - {hidden})
+    comps = [c.model_copy(update={"status": "occluded", "match_status": "unclear"})
+             if c.component_id == hidden else c for c in out.components]
+    return out.model_copy(update={"components": comps,
+                                  "uninstalled": [c for c in out.uninstalled if c != hidden]})
+
+
+def test_an_occluded_member_stays_occluded_with_its_last_known_state():
+    fusion = TemporalFusion(FusionSettings(frames_to_install=1, frames_to_remove=1))
+    fusion.update(_frame({"bottom_plate", "stud_1"}))
+    for _ in range(4):
+        out = fusion.update(_hidden_frame({"bottom_plate"}, "stud_1"))
+        stud = next(c for c in out.components if c.component_id == "stud_1")
+        assert stud.status == "occluded" and stud.last_known == "installed"
+        assert "stud_1" not in out.installed and "stud_1" not in out.uninstalled
+        assert out.known_installed() == ["bottom_plate", "stud_1"]
+    assert fusion.installed() == {"bottom_plate", "stud_1"}
+    out = fusion.update(_frame({"bottom_plate"}))  # seen again, gone: one frame removes it
+    assert "stud_1" in out.uninstalled
+
+
+def test_a_member_occluded_from_the_first_frame_has_no_last_known_state():
+    fusion = TemporalFusion()
+    out = fusion.update(_hidden_frame({"bottom_plate"}, "stud_1"))
+    stud = next(c for c in out.components if c.component_id == "stud_1")
+    assert stud.status == "occluded" and getattr(stud, "last_known", None) is None
+    assert out.known_installed() == ["bottom_plate"]

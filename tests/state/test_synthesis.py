@@ -44,16 +44,25 @@ def test_random_assembly_states_are_recovered_exactly(use_filter):
         assert set(state.installed) | set(state.uninstalled) == set(DESIGN.ids())
 
 
-def test_person_over_a_stud_under_an_installed_top_plate_infers_the_stud():
+def test_person_over_a_stud_under_an_installed_top_plate_reports_it_occluded_not_inferred():
     installed = set(DESIGN.ids())
     p = synthetic_perception(DESIGN, installed, np.random.default_rng(3),
                              occluded={"stud_3": 1.0})
     state = synthesize(DESIGN, None, p, _chain())
     stud = next(c for c in state.components if c.component_id == "stud_3")
-    assert stud.status == "installed"
-    assert stud.match_status == "inferred_installed"
-    assert stud.inference_type == "dependency_inference"
+    assert stud.status == "occluded" and stud.inference_type is None, stud
+    assert "stud_3" not in state.installed and "stud_3" not in state.uninstalled
+    assert state.occluded() == ["stud_3"]
     assert any(a.component_id == "stud_3" and a.code == "ADD_SUPPORT" for a in state.audit)
+
+
+def test_a_mostly_hidden_member_with_a_rectangle_of_its_own_stays_installed():
+    installed = set(DESIGN.ids())
+    p = synthetic_perception(DESIGN, installed, np.random.default_rng(3),
+                             occluded={"stud_3": 0.7})
+    state = synthesize(DESIGN, None, p, _chain())
+    stud = next(c for c in state.components if c.component_id == "stud_3")
+    assert stud.status == "installed" and stud.matched_to is not None, stud
 
 
 def test_hidden_lower_header_layer_is_multi_layer_inference():
@@ -64,13 +73,13 @@ def test_hidden_lower_header_layer_is_multi_layer_inference():
     assert layer.status == "installed" and layer.inference_type == "multi_layer_inference"
 
 
-def test_occluded_member_without_dependents_stays_uninstalled_but_is_not_pruned_evidence():
+def test_occluded_member_without_dependents_is_reported_occluded_not_uninstalled():
     installed = {"bottom_plate", "stud_1", "stud_2"}
     p = synthetic_perception(DESIGN, installed | {"stud_3"}, np.random.default_rng(5),
                              occluded={"stud_3": 1.0})
     state = synthesize(DESIGN, None, p, _chain())
     stud = next(c for c in state.components if c.component_id == "stud_3")
-    assert stud.status == "uninstalled" and stud.match_status == "unclear"
+    assert stud.status == "occluded" and stud.match_status == "unclear"
 
 
 def test_base_mode_ignores_the_design_aligned_rectangles():

@@ -45,17 +45,44 @@ class WidthProfile:
         Most of the width low (4 of 7 positions) is an empty place. Three low positions
         count only as a ramp of intermediate heights (a neighbour's side face seen through
         an empty slot): depth edges and a pixel or two of depth-to-colour misalignment
-        at an installed member's edge drop two or three positions to the table instead.
+        at an installed member's edge drop two or three positions to the table instead, and
+        noisy depth (a D435 at 3.8 m) drops a position on each edge: three low positions
+        split between the two edges are not an empty place.
         """
         if not self.valid:
             return False
         h = np.asarray(self.heights)
-        low = h[np.isfinite(h) & (h < self.top - drop_in)]
+        where = np.nonzero(np.isfinite(h) & (h < self.top - drop_in))[0]
+        low = h[where]
+        if self.step(drop_in):
+            return False  # a board a little off sideways: its strip beside it shows the table
         if len(low) >= 4:
             return True
-        if len(low) == 3 and bool((low > table_in).all()):
+        if self.ramp(drop_in):
             return True
-        return self.ramp(drop_in)
+        if len(low) == 3 and bool((low > table_in).all()) and int(where[-1] - where[0]) == 2:
+            return True  # side by side: a slope seen through a slot, not two depth edges
+        return False
+
+    def step(self, drop_in: float = 1.0, table_in: float = 2.0, min_top: int = 3,
+             edge_in: float = 2.5) -> bool:
+        """True when the profile is a step: ``min_top`` or more positions within ``drop_in``
+        of the top in a run from one edge, then a sharp fall (``edge_in`` between two
+        adjacent positions) to the table seen at the other edge: a board laid a fraction of
+        an inch sideways of its footprint, not an empty place. A neighbour's side face seen
+        through a slot falls steadily across it instead, without such an edge."""
+        h = np.asarray(self.heights)
+        if not np.isfinite(h).all():
+            return False
+        for seq in (h, h[::-1]):
+            high = np.abs(seq - self.top) <= drop_in
+            k = len(seq) if high.all() else int(np.argmin(high))
+            if k < min_top or k == len(seq) or high[k:].any():
+                continue
+            falls = -np.diff(seq[k - 1:])
+            if falls.max() >= edge_in and seq[-1] < table_in and (falls >= -0.5).all():
+                return True
+        return False
 
     def ramp(self, drop_in: float = 1.0, mid_in: float = 0.5, noise_in: float = 0.25) -> bool:
         """True when the height falls steadily across the width (a side face, seen at an

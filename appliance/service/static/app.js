@@ -24,6 +24,10 @@ function render() {
   text($("progress-text"), `cycle ${status.cycle}: ${done} of ${total} installed` +
        (status.done ? " - frame complete" : ""));
   $("progress-bar").style.width = (100 * done / Math.max(1, total)) + "%";
+  const cal = status.calibration;
+  text($("calibration"), cal ? `camera pose: calibrated from the markers (${cal.source}), ` +
+       `error ${Number(cal.error_in).toFixed(2)} in, ${new Date(cal.created * 1000).toLocaleString()}`
+       : "camera pose: not calibrated yet");
   text($("frontier"), status.frontier.length ? status.frontier.join(", ") : "-");
   const att = $("attention");
   const notes = Object.values(status.attention || {});
@@ -126,10 +130,12 @@ function renderComponents() {
     const li = document.createElement("li");
     const on = installed.has(c.component_id);
     const off = misplaced.has(c.component_id);
+    const hidden = (status.occluded || {})[c.component_id];
     li.className = off ? "misplaced" : on ? "installed" : "";
     li.dataset.component = c.component_id;
     const label = text(document.createElement("span"), c.component_id +
       (off ? " (misplaced: set it on its mark)" : "") +
+      (hidden !== undefined ? " (hidden from the camera" + (hidden ? ", last seen " + hidden : "") + ")" : "") +
       (status.confirmed[c.component_id] ? " (confirmed " + status.confirmed[c.component_id] + ")" : ""));
     label.className = "cid";
     const button = document.createElement("button");

@@ -102,7 +102,8 @@ def render_frame(design: Design, installed: Iterable[str], scene: SceneSpec,
     dark = (planes[0] + planes[1] + planes[2]) < np.float32(3 * 0.12)
     true_z = np.where(np.isfinite(raster.z), raster.z, np.float32(0))
     depth = sensor.depth_pipeline(true_z, srng, cam.fx, scene.setting, cam.depth_scale,
-                                  scene.sensor_effects, glare=glare, dark=dark)
+                                  scene.sensor_effects, glare=glare, dark=dark,
+                                  subpixel=scene.depth_subpixel_px)
     truth_ids = sorted(installed_set, key=design.ids().index)
     truth = {
         "installed": truth_ids,

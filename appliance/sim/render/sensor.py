@@ -7,14 +7,17 @@ from functools import lru_cache
 import cv2
 import numpy as np
 
-# Stereo parameters per setting: D435 indoors, D455 outdoors (baseline m, subpixel error px).
-STEREO = {"indoor": (0.050, 0.05), "outdoor": (0.095, 0.08)}
+# Stereo parameters per setting: D435 indoors, D455 outdoors (baseline m, subpixel error px;
+# ~0.08 px is the figure commonly quoted for both).
+STEREO = {"indoor": (0.050, 0.08), "outdoor": (0.095, 0.08)}
 
 
-def depth_sigma(z: np.ndarray | float, fx: float, setting: str) -> np.ndarray | float:
-    """RealSense depth RMS error at range z: z^2 * subpixel / (fx * baseline) (about 2 cm at 3.8 m)."""
-    baseline, subpixel = STEREO[setting]
-    return np.asarray(z) ** 2 * subpixel / (fx * baseline)
+def depth_sigma(z: np.ndarray | float, fx: float, setting: str,
+                subpixel: float | None = None) -> np.ndarray | float:
+    """RealSense depth RMS error at range z: z^2 * subpixel / (fx * baseline) (about 2 cm at
+    3.8 m for the D455, 3.6 cm for the D435); ``subpixel`` overrides the setting's figure."""
+    baseline, default = STEREO[setting]
+    return np.asarray(z) ** 2 * (default if subpixel is None else subpixel) / (fx * baseline)
 
 
 def _smooth_noise(rng: np.random.Generator, h: int, w: int, scale: int) -> np.ndarray:
@@ -120,8 +123,9 @@ def _stereo_occlusion(disp: np.ndarray) -> np.ndarray:
 
 def depth_pipeline(z: np.ndarray, rng: np.random.Generator, fx: float, setting: str,
                    depth_scale: float, effects: bool, glare: np.ndarray | None = None,
-                   dark: np.ndarray | None = None) -> np.ndarray:
-    """True camera-z (metres, 0 or inf = nothing) to a RealSense-like uint16 depth image."""
+                   dark: np.ndarray | None = None, subpixel: float | None = None) -> np.ndarray:
+    """True camera-z (metres, 0 or inf = nothing) to a RealSense-like uint16 depth image
+    (``subpixel``: the stereo matcher's error in px, None = the setting's figure)."""
     h, w = z.shape
     zt: np.ndarray = np.where(np.isfinite(z), z, np.float32(0)).astype(np.float32)
     if not effects:
@@ -141,7 +145,7 @@ def depth_pipeline(z: np.ndarray, rng: np.random.Generator, fx: float, setting: 
     flying = edge & (r >= 0.35) & (r < 0.6)
     fr, fc = np.nonzero(flying)
     zt[fr, fc] = zmin[fr, fc] + spread[fr, fc] * rng.random(fr.size, dtype=np.float32)
-    _, subpixel = STEREO[setting]
+    subpixel = STEREO[setting][1] if subpixel is None else subpixel
     sigma = zt * zt
     sigma *= np.float32(subpixel / (fx * baseline))  # depth_sigma(zt)
     noise = noise_field(rng, "normal-depth", h, w) * np.float32(0.6)
