@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from appliance.design.tolerance import PlacementTolerance
+
 
 class _S(BaseModel):
     model_config = ConfigDict(extra="forbid")
@@ -64,34 +66,15 @@ class AutoProfileSettings(_S):
                                     "inconsistent depth only turns doubtful depth into no depth)")
 
 
-class PlacementSettings(_S):
-    """How far off its mark a board may lie (a site's framing tolerance) and how far the
-    registration looks for it (docs/perception.md, "Placement tolerance").
+class PlacementSettings(PlacementTolerance):
+    """The site's placement tolerance (:class:`appliance.design.tolerance.PlacementTolerance`)
+    and how far the registration looks for a board (docs/perception.md, "Placement
+    tolerance")."""
 
-    A board whose centre lies more than ``misplaced_offset_in`` off its mark, or that is
-    turned more than ``misplaced_angle_deg`` so that an end moves more than that offset, is
-    reported ``misplaced``: nothing is built on it until the crew sets it right.
-    """
-
-    misplaced_offset_in: float = Field(
-        1.0, gt=0.25, le=4.0, description="centre (or end) further off its mark than this: "
-        "misplaced, in (default: a stud 1 in off loses the 3/4 in bearing a sheathing joint needs)")
-    misplaced_angle_deg: float = Field(
-        3.0, gt=0.5, le=10.0, description="turned more than this (and an end moved beyond the "
-        "offset): misplaced, degrees")
     search_shift_in: float = Field(
-        4.0, ge=1.0, le=8.0, description="how far off its mark a board is looked for, in")
+        5.0, ge=1.0, le=8.0, description="how far off its mark a board is looked for, in")
     search_turn_deg: float = Field(
-        12.0, ge=2.0, le=20.0, description="how far turned a board is looked for, degrees")
-
-    def misplaced(self, offset_in: float, angle_deg: float, half_length_in: float) -> bool:
-        """Whether a board lying ``offset_in`` off (centre) and turned ``angle_deg`` is off
-        its mark: the same rule for the product's verdict and the simulator's truth."""
-        import math
-
-        turned = abs(angle_deg) > self.misplaced_angle_deg and (
-            half_length_in * math.sin(math.radians(abs(angle_deg))) > self.misplaced_offset_in)
-        return abs(offset_in) > self.misplaced_offset_in or turned
+        11.0, ge=2.0, le=20.0, description="how far turned a board is looked for, degrees")
 
 
 class CalibrationSettings(_S):

@@ -7,7 +7,7 @@ from typing import Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from appliance.perception.settings import PlacementSettings
+from appliance.design.tolerance import PlacementTolerance
 
 
 class _Strict(BaseModel):
@@ -63,8 +63,8 @@ class PlacementSpec(_Strict):
     slip_angle_deg: float = Field(10.0, ge=0, le=15, description="Largest slip turn, degrees")
     slip_end_shift_in: float = Field(
         3.0, ge=0, le=12, description="Largest end shift a slip turn gives a long board, in")
-    tolerance: PlacementSettings = Field(
-        default_factory=PlacementSettings, description="Truth: the tolerance a board is judged "
+    tolerance: PlacementTolerance = Field(
+        default_factory=PlacementTolerance, description="Truth: the tolerance a board is judged "
         "misplaced by (the product's default perception.placement)")
     width_tolerance: float = Field(0.02, ge=0, le=0.1, description="Largest relative width error")
     max_bow_in: float = Field(0.25, ge=0, le=1.5, description="Largest bow of a long vertical, in")

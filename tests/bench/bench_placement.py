@@ -5,7 +5,7 @@ up to 0.6 in and 1.5 deg, lumber +-2 % wide, bowed studs) and, for a third of th
 groups, a slip drawn uniformly over the whole range (0-3 in, 0-10 deg, or both; never
 through another member's footprint), so the tolerance is measured across the range and
 not across a gap. The truth judges each board by the same rule as the product
-(:meth:`appliance.perception.settings.PlacementSettings.misplaced`, default 1.0 in /
+(:mod:`appliance.design.tolerance`, default 1.0 in /
 3.0 deg). camera.json carries the nominal pose; every frame is calibrated from its own
 markers first (a refused frame is counted and skipped). Then perception and the geometric
 agents with reconciliation decide every member. Seeds from 7000 on were never tuned on.

@@ -32,6 +32,7 @@ class WidthProfile:
     heights: tuple[float, ...]
     top: float
     valid: bool
+    at_mark: WidthProfile | None = None  # a board measured off its mark: the profile on it
 
     def flat_share(self, tolerance: float = 1.0) -> float:
         """Share of positions across the width at the member's top height."""
@@ -40,7 +41,16 @@ class WidthProfile:
         return float((np.abs(h[ok] - self.top) <= tolerance).mean()) if ok.any() else 0.0
 
     def sunken(self, drop_in: float = 1.0, table_in: float = 1.0) -> bool:
-        """True when the surface across the width lies well below the top (an empty place).
+        """True when the surface across the width lies well below the top (an empty place),
+        where the board was measured and, for a board measured within the tolerance off its
+        mark, on its mark too: a sub-inch misreading of the lay (a turned group beside an
+        opening) must not turn a board that is there into an empty place."""
+        if self.at_mark is not None and not self.at_mark.sunken(drop_in, table_in):
+            return False
+        return self._sunken(drop_in, table_in)
+
+    def _sunken(self, drop_in: float, table_in: float) -> bool:
+        """:meth:`sunken` on this profile alone.
 
         Most of the width low (4 of 7 positions) is an empty place. Three low positions
         count only as a ramp of intermediate heights (a neighbour's side face seen through
@@ -65,7 +75,7 @@ class WidthProfile:
         return False
 
     def step(self, drop_in: float = 1.0, table_in: float = 2.0, min_top: int = 3,
-             edge_in: float = 2.5) -> bool:
+             edge_in: float = 2.5, flat_in: float = 0.7) -> bool:
         """True when the profile is a step: ``min_top`` or more positions within ``drop_in``
         of the top in a run from one edge, then a sharp fall (``edge_in`` between two
         adjacent positions) to the table seen at the other edge: a board laid a fraction of
@@ -81,6 +91,11 @@ class WidthProfile:
                 continue
             falls = -np.diff(seq[k - 1:])
             if falls.max() >= edge_in and seq[-1] < table_in and (falls >= -0.5).all():
+                return True
+            # four flat at the top from one edge: no side face seen through a slot stays
+            # within flat_in of the top over 0.7 in of it (that needs a view 45 deg off vertical)
+            flat = np.abs(seq - self.top) <= flat_in
+            if bool(flat[:4].all()) and bool((seq[4:] < self.top - drop_in).all()):
                 return True
         return False
 
@@ -150,8 +165,9 @@ def width_profiles(frame: Frame, design: Design, occluder_in: float = 2.5,
     cached = frame.meta.get("fw_width_profiles")
     if cached is not None and cached[0] == key:
         return cached[1]  # type: ignore[no-any-return]
-    comps = design.components
-    pts = np.concatenate([_grid(c, placed) for c in comps])
+    moved = [c for c in design.components if placed and c.component_id in placed]
+    comps = design.components + moved  # the moved ones once more, on their marks
+    pts = np.concatenate([_grid(c, placed) for c in design.components] + [_grid(c) for c in moved])
     tops = np.repeat([float(c.geometry.z_range[1]) for c in comps], ACROSS * ALONG)
     h = heights_at(frame, pts, tops).reshape(len(comps), ACROSS, ALONG)
     top_c = np.array([float(c.geometry.z_range[1]) for c in comps])[:, None, None]
@@ -165,10 +181,15 @@ def width_profiles(frame: Frame, design: Design, occluder_in: float = 2.5,
             warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN rows stay NaN
             prof = np.nanmedian(h, axis=2)  # (components, ACROSS)
     out: dict[str, WidthProfile] = {}
-    for i, c in enumerate(comps):
+    marks = {c.component_id: len(design.components) + k for k, c in enumerate(moved)}
+    for i, c in enumerate(design.components):
         small = c.geometry.length < SMALL_LENGTH_IN  # its "width" straddles its neighbours
+        j = marks.get(c.component_id)
+        mark = None if j is None else WidthProfile(tuple(float(v) for v in prof[j]),
+                                                   float(top_c[j, 0, 0]), bool(valid[j]))
         out[c.component_id] = WidthProfile(tuple(float(v) for v in prof[i]),
-                                           float(top_c[i, 0, 0]), bool(valid[i]) and not small)
+                                           float(top_c[i, 0, 0]), bool(valid[i]) and not small,
+                                           mark)
     frame.meta["fw_width_profiles"] = (key, out)
     return out
 

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from appliance.design.model import Component, Design
-from appliance.perception.settings import PlacementSettings
+from appliance.design.tolerance import PlacementTolerance
 from appliance.sim.scene import MemberPlacement, PlacementSpec
 
 BOW_TYPES = ("stud", "king_stud", "trimmer", "cripple")
@@ -36,7 +36,7 @@ class Placed:
     half_in: float = 0.0  # half the member's length
     misplaced: bool = False  # off its mark by more than the scene's tolerance (truth)
 
-    def judged(self, rule: PlacementSettings) -> Placed:
+    def judged(self, rule: PlacementTolerance) -> Placed:
         """The same placement with ``misplaced`` set by this tolerance (the product's rule)."""
         from dataclasses import replace
 
