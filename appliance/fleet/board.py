@@ -58,8 +58,8 @@ class Cell:
         """What is stored (everything but the events)."""
         return {k: getattr(self, k) for k in _KEPT}
 
-    def as_dict(self, stale_after_s: float, now: float) -> dict[str, Any]:
-        """JSON form for the page."""
+    def as_dict(self, stale_after_s: float, now: float, events: int = 20) -> dict[str, Any]:
+        """JSON form for the page (the newest ``events`` events first)."""
         age = max(0.0, now - self.last_seen) if self.last_seen else None
         status = self.status
         return {"site": self.site, "cell": self.cell, "online": self.online,
@@ -71,7 +71,8 @@ class Cell:
                 "health": status.get("health"), "led": status.get("led"),
                 "attention": status.get("attention") or {}, "done": status.get("done"),
                 "installed": self.progress.get("installed"), "total": self.progress.get("total"),
-                "events": list(self.events)[::-1], "received": self.received,
+                "events": [self.events[-1 - i] for i in range(min(events, len(self.events)))],
+                "received": self.received,
                 "duplicates": self.duplicates, "out_of_order": self.out_of_order,
                 "malformed": self.malformed, "link_seq": self.link_seq}
 
@@ -176,15 +177,15 @@ class Board:
         """Make what was taken durable (the link acknowledges the messages after this)."""
         self.history.commit()
 
-    def page(self, offset: int = 0, limit: int = 100,
-             site: str | None = None) -> tuple[int, list[dict[str, Any]]]:
-        """(how many cells, one page of them sorted by site and cell)."""
+    def page(self, offset: int = 0, limit: int = 100, site: str | None = None,
+             events: int = 20) -> tuple[int, list[dict[str, Any]]]:
+        """(how many cells, one page of them sorted by site and cell, ``events`` each)."""
         now = time.time()
         with self._lock:
             keys = sorted(k for k in self.cells if site is None or k[0] == site)
-            return len(keys), [self.cells[k].as_dict(self.stale_after_s, now)
+            return len(keys), [self.cells[k].as_dict(self.stale_after_s, now, events)
                                for k in keys[offset:offset + limit]]
 
     def snapshot(self) -> list[dict[str, Any]]:
         """Every cell, sorted by site and cell."""
-        return self.page(0, len(self.cells) or 1)[1]
+        return self.page(0, len(self.cells) or 1, events=self.events_kept)[1]

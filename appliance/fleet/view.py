@@ -35,8 +35,9 @@ def create_fleet_app(board: Board, link: MqttLink | None = None) -> Any:
 
     @app.get("/cells")
     def cells(offset: int = Query(0, ge=0), limit: int = Query(100, ge=1, le=500),
-              site: str | None = Query(None, max_length=64)) -> Response:
-        total, page = board.page(offset, limit, site)
+              site: str | None = Query(None, max_length=64),
+              events: int = Query(5, ge=0, le=1000)) -> Response:
+        total, page = board.page(offset, limit, site, events)
         body = {"cells": page, "total": total, "offset": offset, "limit": limit,
                 "broker_connected": link is not None and link.connected.is_set()}
         # plain json.dumps: FastAPI's own encoder walks every value in Python (slow at scale)

@@ -112,7 +112,7 @@ broker: {{host: 127.0.0.1, port: {broker.port}, reconnect_min_s: 1, reconnect_ma
 
 
 def _cells(view: Process, site: str = "siteA") -> dict[str, dict]:
-    return {c["cell"]: c for c in view.http.get("/cells").json()["cells"] if c["site"] == site}
+    return {c["cell"]: c for c in view.http.get("/cells", params={"events": 1000}).json()["cells"] if c["site"] == site}
 
 
 @pytest.fixture(scope="module")
