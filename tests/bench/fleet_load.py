@@ -247,9 +247,9 @@ class Sampler:
                 offset = (offset + 50) % total
 
 
-def _p95(values: list[float]) -> float:
+def _quantile(values: list[float], q: float) -> float:
     ordered = sorted(values)
-    return ordered[min(len(ordered) - 1, int(0.95 * len(ordered)))] if ordered else float("nan")
+    return ordered[min(len(ordered) - 1, int(q * len(ordered)))] if ordered else float("nan")
 
 
 def _shown(url: str, cells: list[tuple[str, str]]) -> tuple[dict[str, list[int]], int]:
@@ -345,9 +345,11 @@ def conduct(count: int, seconds: float, workers: int, out: Path) -> int:
         f"{counters.get('acked', 0)}, refused {counters.get('refused', 0)}, still queued "
         f"{sum(r['queued'] for r in results)}; events stored {expected}, shown "
         f"{sum(len(set(v)) for v in shown.values())}, repeats dropped by the page {dropped}")
-    say(f"fleet load: page /cells p95 {_p95(sampler.latencies_ms):.1f} ms over "
+    say(f"fleet load: page /cells p95 {_quantile(sampler.latencies_ms, 0.95):.1f} ms, median "
+        f"{_quantile(sampler.latencies_ms, 0.5):.1f} ms over "
         f"{len(sampler.latencies_ms)} requests ({sampler.failures} failed while it was down); "
-        f"page RSS max {sampler.page_rss_mb:.0f} MB, broker RSS max {sampler.broker_rss_mb:.0f} MB")
+        f"page RSS max {sampler.page_rss_mb:.0f} MB, broker RSS max {sampler.broker_rss_mb:.0f} MB"
+        f"; machine load average {os.getloadavg()[1]:.1f} on {os.cpu_count()} cores")
     page.kill()
     broker.stop()
     say(f"fleet load: {count} cells, {expected} sent, {lost} lost, {dup_shown} duplicates shown")
