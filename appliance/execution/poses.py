@@ -3,11 +3,15 @@
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 INCH_M = 0.0254
+#: R = Rz(yaw) Ry(pitch) Rx(roll): intrinsic z-y'-x" angles, in scipy's notation
+EULER = "ZYX"
 
 
 @dataclass(frozen=True)
@@ -34,16 +38,12 @@ class Pose:
 
     @classmethod
     def from_matrix(cls, m: np.ndarray, frame: str = "design") -> Pose:
-        """A pose from a 4x4 homogeneous transform."""
-        r = m[:3, :3]
-        pitch = math.asin(max(-1.0, min(1.0, -float(r[2, 0]))))
-        if abs(math.cos(pitch)) > 1e-9:
-            roll = math.atan2(float(r[2, 1]), float(r[2, 2]))
-            yaw = math.atan2(float(r[1, 0]), float(r[0, 0]))
-        else:  # gimbal lock: put all the turn into yaw
-            roll = 0.0
-            yaw = math.atan2(-float(r[0, 1]), float(r[1, 1]))
-        return cls(float(m[0, 3]), float(m[1, 3]), float(m[2, 3]), roll, pitch, yaw, frame)
+        """A pose from a 4x4 homogeneous transform (at gimbal lock all the turn goes to yaw)."""
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)  # scipy's gimbal-lock notice
+            yaw, pitch, roll = Rotation.from_matrix(m[:3, :3]).as_euler(EULER)
+        return cls(float(m[0, 3]), float(m[1, 3]), float(m[2, 3]), float(roll), float(pitch),
+                   float(yaw), frame)
 
     def as_list(self) -> list[float]:
         """[x, y, z, roll, pitch, yaw]."""
@@ -51,14 +51,10 @@ class Pose:
 
     def rotation(self) -> np.ndarray:
         """The 3x3 rotation matrix."""
-        cr, sr = math.cos(self.roll), math.sin(self.roll)
-        cp, sp = math.cos(self.pitch), math.sin(self.pitch)
-        cy, sy = math.cos(self.yaw), math.sin(self.yaw)
-        return np.array([
-            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-            [-sp, cp * sr, cp * cr],
-        ])
+        return self._rotation().as_matrix()
+
+    def _rotation(self) -> Rotation:
+        return Rotation.from_euler(EULER, [self.yaw, self.pitch, self.roll])
 
     def matrix(self) -> np.ndarray:
         """The 4x4 homogeneous transform (frame <- pose)."""
@@ -69,20 +65,7 @@ class Pose:
 
     def rotvec(self) -> tuple[float, float, float]:
         """The orientation as an axis-angle vector (what UR controllers take)."""
-        r = self.rotation()
-        angle = math.acos(max(-1.0, min(1.0, (float(np.trace(r)) - 1) / 2)))
-        if angle < 1e-9:
-            return (0.0, 0.0, 0.0)
-        if math.pi - angle < 1e-6:  # 180 degrees: axis from the diagonal
-            axis = np.sqrt(np.maximum((np.diag(r) + 1) / 2, 0))
-            i = int(np.argmax(axis))
-            for j in range(3):
-                if j != i and r[i, j] < 0:
-                    axis[j] = -axis[j]
-            v = axis / np.linalg.norm(axis) * angle
-        else:
-            v = np.array([r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]])
-            v = v / (2 * math.sin(angle)) * angle
+        v = self._rotation().as_rotvec()
         return (float(v[0]), float(v[1]), float(v[2]))
 
     def compose(self, other: Pose) -> Pose:

@@ -16,14 +16,14 @@ from fastapi.responses import (
     JSONResponse,
     PlainTextResponse,
     Response,
-    StreamingResponse,
 )
 from pydantic import BaseModel, ConfigDict, Field
+from sse_starlette import EventSourceResponse, ServerSentEvent
 
 from appliance import __version__
 from appliance.errors import BadInputError
 from appliance.service.auth import Authenticator, OriginCheck
-from appliance.service.hub import sse_format, stored_event
+from appliance.service.hub import SSE_SEP, sse_event, stored_event
 from appliance.service.images import png_bytes, render_state
 from appliance.service.limits import BodyLimit
 from appliance.service.loop import ServiceLoop
@@ -38,6 +38,10 @@ SESSION_COOKIE = "fw_session"
 API_PREFIX = "/v1"
 #: stored events a reconnecting browser is sent at most
 REPLAY_LIMIT = 500
+#: a comment line this often keeps an idle event stream open through proxies
+KEEPALIVE_S = 15
+#: where /docs loads Swagger UI's script and style from (the box's own copy)
+DOCS_ASSETS = "/docs/assets"
 
 
 @dataclass
@@ -101,16 +105,34 @@ def _is_loopback(host: str) -> bool:
         return host in ("localhost", "testclient")
 
 
+def offline_docs(app: FastAPI) -> None:
+    """Swagger UI at /docs from the box's own copy (swagger-ui-bundle): no CDN, works offline."""
+    from fastapi.openapi.docs import get_swagger_ui_html
+    from fastapi.staticfiles import StaticFiles
+    from swagger_ui_bundle import swagger_ui_path
+
+    app.mount(DOCS_ASSETS, StaticFiles(directory=str(swagger_ui_path)), name="swagger-ui")
+
+    @app.get("/docs", include_in_schema=False)
+    def docs() -> Response:
+        return get_swagger_ui_html(
+            openapi_url=str(app.openapi_url), title=f"{app.title} API",
+            swagger_js_url=f"{DOCS_ASSETS}/swagger-ui-bundle.js",
+            swagger_css_url=f"{DOCS_ASSETS}/swagger-ui.css",
+            swagger_favicon_url=f"{DOCS_ASSETS}/favicon-32x32.png")
+
+
 def create_app(config: Any, services: AppServices) -> FastAPI:
     """The FastAPI application for one running service: the page, and the API under /v1 (also
-    at the old unprefixed paths); OpenAPI at /v1/openapi.json, /docs only when configured."""
+    at the old unprefixed paths); OpenAPI at /v1/openapi.json, Swagger UI at /docs."""
     loop, auth = services.loop, services.auth
     http = loop.settings.http
     app = FastAPI(title="Framewright appliance", version=__version__,
                   description="Watches the assembly table, plans and drives the cobots. "
                   f"The API is under {API_PREFIX}/ (the unprefixed paths are kept).",
-                  openapi_url=f"{API_PREFIX}/openapi.json",
-                  docs_url="/docs" if http.docs else None, redoc_url=None)
+                  openapi_url=f"{API_PREFIX}/openapi.json", docs_url=None, redoc_url=None)
+    if http.docs:
+        offline_docs(app)
     app.add_middleware(OriginCheck)  # every write from the box's own page (or not a browser)
     app.add_middleware(BodyLimit, max_bytes=http.max_body_bytes)
     api = APIRouter()
@@ -226,32 +248,29 @@ def create_app(config: Any, services: AppServices) -> FastAPI:
             seq = backlog[-1]["seq"] if backlog else 0
         if once:
             loop.hub.unsubscribe(queue)
-            return Response("".join(sse_format(e) for e in backlog),
+            return Response(b"".join(sse_event(e).encode() for e in backlog),
                             media_type="text/event-stream")
 
-        async def stream() -> AsyncIterator[str]:
+        async def stream() -> AsyncIterator[ServerSentEvent]:
             try:
-                yield "retry: 2000\n\n"
+                yield ServerSentEvent(retry=2000, sep=SSE_SEP)
                 sent = max([e["id"] for e in backlog if e["id"] is not None] or [0])
                 for e in backlog:
-                    yield sse_format(e)
+                    yield sse_event(e)
                 while not loop.stopping.is_set():
                     try:
                         e = await asyncio.wait_for(queue.get(), timeout=1.0)
                     except asyncio.TimeoutError:
-                        if await request.is_disconnected():
-                            break
-                        yield ": keep-alive\n\n"
-                        continue
+                        continue  # sse-starlette pings and notices a client gone
                     if e["seq"] <= seq or (e["id"] is not None and e["id"] <= sent):
                         continue  # already sent from the backlog
                     sent = e["id"] if e["id"] is not None else sent
-                    yield sse_format(e)
+                    yield sse_event(e)
             finally:
                 loop.hub.unsubscribe(queue)
 
-        return StreamingResponse(stream(), media_type="text/event-stream",
-                                 headers={"Cache-Control": "no-cache"})
+        return EventSourceResponse(stream(), sep=SSE_SEP, ping=KEEPALIVE_S,
+                                   headers={"Cache-Control": "no-cache"})
 
     def _png(kind: str) -> Response:
         with loop.lock:

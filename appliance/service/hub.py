@@ -16,6 +16,11 @@ import time
 from collections import deque
 from typing import Any
 
+from sse_starlette import ServerSentEvent
+
+#: line ends of the event stream
+SSE_SEP = "\n"
+
 
 class EventHub:
     """Thread-safe publish from the loop; each SSE client reads from its own asyncio queue."""
@@ -66,10 +71,11 @@ class EventHub:
             return len(self._subscribers)
 
 
-def sse_format(event: dict[str, Any]) -> str:
+def sse_event(event: dict[str, Any]) -> ServerSentEvent:
     """One server-sent event: id (stored events only), event name and JSON data."""
-    head = f"id: {event['id']}\n" if event.get("id") is not None else ""
-    return f"{head}event: {event['kind']}\ndata: {json.dumps(event)}\n\n"
+    eid = event.get("id")
+    return ServerSentEvent(json.dumps(event), event=event["kind"],
+                           id=None if eid is None else str(eid), sep=SSE_SEP)
 
 
 def stored_event(row: dict[str, Any]) -> dict[str, Any]:

@@ -33,8 +33,8 @@ class HttpSettings(_S):
     tls_key: Path | None = Field(None, description="its private key (PEM, root-only)")
     max_body_bytes: int = Field(64 * 1024, ge=1024, le=512 * 1024 * 1024,
                                 description="larger request bodies are refused before reading")
-    docs: bool = Field(False, description="serve /docs (Swagger UI loads its assets from a CDN, "
-                       "so it is off by default; /v1/openapi.json is always served)")
+    docs: bool = Field(True, description="serve /docs (Swagger UI from the box's own copy, so it "
+                       "works offline; /v1/openapi.json is always served)")
 
 
 class AuthSettings(_S):

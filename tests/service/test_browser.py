@@ -120,7 +120,6 @@ def browser(tmp_path):
 
 def page(browser):
     """Waiting helpers: the page re-renders its lists on every update."""
-    from selenium.common.exceptions import NoSuchElementException, StaleElementReferenceException
     from selenium.webdriver.common.by import By
     from selenium.webdriver.support import expected_conditions as ec
     from selenium.webdriver.support.ui import WebDriverWait
@@ -131,13 +130,11 @@ def page(browser):
         return wait.until(ec.presence_of_element_located((By.CSS_SELECTOR, selector)))
 
     def click(selector: str) -> None:
-        def clicked(d) -> bool:
-            try:
-                d.find_element(By.CSS_SELECTOR, selector).click()
-                return True
-            except (StaleElementReferenceException, NoSuchElementException):
-                return False
-        wait.until(clicked)
+        # found and pressed in one script: a list redrawn between a lookup and a click would
+        # leave selenium a stale element; only a button a person can see is pressed
+        wait.until(lambda d: d.execute_script(
+            "const b = document.querySelector(arguments[0]);"
+            "if (!b || !b.checkVisibility()) return false; b.click(); return true;", selector))
 
     def until_text(selector: str, fragment: str) -> None:
         wait.until(ec.text_to_be_present_in_element((By.CSS_SELECTOR, selector), fragment))
@@ -180,7 +177,8 @@ def test_phone_logs_in_accepts_a_design_confirms_an_install_and_recovers_after_r
     click("li[data-component='top_plate_layer_2'] button.install")  # built last by robots
     until_text("#confirm-msg", "Stored: top_plate_layer_2 installed")
     css("li.installed[data-component='top_plate_layer_2']")  # the next cycle's state, over SSE
-    assert "top_plate_layer_2" in box.loop.installed
+    assert ("top_plate_layer_2", "installed") in [  # stored (the loop's set moves on by itself)
+        (c.component_id, c.action) for c in box.loop.store.confirmations()]
 
     box.stop()
     until_text("#health", "reconnecting")
@@ -190,8 +188,9 @@ def test_phone_logs_in_accepts_a_design_confirms_an_install_and_recovers_after_r
     css("li.installed[data-component='top_plate_layer_2']")
     until_text("#events", "resumed at cycle")  # what happened while away, from the store
     until_text("#who", "logged in")  # the phone's session survived the restart
-    click("li[data-component='top_plate_layer_1'] button.install")  # no new login needed
-    until_text("#confirm-msg", "Stored: top_plate_layer_1 installed")
+    # no new login needed (the robots may have set this one meanwhile: either tap is a write)
+    click("li[data-component='top_plate_layer_1'] button")
+    until_text("#confirm-msg", "Stored: top_plate_layer_1 ")
     shot = browser.get_screenshot_as_png()
     assert shot[:4] == b"\x89PNG"
     out = os.environ.get("FRAMEWRIGHT_SCREENSHOT_DIR")

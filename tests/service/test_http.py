@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 
 import httpx
 
@@ -137,6 +138,16 @@ def test_events_once_returns_the_stored_events_after_an_id(svc):
     text = svc.client.get("/events", params={"once": True, "after": first}).text
     ids = [int(line[4:]) for line in text.splitlines() if line.startswith("id: ")]
     assert ids == [first + 1, first + 2]
+
+
+def test_api_docs_work_offline_from_the_box_s_own_swagger_ui(svc):
+    page = svc.client.get("/docs")
+    assert page.status_code == 200 and "SwaggerUIBundle" in page.text
+    assets = re.findall(r'(?:src|href)="([^"]+)"', page.text)
+    assert assets and all(a.startswith("/docs/assets/") for a in assets)  # no CDN
+    for asset in assets:
+        assert svc.client.get(asset).status_code == 200, asset
+    assert svc.client.get("/v1/openapi.json").json()["openapi"].startswith("3.")
 
 
 def test_status_page_and_its_assets_are_served_by_the_box(svc):
