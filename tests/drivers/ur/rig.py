@@ -102,7 +102,10 @@ class URRig:
         return wait_for(predicate, timeout_s)
 
     def inject(self, kind: str) -> None:
-        self.emu({"fault": "fault", "protective_stop": "protective_stop", "lost": "drop 2"}[kind])
+        # "lost" stays silent until close() resets the emulator, however slow the test runs (a
+        # timed drop ended by itself under load, before the driver was asked to acknowledge)
+        self.emu({"fault": "fault", "protective_stop": "protective_stop",
+                  "lost": "drop 3600"}[kind])
 
     def peer_moving(self) -> bool:
         return bool(self.emu("state")["moving"])
