@@ -59,7 +59,7 @@ cp -r "$WORK/wheels" "$ROOT/opt/framewright/wheels"
 install -m 644 "$WORK/requirements.lock" README.md "$ROOT/opt/framewright/"
 echo "$VERSION" > "$ROOT/opt/framewright/VERSION"
 ln -s /opt/framewright/current/venv/bin/framewright "$ROOT/usr/bin/framewright"
-install -D -m 644 -t "$ROOT/lib/systemd/system" $B/systemd/*.service $B/systemd/*.path
+install -D -m 644 -t "$ROOT/lib/systemd/system" $B/systemd/*.service $B/systemd/*.path $B/systemd/*.timer
 install -D -m 644 -t "$ROOT/lib/udev/rules.d" $B/udev/99-framewright.rules
 install -D -m 644 $B/sysusers.d/framewright.conf "$ROOT/usr/lib/sysusers.d/framewright.conf"
 install -D -m 644 $B/tmpfiles.d/framewright.conf "$ROOT/usr/lib/tmpfiles.d/framewright.conf"

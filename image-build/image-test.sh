@@ -84,7 +84,7 @@ grep -E "^(status page|stopped after)" "$WORK/run.log" | sed 's/^/  /'
 grep -q "stopped after cycle 4" "$WORK/run.log"
 in_root framewright provision --hostname box --camera sim | sed 's/^/  /'
 step "systemd-analyze verify"
-for unit in "$ROOT"/lib/systemd/system/framewright*.{service,path}; do
+for unit in "$ROOT"/lib/systemd/system/framewright*.{service,path,timer}; do
   name=$(basename "$unit")
   out=$(systemd-analyze verify --root="$ROOT" "/lib/systemd/system/$name" 2>&1 \
         | grep -v -e "^$" -e "Cannot add dependency job" || true)
@@ -166,6 +166,8 @@ dpkg_in_root() {
 }
 WANTS=/etc/systemd/system/multi-user.target.wants/framewright.service
 in_root test -L "$WANTS" || { echo "the service is not enabled after the first install"; exit 1; }
+in_root test -L /etc/systemd/system/timers.target.wants/framewright-updater.timer \
+  -a -L /etc/systemd/system/multi-user.target.wants/framewright-updater.path
 systemctl --root="$ROOT" disable framewright.service  # offline, as an admin would
 rm -f "$ROOT/tmp/systemctl.log"
 dpkg_in_root -i /tmp/framewright-next.deb > "$WORK/upgrade.log" 2>&1 || { cat "$WORK/upgrade.log"; exit 1; }

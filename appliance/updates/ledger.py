@@ -173,6 +173,11 @@ class Ledger:
                          "AND healthy_cycles >= ?", (time.time(), entry_id, good_after))
         return cur.rowcount > 0
 
+    def mark_good(self, entry_id: int) -> None:
+        """Mark an entry good now (software: root's updater decided it)."""
+        self._exec("UPDATE update_entries SET good_at = ? WHERE id = ? AND good_at IS NULL",
+                   (time.time(), entry_id))
+
     def set_status(self, entry_id: int, status: str, problem: str | None = None) -> None:
         """Change an entry's status (e.g. a pending design the crew turned down)."""
         self._exec("UPDATE update_entries SET status = ?, problem = COALESCE(?, problem) "

@@ -72,7 +72,8 @@ def attach(config: Any, base: Path, build: Callable[[Any, Design, Path], Any],
     slots = running_slots(settings)
     updates.slots = slots
     updates.up_parts = lambda: up_parts(loop.health)
-    trial = SoftwareTrial(slots, updates.spool, loop.event) if slots is not None else None
+    trial = SoftwareTrial(slots, updates.spool, loop.event, updates.software_good) \
+        if slots is not None else None
     if slots is not None:
         record_rollback(updates, slots)
     updates.adopt(loop.design_version, loop.services.design, str(config.design))
@@ -120,17 +121,24 @@ class SoftwareTrial:
     again. Design attention (a pending design, a refused bundle) does not count against it.
     The verdict goes to root through the spool; root marks good or rolls back."""
 
-    def __init__(self, slots: Slots, spool: Spool, event: Callable[..., None]) -> None:
-        self.slots, self.spool, self.event = slots, spool, event
+    def __init__(self, slots: Slots, spool: Spool, event: Callable[..., None],
+                 on_good: Callable[[str], None] = lambda version: None) -> None:
+        self.slots, self.spool, self.event, self.on_good = slots, spool, event, on_good
         self.cycles = 0
         self.asked = False
+        self.done = False
         state = slots.state()
         self.version = state.trying if state.trying == slots.current() else None
         self.expect_up = list(state.expect_up or [])
 
     def after_cycle(self, health: Any) -> None:
         """One loop cycle ran; `health` is the loop's Health."""
-        if self.version is None or self.asked:
+        if self.version is None or self.done:
+            return
+        if self.asked:  # waiting for root: once it has marked the release good, say so
+            if self.slots.state().good == self.version:
+                self.done = True
+                self.on_good(self.version)
             return
         if self.slots.overdue():
             self.asked = True

@@ -6,7 +6,9 @@ The service (User=framewright) may not write code that root runs, so it never to
 list that root keeps in its own ``<prefix>/keysets``, so that a revocation cannot be undone
 by the service deleting its copy) or a JSON request (``request-<ns>.json``: switch, good,
 rollback). ``framewright-updater.path`` starts
-``framewright-updater.service`` (root, hardened) when the spool is not empty; it runs
+``framewright-updater.service`` (root, hardened) when the spool is not empty, and
+``framewright-updater.timer`` every minute (a release on trial past its deadline is rolled
+back then, whatever the service does); it runs
 `framewright update apply`, which re-verifies every bundle against root's keys and this box's
 site, fleet and device before a byte is unpacked, and refuses a switch below the floor unless
 the request names the version. The spool is the service's, so every file is opened relative
@@ -146,7 +148,24 @@ def apply(folder: Path, slots: Slots, box: Box,
         log.info("updater: %s", line)
         lines.append(line)
         record(slots, line)
+    overdue = overdue_rollback(slots, restart)
+    if overdue is not None:
+        log.warning("updater: %s", overdue)
+        lines.append(overdue)
+        record(slots, overdue)
     return lines
+
+
+def overdue_rollback(slots: Slots, restart: Callable[[str], None]) -> str | None:
+    """A release on trial past its deadline goes back, whether or not the service asked
+    (framewright-updater.timer runs this every minute: a silent candidate cannot stay)."""
+    state = slots.state()
+    if not slots.overdue():
+        return None
+    target = slots.rollback("not healthy before its deadline (root's updater)")
+    if target is not None:
+        restart(target)
+    return f"release {state.trying} past its deadline: rolled back to {target}"
 
 
 def _one(name: str, data: bytes, slots: Slots, box: Box,

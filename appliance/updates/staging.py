@@ -358,6 +358,14 @@ class Updates:
                    f"{self.slots.deadline_s:g} s)", {"entry": entry.id, "who": who})
         return self.ledger.get(entry.id)
 
+    def software_good(self, version: str) -> None:
+        """Root marked the release in force good: its ledger entry says so too."""
+        active = self.ledger.active("package")
+        if active is not None and active.version == version and active.good_at is None:
+            self.ledger.mark_good(active.id)
+            self.event("update", "info", f"software {version} marked good by root's updater",
+                       {"entry": active.id})
+
     def _pending_attention(self) -> None:
         pending = self.ledger.by_status("pending", None)
         if pending:

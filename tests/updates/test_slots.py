@@ -174,6 +174,13 @@ def test_healthy_candidate_with_a_pending_design_stays_and_raises_the_floor(box,
     state = slots.state()
     assert state.good == "2.1" and state.trying is None and slots.current() == "2.1"
     assert slots.floor() == "2.1"
+    from appliance.updates.service import SoftwareTrial
+
+    seen = SoftwareTrial(slots, box.updates.spool, lambda *a, **k: None,
+                         box.updates.software_good)
+    seen.version, seen.asked = "2.1", True  # the running service, once root has answered
+    seen.after_cycle(None)
+    assert box.updates.ledger.active("package").good_at is not None
     with pytest.raises(BundleRefused) as err:  # replaying an older release
         box.updates.receive(package_bundle(office, build_deb(tmp_path / "o", "1.5", GOOD), "1.5"),
                             "usb:old.fwb")
@@ -392,3 +399,14 @@ def test_over_http_an_older_release_is_409_unless_the_downgrade_names_it(box, tm
     box.updates.safe_point(idle=False)
     box.updater()
     assert box.slots.current() == "2.0" and box.slots.state().downgrade_by == "pin session 4"
+
+
+def test_root_rolls_back_a_silent_candidate_past_its_deadline_without_being_asked(
+        box, tmp_path, office):
+    box.accept(box.offer(office, tmp_path, "2.4"))  # it never reports (hangs, say)
+    assert box.updater() == [] and box.slots.current() == "2.4"  # the timer: not yet due
+    state = box.slots.state()
+    state.deadline = 0.0
+    box.slots._save(state)
+    assert box.updater() == ["release 2.4 past its deadline: rolled back to 1.0"]
+    assert box.slots.current() == "1.0" and box.restarts == ["2.4", "1.0"]
