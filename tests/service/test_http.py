@@ -163,8 +163,10 @@ def test_openapi_is_served_under_the_stable_prefix_and_lists_every_endpoint(svc)
     paths = set(svc.client.get("/v1/openapi.json").json()["paths"])
     assert {"/v1/health", "/v1/status", "/v1/state", "/v1/plan", "/v1/events", "/v1/design.png",
             "/v1/state.png", "/v1/metrics", "/v1/confirm", "/v1/calibrate"} <= paths
-    assert svc.client.get("/docs").status_code == 404  # Swagger UI needs a CDN: off by default
-    assert svc.client.get("/status").json() == svc.client.get("/v1/status").json()
+    assert svc.client.get("/docs").status_code == 200  # offline Swagger UI, on by default
+    old, new = svc.client.get("/status").json(), svc.client.get("/v1/status").json()
+    old.pop("uptime_s"), new.pop("uptime_s")  # the clock moves between the two reads
+    assert old == new
 
 
 def _lan_get(app, path, headers=None):
