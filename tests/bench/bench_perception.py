@@ -173,9 +173,10 @@ def main(argv: list[str] | None = None) -> None:
     print(f"calibration_error_max: {max(cal_err):.3f} in (target < 0.25)")
     frames = len(profiles) + len(checked) + len(refused)
     print(f"frames_calibrated: {len(profiles)} of {frames} (scored above)")
+    scored = (f"recall {100 * checked_score.recall:.1f} %, precision "
+              f"{100 * checked_score.precision:.1f} %" if checked else "none scored")
     print(f"frames_pose_checked: {len(checked)} of {frames} (markers hidden; camera.json's pose "
-          f"checked against the depth; recall {100 * checked_score.recall:.1f} %, precision "
-          f"{100 * checked_score.precision:.1f} %, not in the figures above)")
+          f"checked against the depth; {scored}, not in the figures above)")
     print(f"frames_pose_refused: {len(refused)} of {frames} (not scored; {len(refused_right)} "
           f"of them had a correct pose in camera.json, target 0)")
     print(f"calibration_time_p50: {statistics.median(cal_ms):.0f} ms cpu (target < 300, from scratch)")
