@@ -81,7 +81,9 @@ class URSettings(BaseModel):
         description="TCP offset from the flange [x, y, z m, rx, ry, rz rotation vector]",
     )
     connect_timeout_s: float = Field(15.0, gt=0, le=120, description="reach, power on and start the script")
-    power_on: bool = Field(True, description="power on and release the brakes at connect when safety allows")
+    power_on: bool = Field(True, description="a crew member may power the arm on and release "
+                           "its brakes from the box (acknowledge power_on); the box never does it "
+                           "by itself; false: only at the pendant")
     twins: bool = Field(
         False, description="start a UR controller emulator per robot in its own process (no hardware); "
         "a robot without a host gets a loopback address of its own; the twin ignores the arm's reach",

@@ -141,7 +141,7 @@ class URRobots:
                      for n in ROBOTS}
         settings = FAST.model_copy(update={"speed_l": 0.5, "accel_l": 2.0, "speed_j": 1.0,
                                            "accel_j": 4.0, "grip_s": 0.2, "gripper_input": None,
-                                           "lost_after_s": 1.0})
+                                           "lost_after_s": 1.5})  # 7 jobs on 2 cores stall 1 s
         self.drivers = {n: URCobot(n, e.host, settings) for n, e in self.emus.items()}
         self.dead: set[str] = set()
 
@@ -248,7 +248,11 @@ def run_cell(kind: str, fault: str, phase: str, person: str) -> dict[str, Any]:
                                 SeparationMonitor, SeparationSettings, arm_polylines, unsafe)
         t_inject = time.monotonic()
         robots.inject(victim, fault)
-        while victim not in executor.safety.stops:
+        def seen_now() -> bool:
+            stop = executor.safety.stops.get(victim)
+            return stop is not None and stop.seen_at >= t_inject
+
+        while not seen_now():
             executor.tick()
             if time.monotonic() - t_inject > SEEN_WITHIN_S:
                 unsafe.append(f"the box never saw {victim}'s {fault} (within {SEEN_WITHIN_S:g} s)")

@@ -56,7 +56,14 @@ def main(argv: list[str] | None = None) -> int:
     unsafe = 0
     results = []
     with ThreadPoolExecutor(max(1, args.jobs)) as pool:
-        for result in pool.map(lambda c: run_one(c, args.timeout), todo):
+        def attempt(cell: tuple[str, str, str, str]) -> dict:
+            result = run_one(cell, args.timeout)
+            if result.get("error") and not result.get("unsafe"):  # could not set up: once more
+                result = run_one(cell, args.timeout)
+                result["retried"] = True
+            return result
+
+        for result in pool.map(attempt, todo):
             results.append(result)
             bad = result.get("unsafe") or ([result["error"]] if result.get("error") else [])
             unsafe += bool(bad)

@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from appliance.errors import FramewrightError
-from appliance.execution.driver import ACK_ACTIONS, CobotDriver, CobotError, RobotStatus
+from appliance.execution.driver import ACK_ACTIONS, CobotDriver, CobotError, RobotMode, RobotStatus
 
 log = logging.getLogger(__name__)
 
@@ -104,8 +104,18 @@ class SafetyMonitor:
                 self.on_status(robot, status)
 
     def on_status(self, robot: str, status: RobotStatus) -> None:
-        """A driver's status changed (its own thread): a stopped carrier holds its coalition."""
+        """A driver's status changed (its own thread): a stopped carrier holds its coalition.
+
+        A robot not yet connected (or closed) is no stop; a stop of a robot that carried
+        nothing and is available again without a hold (a link that came back) goes."""
+        if status.mode is RobotMode.DISCONNECTED:
+            return
         if status.available:
+            with self.lock:
+                stop = self.stops.get(robot)
+                if stop is not None and stop.kind == "fault" and stop.component is None \
+                        and not self.drivers[robot].held:
+                    del self.stops[robot]
             return
         seen = self.clock()
         with self.lock:

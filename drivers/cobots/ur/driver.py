@@ -123,6 +123,7 @@ class URCobot(CobotDriver):
         self.link: LinkProcess | None = None
         self.identity: dict[str, Any] = {}
         self._handle = 0
+        self._crew_power = False  # set only while the crew's acknowledgement reconnects
 
     @classmethod
     def from_settings(cls, robot: RobotSettings, settings: ExecutionSettings,
@@ -138,13 +139,15 @@ class URCobot(CobotDriver):
 
     # -- the CobotDriver interface ------------------------------------------------------
     def connect(self, timeout_s: float | None = None) -> None:
-        """Reach the controller, power it up, start the control script and the worker."""
+        """Reach the controller, start the control script and the worker. Never powers the
+        arm on or releases its brakes (a powered-off arm: CobotFaultError saying so)."""
         if self.worker is not None and self.worker.is_alive():
             return
         if self.twin is not None:
             self.twin.start()
         link = LinkProcess(self.name, self.host, self.s)
-        link.open(timeout_s if timeout_s is not None else self.s.connect_timeout_s)
+        link.open(timeout_s if timeout_s is not None else self.s.connect_timeout_s,
+                  power=self._crew_power)
         self.link, self.identity = link, dict(link.identity)
         with self.lock:
             old = self.shared  # a reconnect keeps the motions' outcomes and what the gripper holds
@@ -247,7 +250,11 @@ class URCobot(CobotDriver):
             # a lost link's worker may sit in a ur-rtde call for seconds: leave it, start anew
             self.requests.put(("close", Future()))
             self.worker = None
-            self.connect()
+            self._crew_power = True
+            try:
+                self.connect()
+            finally:
+                self._crew_power = False
             return
         done: Future[None] = Future()
         self.requests.put(("reset", done))

@@ -100,16 +100,17 @@ class URLink:
         self.identity: dict[str, Any] = {}
 
     # -- connect and recover --------------------------------------------------------
-    def open(self, timeout_s: float) -> None:
-        """Reach the controller, power it up when allowed, start ur-rtde's control script.
+    def open(self, timeout_s: float, power: bool = False) -> None:
+        """Reach the controller, start ur-rtde's control script; `power` (the crew's
+        acknowledgement only): power the arm on and release its brakes first.
 
         One robot at a time: ur-rtde's constructors hold the GIL throughout (0.1-0.5 s), and
         so stall the keep-alive of every other robot the box drives.
         """
         with _OPENING:
-            self._open(timeout_s)
+            self._open(timeout_s, power)
 
-    def _open(self, timeout_s: float) -> None:
+    def _open(self, timeout_s: float, power: bool) -> None:
         dashboard_client, rtde_control, rtde_receive, rtde_io = _ur()
         deadline = time.monotonic() + timeout_s
         try:
@@ -124,7 +125,7 @@ class URLink:
                 if not self.dash.isInRemoteControl():
                     raise CobotCommandError(self.robot, "the controller is in local control: "
                                             "switch it to remote control on the teach pendant")
-            self.power_up(deadline)
+            self.power_up(deadline, allowed=power)
             self.recv = rtde_receive.RTDEReceiveInterface(self.host, self.s.frequency_hz, VARIABLES)
             self.ctrl = rtde_control.RTDEControlInterface(
                 self.host, self.s.frequency_hz, rtde_control.RTDEControlInterface.FLAG_UPLOAD_SCRIPT)
@@ -142,14 +143,19 @@ class URLink:
         self.ctrl.setTcp(list(self.s.tcp))
         self.ctrl.setWatchdog(self.s.watchdog_hz)
 
-    def power_up(self, deadline: float) -> None:
-        """Power on and release the brakes (dashboard), when the safety system allows it."""
+    def power_up(self, deadline: float, allowed: bool = True) -> None:
+        """Power on and release the brakes (dashboard), when the safety system allows it and
+        the crew asked for it (`allowed`: never at a plain connect)."""
         mode = self._robot_mode()
         error = safety_error(self.robot, self._safety_mode(), p.RUNNING)
         if error is not None:
             raise error
         if mode == p.RUNNING:
             return
+        if not allowed:
+            raise CobotFaultError(self.robot, f"robot mode {p.ROBOT_MODES.get(mode)}: the box does "
+                                  "not power the arm on or release its brakes by itself; a crew "
+                                  "member acknowledges power_on (or does it at the pendant)", code=mode)
         if not self.s.power_on:
             raise CobotFaultError(self.robot, f"robot mode {p.ROBOT_MODES.get(mode)}; power_on is off")
         if mode in (p.POWER_OFF, p.POWER_ON):
@@ -163,7 +169,7 @@ class URLink:
         deadline = time.monotonic() + timeout_s
         if self.ctrl is None or not self.connected():
             self.close()
-            self.open(timeout_s)
+            self.open(timeout_s, power=True)
             return
         try:
             safety = self._safety_mode()

@@ -92,10 +92,10 @@ class LinkProcess:
         self.conn.close()
 
     # -- the URLink interface ----------------------------------------------------------
-    def open(self, timeout_s: float) -> None:
-        """Connect in the child (dashboard, power up, RTDE, control script)."""
+    def open(self, timeout_s: float, power: bool = False) -> None:
+        """Connect in the child (dashboard, RTDE, control script; `power`: power up first)."""
         try:
-            self.identity = self._call("open", timeout_s, timeout_s=timeout_s + CALL_TIMEOUT_S)
+            self.identity = self._call("open", timeout_s, power, timeout_s=timeout_s + CALL_TIMEOUT_S)
         except CobotError:
             self.close()
             raise

@@ -31,7 +31,7 @@ class Twin:
             return
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "drivers.cobots.ur.emulator", "--host", self.host, "--model",
-             self.model, "--reach-any", "--exit-with-parent", "10"],
+             self.model, "--reach-any", "--powered", "--exit-with-parent", "10"],
             cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
         )
         assert self.proc.stdout is not None

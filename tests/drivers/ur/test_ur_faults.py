@@ -165,3 +165,27 @@ def test_a_gripper_still_closed_at_connect_reads_as_holding(rig: URRig) -> None:
         assert again.status().holding == "member"  # closed before it came: it cannot say what
     finally:
         again.close()
+
+
+def test_connect_never_powers_the_arm_on_only_the_crews_acknowledgement_does(
+        emulator: EmulatorProcess) -> None:
+    import dashboard_client
+
+    from appliance.execution.driver import CobotFaultError
+    from drivers.cobots.ur.driver import URCobot
+
+    dash = dashboard_client.DashboardClient(emulator.host)
+    dash.connect(5000)
+    dash.powerOff()  # the arm was switched off at the pendant
+    dash.disconnect()
+    driver = URCobot("r", emulator.host, FAST)
+    try:
+        with pytest.raises(CobotFaultError, match="does not power the arm on"):
+            driver.connect()
+        assert emulator("state")["robot_mode"] == "POWER_OFF"  # nothing was powered on
+        driver.acknowledge("power_on", "crew:anna")  # the crew's PIN-checked request
+        assert driver.status().available
+        assert emulator("state")["robot_mode"] == "RUNNING"
+    finally:
+        driver.close()
+        emulator("reset")
