@@ -87,7 +87,9 @@ class CobotContract:
         handle = rig.driver.start(Motion("move", "stud_1", TARGET))
         t0 = time.perf_counter()
         state = rig.driver.poll(handle).state
-        assert time.perf_counter() - t0 < 0.05
+        # it did not wait for the motion (seconds long): a generous bound, as a loaded machine
+        # may take a scheduling slice or two to run even a call that does not block
+        assert time.perf_counter() - t0 < 0.5
         assert state is MotionState.RUNNING
         assert rig.wait_for(lambda: not _running(rig, handle), self.motion_s)
         assert rig.driver.poll(handle).state is MotionState.SUCCEEDED, rig.driver.poll(handle)
