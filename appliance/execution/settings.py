@@ -9,6 +9,7 @@ from pydantic import BaseModel, ConfigDict, Field
 # the one action model lives in planning (simulator, executor timing, `plan optimal`)
 from appliance.execution.safety.settings import SafetySettings
 from appliance.planning.actions import ActionDurations as ActionDurations
+from appliance.execution.canopen_robots import CanopenRobot
 
 
 class CanopenSettings(BaseModel):
@@ -25,8 +26,9 @@ class CanopenSettings(BaseModel):
     port: int = Field(29536, ge=1, le=65535, description="socketcand server port")
     bitrate: int = Field(500_000, ge=10_000, le=1_000_000)
     eds: str = Field(
-        "framewright-arm", max_length=200,
-        description="device description: a shipped model name (drivers/cobots/canopen/eds/) or a path",
+        "framewright-axis", max_length=200,
+        description="device description of an axis that names none: a shipped model name "
+        "(drivers/cobots/canopen/eds/) or a path",
     )
     heartbeat_ms: int = Field(
         200, ge=10, le=10_000,
@@ -49,7 +51,16 @@ class CanopenSettings(BaseModel):
         127, ge=1, le=127, description="the box's own node id (its heartbeat is 0x700 + this)"
     )
     twins: bool = Field(
-        False, description="start a CiA 402 slave-node twin per robot in its own process (no hardware)"
+        False, description="start a CiA 402 drive twin process per robot (its axes; no hardware)"
+    )
+    robots: dict[str, CanopenRobot] = Field(
+        default_factory=dict,
+        description="each robot's axes: a gantry or an arm of CiA 402 drives (docs/canopen.md); a robot "
+        "not listed is the default gantry at node ids 10n+1..10n+4 (n: its can_node_id)",
+    )
+    status_period_ms: int = Field(
+        50, ge=5, le=1000, description="each drive sends its status PDO at least this often (event timer); "
+        "three periods without one and the robot is lost"
     )
 
 
