@@ -142,8 +142,8 @@ def _calibrate(args: argparse.Namespace) -> int:
 
 def _twins(args: argparse.Namespace) -> int:
     from appliance.config import load_config
-    from drivers.cobots.canopen.driver import node_id_of
-    from drivers.cobots.canopen.twins import ensure_twin, runtime_dir, stop_twins
+    from drivers.cobots.canopen.driver import robot_of
+    from drivers.cobots.canopen.twins import ensure_drive_twin, runtime_dir, stop_twins, twin_nodes
 
     config, _ = load_config(args.config)
     settings = config.execution.canopen
@@ -152,8 +152,9 @@ def _twins(args: argparse.Namespace) -> int:
         print(f"stopped the twins of {settings.host}:{settings.port}")
         return 0
     for robot in config.team.robots:
-        node_id = node_id_of(robot, settings)
-        ensure_twin(settings, node_id)
-        print(f"{robot.name}: twin node {node_id} on {settings.host}:{settings.port}")
+        described = robot_of(robot, settings)
+        ensure_drive_twin(settings, robot.name, described)
+        print(f"{robot.name}: {described.kind} drive twin, nodes {twin_nodes(described, settings.eds)} "
+              f"on {settings.host}:{settings.port}")
     print(f"logs and pid files: {runtime_dir(settings)}")
     return 0

@@ -252,7 +252,8 @@ class Axis:
 
     def _on_tpdo(self, pdo: Any) -> None:
         for var in pdo:
-            self.values[var.index] = var.raw
+            if var.index:  # canopen pads a fixed-length mapping with 0000h dummies
+                self.values[var.index] = var.raw
         if any(var.index == 0x6041 for var in pdo):
             self.status_at = time.monotonic()
         self.on_change()

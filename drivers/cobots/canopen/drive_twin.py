@@ -11,7 +11,7 @@ software position limits 607Dh (target clamped, bit 11), following error window 
 heartbeat 1016h (the box lost: fault 8130h). Positions are increments; one simplification: a
 set-point changed while moving restarts its profile from the present position at rest.
 Run: `python -m drivers.cobots.canopen.drive_twin --nodes 11,12,13,14 --port 29536`; it reads
-commands on stdin (`inject NODE KIND`) and prints one JSON line per event.
+commands on stdin (`inject NODE KIND`, `ping N`) and prints one JSON line per event.
 """
 
 from __future__ import annotations
@@ -129,10 +129,18 @@ class DriveTwin:
 
     # -- object access ------------------------------------------------------------------------------
     def _u(self, index: int, sub: int = 0, signed: bool = False) -> int:
+        """A parameter as written (or the EDS default), not through the live values of _on_read."""
         try:
-            data = self.node.get_data(index, sub)
-        except (KeyError, canopen.sdo.SdoAbortedError):
-            return 0
+            data = self.node.data_store[index][sub]
+        except KeyError:
+            try:
+                obj = self.node._find_object(index, sub)
+            except (KeyError, canopen.sdo.SdoAbortedError):
+                return 0
+            default = obj.value if obj.value is not None else obj.default
+            if default is None:
+                return 0
+            data = obj.encode_raw(default)
         return int.from_bytes(data, "little", signed=signed)
 
     def _has(self, index: int, sub: int = 0) -> bool:
@@ -153,11 +161,12 @@ class DriveTwin:
         return sw
 
     def _on_read(self, index: int, subindex: int, od: Any) -> int | None:
-        values = {0x6041: self.statusword, 0x6061: self.mode if self.state != FAULT or True else 0,
-                  0x6064: round(self.position), 0x6062: round(self.demand),
-                  0x60F4: round(self.demand - self.position), 0x603F: self.error_code,
-                  0x1001: 0x01 if self.state == FAULT else 0}
-        return values.get(index)
+        live: dict[int, Callable[[], int]] = {
+            0x6041: lambda: self.statusword, 0x6061: lambda: self.mode, 0x6064: lambda: round(self.position),
+            0x6062: lambda: round(self.demand), 0x60F4: lambda: round(self.demand - self.position),
+            0x603F: lambda: self.error_code, 0x1001: lambda: 0x01 if self.state == FAULT else 0}
+        value = live.get(index)
+        return None if value is None else value()
 
     def _on_write(self, index: int, subindex: int, od: Any, data: bytes) -> None:
         if index == 0x6040 and not self.silent:
@@ -512,6 +521,8 @@ def main(argv: list[str] | None = None) -> int:
         words = line.split()
         if len(words) == 3 and words[0] == "inject" and int(words[1]) in rack.twins:
             rack.twins[int(words[1])].inject(words[2])
+        elif len(words) == 2 and words[0] == "ping":  # every event before this line is out
+            emit({"kind": "pong", "n": words[1]})
         elif words == ["quit"]:
             break
     rack.close()

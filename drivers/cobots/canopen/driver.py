@@ -1,13 +1,12 @@
-"""A CAN arm as a CiA 402 device, through the `canopen` package; never blocks in poll.
+"""A CANopen robot (a gantry or an articulated arm) made of CiA 402 drives, through `canopen`.
 
-At connect: NMT pre-operational, SDO identity and configuration (heartbeat producer 1017h,
-consumer of the box's heartbeat 1016h, profile position mode 6060h), the PDO mapping
-(RPDO1 controlword, set-point id, gripper, approach and retreat; RPDO2-4 the Cartesian
-target; TPDO1 statusword, accepted/completed set-point, gripper, mode), NMT start,
-CiA 402 shutdown / switch on / enable operation. A motion is a profile-position set-point
-(controlword bit 4, acknowledged by statusword bit 12, finished by bit 10 with the
-completed set-point id). EMCY frames become typed errors; a node silent for two of its
-heartbeat periods is LOST.
+At connect: each axis's device description is checked for the objects profile position needs
+(one line naming the node and the object when one is missing), each drive is set up by SDO in
+NMT pre-operational (axis.py: heartbeat, 6060h = 1, quick stop 605Ah, software limits 607Dh,
+following error, homing parameters, PDOs mapped by object), then NMT operational. Connect never
+enables a drive, never resets a fault and never homes: a drive found in switch on disabled, a
+fault or quick stop stays there until the crew acknowledges (`acknowledge`). A motion is solved
+whole (kinematics.py) and run as synchronised profile-position set-points (motion.py).
 """
 
 from __future__ import annotations
@@ -17,15 +16,14 @@ import re
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
 from typing import Any
 
 import can
 import canopen
-from canopen.profiles.p402 import BaseNode402
 from canopen.sdo import SdoAbortedError, SdoCommunicationError
 
 from appliance.errors import ConfigError
+from appliance.execution.canopen_robots import ArmSettings, GantrySettings, default_gantry
 from appliance.execution.driver import (
     CobotCommandError,
     CobotConnectionError,
@@ -46,382 +44,498 @@ from appliance.execution.driver import (
 from appliance.execution.settings import ActionDurations, CanopenSettings, ExecutionSettings
 from appliance.planning.settings import RobotSettings
 from drivers.cobots.canopen import network as shared_network
-from drivers.cobots.canopen.twin import (
-    EMCY_ESTOP,
-    EMCY_HEARTBEAT,
-    EMCY_PROTECTIVE,
-    ESTOP,
-    FAULT,
-    GRIP_HOLDING,
-    OE,
-    PROTECTIVE,
-    QSA,
-    SETPOINT_ACK,
-    STATE_NAMES,
-    TARGET_REACHED,
+from drivers.cobots.canopen.axis import (
+    CW_ENABLE,
+    CW_HALT,
+    CW_NEW_SETPOINT,
+    CW_QUICK_STOP,
+    HOMING,
+    PP,
+    SW_ACK,
+    SW_FOLLOWING,
+    Axis,
+    MissingObject,
+    has,
+    state_name,
 )
+from drivers.cobots.canopen.kinematics import Unreachable, kinematics_of
+from drivers.cobots.canopen.motion import Run, Worker, segments_of, synchronised
 
-# the mode (6060h) is written once by SDO at connect; it needs no PDO, so no warning about it
+# the mode (6060h) goes by SDO; canopen's 402 profile need not warn that no PDO carries it
 logging.getLogger("canopen.profiles.p402").setLevel(logging.ERROR)
 
-CIA402 = 0x0192
-CW_ENABLE, CW_NEW_SETPOINT, CW_HALT, CW_QUICK_STOP = 0x000F, 0x0010, 0x0100, 0x0002
-CW_FAULT_RESET = 0x0080
-GRIP_CODES = {"keep": 0, "close": 1, "open": 2}
-STATE_MASK = 0x6F
+EMCY_HEARTBEAT, EMCY_VOLTAGE, EMCY_FOLLOWING = 0x8130, 0x3220, 0x8611
+LATCHING = (RobotMode.LOST, RobotMode.FAULT, RobotMode.PROTECTIVE_STOP, RobotMode.EMERGENCY_STOP)
+RECOVER = ("reset_fault", "enable", "power_on", "release_brakes", "unlock_protective_stop")
 
 
-@dataclass
-class _Motion:
-    motion: Motion
-    ident: int
-    sent: float
-    timeout_s: float
-    acked: float | None = None
-    state: MotionState = MotionState.RUNNING
-    error: CobotError | None = None
+class CobotNotReadyError(CobotFaultError):
+    """A drive is not enabled or not homed: nothing failed, the robot waits for the crew."""
 
 
 class CanopenCobot(CobotDriver):
-    """One CiA 402 node on a shared canopen Network."""
+    """One robot: its CiA 402 axes on a shared canopen Network, moved in profile position mode."""
 
-    def __init__(
-        self,
-        name: str,
-        node_id: int,
-        settings: CanopenSettings,
-        durations: ActionDurations | None = None,
-        timeout_factor: float = 3.0,
-    ) -> None:
+    speed_scaled = True
+
+    def __init__(self, name: str, robot: GantrySettings | ArmSettings, settings: CanopenSettings,
+                 durations: ActionDurations | None = None, timeout_factor: float = 3.0) -> None:
         self.name = name
-        self.node_id = node_id
+        self.robot = robot
         self.settings = settings
         self.durations = durations or ActionDurations()
         self.timeout_factor = timeout_factor
-        self.node: BaseNode402 | None = None
+        try:
+            self.kinematics = kinematics_of(robot)
+        except Unreachable as exc:
+            raise ConfigError(None, f"execution.canopen.robots.{name}: {exc}") from None
+        self.axis_names: list[str] = list(self.kinematics.names)
+        self.axes: list[Axis] = []
         self.shared: shared_network.SharedNetwork | None = None
-        self.lock = threading.RLock()
-        self.motions: dict[int, _Motion] = {}
-        self.last_heartbeat: float | None = None
-        self.nmt_state: int | None = None
-        self.emcy: CobotError | None = None
+        self.changed = threading.Condition(threading.RLock())
+        self.runs: dict[int, Run] = {}
+        self.current: Run | None = None
+        self.emcy: dict[int, CobotError] = {}
+        self.homed: set[int] = set()
+        self.box_stopped = False  # the box quick-stopped the axes (hold/close), not the drives
+        self.holding: str | None = None
+        self.latched: RobotStatus | None = None  # the stop the crew has not acknowledged yet
+        self.outputs: dict[tuple[int, int, int], int] = {}
         self.identity: dict[str, Any] = {}
         self._next = 0
-        self._sent_cw: int | None = None  # the controlword last sent by RPDO (None: unknown)
-        self._closed = True
+        self.speed_fraction = 1.0
 
     @classmethod
-    def from_settings(
-        cls,
-        robot: RobotSettings,
-        settings: ExecutionSettings,
-        clock: Callable[[], float] | None = None,
-        seed: int = 0,
-    ) -> CanopenCobot:
-        """The CANopen driver for a configured robot (its can_node_id is required)."""
-        node_id = node_id_of(robot, settings.canopen)
+    def from_settings(cls, robot: RobotSettings, settings: ExecutionSettings,
+                      clock: Callable[[], float] | None = None, seed: int = 0) -> CanopenCobot:
+        """The CANopen robot for a team robot: its description, or the default gantry of its node id."""
+        described = robot_of(robot, settings.canopen)
         if settings.canopen.twins:
-            from drivers.cobots.canopen.twins import ensure_twin
+            from drivers.cobots.canopen.twins import ensure_drive_twin
 
-            reach = settings.cell(robot.name).reach_m
-            if reach is None and robot.reach_in is not None:
-                reach = robot.reach_in * 0.0254
-            ensure_twin(settings.canopen, node_id, reach_m=reach or 0.0)
-        return cls(robot.name, node_id, settings.canopen, settings.durations_s,
+            ensure_drive_twin(settings.canopen, robot.name, described)
+        return cls(robot.name, described, settings.canopen, settings.durations_s,
                    settings.liveness.motion_timeout_factor)
 
     # -- connect / close -------------------------------------------------------------------------
     def connect(self, timeout_s: float = 2.0) -> None:
-        """NMT, SDO configuration, PDO mapping, NMT start, CiA 402 enable operation."""
+        """Check the descriptions, set every drive up by SDO, NMT start; enables nothing."""
         timeout_s = max(timeout_s, self.settings.connect_timeout_s)
         self.close()
-        eds = shared_network.eds_path(self.settings.eds)
-        if not eds.exists():
-            raise CobotConnectionError(self.name, f"no device description {eds}")
+        try:
+            axes = [Axis(n, a, shared_network.eds_path(a.eds or self.settings.eds), self.settings.status_period_ms)
+                    for n, a in zip(self.axis_names, self.kinematics.axes, strict=True)]
+        except MissingObject as exc:
+            raise CobotConnectionError(self.name, str(exc)) from None
+        except (OSError, ValueError, KeyError) as exc:  # the file is missing or does not parse
+            raise CobotConnectionError(self.name, f"device description does not load: {exc}") from None
         try:
             self.shared = shared_network.acquire(self.settings, self.name, timeout_s)
         except (OSError, can.CanError, ValueError, ImportError) as exc:
             raise CobotConnectionError(
                 self.name, f"cannot open CAN bus {self.settings.interface}:{self.settings.channel}: {exc}"
             ) from None
-        self._closed = False
-        node = BaseNode402(self.node_id, str(eds))
-        node.sdo.RESPONSE_TIMEOUT = self.settings.sdo_timeout_s
-        # canopen's state-machine waits are upper bounds; a loaded box needs more than its defaults
-        node.TIMEOUT_SWITCH_STATE_FINAL = max(timeout_s, 0.8)
-        node.TIMEOUT_SWITCH_STATE_SINGLE = node.TIMEOUT_RESET_FAULT = 1.0
-        node.TIMEOUT_CHECK_TPDO = 1.0
-        self.shared.network.add_node(node)
-        self.node = node
-        node.nmt.add_heartbeat_callback(self._on_heartbeat)
-        node.emcy.add_callback(self._on_emcy)
+        self.axes = axes
+        for axis in axes:
+            node = axis.node
+            node.sdo.RESPONSE_TIMEOUT = self.settings.sdo_timeout_s
+            node.TIMEOUT_SWITCH_STATE_FINAL = node.TIMEOUT_SWITCH_STATE_SINGLE = 1.0
+            node.TIMEOUT_RESET_FAULT = node.TIMEOUT_CHECK_TPDO = 1.0
+            self.shared.network.add_node(node)
+            node.nmt.add_heartbeat_callback(lambda state, a=axis: self._on_heartbeat(a, state))
+            node.emcy.add_callback(lambda entry, a=axis: self._on_emcy(a, entry))
+            axis.on_change = self._notify
         try:
-            self._configure(node, timeout_s)
+            self._configure(timeout_s)
         except SdoCommunicationError as exc:
             self.close()
-            raise CobotTimeoutError(self.name, f"node {self.node_id} does not answer SDO: {exc}",
-                                    "connect", timeout_s) from None
+            raise CobotTimeoutError(self.name, f"a drive does not answer SDO: {exc}", "connect", timeout_s) from None
         except SdoAbortedError as exc:
             self.close()
-            raise CobotCommandError(self.name, f"node {self.node_id} refused configuration: {exc}") from None
+            raise CobotCommandError(self.name, f"a drive refused its set-up: {exc}") from None
+        except MissingObject as exc:
+            self.close()
+            raise CobotConnectionError(self.name, str(exc)) from None
         except RuntimeError as exc:
             self.close()
-            raise CobotTimeoutError(self.name, f"CiA 402 enable failed: {exc}", "connect", timeout_s) from None
+            raise CobotTimeoutError(self.name, f"set-up failed: {exc}", "connect", timeout_s) from None
 
-    def _configure(self, node: BaseNode402, timeout_s: float) -> None:
-        hb = self.settings.heartbeat_ms
+    def _configure(self, timeout_s: float) -> None:
         deadline = time.monotonic() + timeout_s
-        while True:  # a node still booting answers a little later
-            node.nmt.state = "PRE-OPERATIONAL"
-            try:
-                device_type = node.sdo[0x1000].raw
-                break
-            except SdoCommunicationError:
-                if time.monotonic() > deadline:
-                    raise
-        if device_type & 0xFFFF != CIA402:
-            raise SdoAbortedError(0x06090030)  # value range: not a CiA 402 device
-        self.identity = {
-            "device": node.sdo[0x1008].raw, "firmware": node.sdo[0x100A].raw,
-            "vendor_id": node.sdo[0x1018][1].raw, "product": node.sdo[0x1018][2].raw,
-            "revision": node.sdo[0x1018][3].raw, "serial": node.sdo[0x1018][4].raw,
-        }
-        node.sdo[0x1017].raw = hb
-        node.sdo[0x1016][1].raw = (self.settings.box_node_id << 16) | self.settings.box_timeout_ms
-        node.sdo[0x6060].raw = 1  # profile position
-        self._map_pdos(node)
-        node.setup_402_state_machine(read_pdos=False)
-        sync = self.shared.network.sync  # type: ignore[union-attr]
-        if self.settings.sync_period_ms and getattr(sync, "_task", None) is None:  # one producer
-            sync.start(self.settings.sync_period_ms / 1000)
-        node.nmt.state = "OPERATIONAL"
-        node.nmt.wait_for_heartbeat(timeout_s)
-        node.tpdo_values[0x6041] = node.sdo[0x6041].raw
-        if node.is_faulted():
-            node.reset_from_fault()
-        node.state = "OPERATION ENABLED"
-        self._sent_cw = None
-
-    def _map_pdos(self, node: BaseNode402) -> None:
-        """RPDO1 control, RPDO2-4 the target pose, TPDO1 the status (cleared and written by SDO)."""
-        rows: list[tuple[Any, int, list[tuple[int, int]]]] = [
-            (node.rpdo[1], 0x200, [(0x2103, 0), (0x2102, 0), (0x2101, 0), (0x2104, 0), (0x6040, 0)]),
-            (node.rpdo[2], 0x300, [(0x2100, 1), (0x2100, 2)]),
-            (node.rpdo[3], 0x400, [(0x2100, 3), (0x2100, 4)]),
-            (node.rpdo[4], 0x500, [(0x2100, 5), (0x2100, 6)]),
-            (node.tpdo[1], 0x180, [(0x6041, 0), (0x2110, 0), (0x2111, 0), (0x2112, 0), (0x6061, 0)]),
-        ]
         synced = bool(self.settings.sync_period_ms)
-        for pdo, base, entries in rows:
-            pdo.clear()
-            for index, sub in entries:
-                pdo.add_variable(index, sub)
-            pdo.cob_id = base + self.node_id
-            pdo.trans_type = 1 if synced and base == 0x180 else 255
-            if base == 0x180:  # status at least every event timer, on change at once
-                pdo.event_timer = min(self.settings.heartbeat_ms, 100)
-            pdo.enabled = True
-            pdo.save()
+        for axis in self.axes:
+            while True:  # a drive still booting answers a little later
+                axis.node.nmt.state = "PRE-OPERATIONAL"
+                try:
+                    axis.node.sdo[0x1000].raw
+                    break
+                except SdoCommunicationError:
+                    if time.monotonic() > deadline:
+                        raise
+            identity = axis.configure(self.settings.heartbeat_ms, self.settings.box_node_id,
+                                      self.settings.box_timeout_ms, synced)
+            self.identity[axis.name] = {"node_id": axis.node_id, **identity, "notes": axis.notes}
+        self._check_gripper()
+        sync = self.shared.network.sync  # type: ignore[union-attr]
+        if synced and getattr(sync, "_task", None) is None:  # one producer per bus
+            sync.start(self.settings.sync_period_ms / 1000)
+        for axis in self.axes:
+            axis.node.nmt.state = "OPERATIONAL"
+        for axis in self.axes:
+            axis.node.nmt.wait_for_heartbeat(max(0.1, deadline - time.monotonic()))
+            axis.values.setdefault(0x6041, axis.node.sdo[0x6041].raw)
+            axis.values.setdefault(0x6064, axis.node.sdo[0x6064].raw)
+            axis.status_at = axis.status_at or time.monotonic()
+            axis.cw = CW_ENABLE if state_name(axis.statusword) == "operation enabled" else 0
+
+    def _check_gripper(self) -> None:
+        grip = self.robot.gripper
+        if grip is None:
+            return
+        axis = self._gripper_axis()
+        if axis is None:
+            raise MissingObject(f"gripper node {grip.node_id}: not one of this robot's axes")
+        where = [(grip.index, grip.subindex)] + ([tuple(grip.closed_input[:2])] if grip.closed_input else [])
+        for index, sub in where:
+            if not has(axis.node.object_dictionary, index, sub):
+                raise MissingObject(f"{axis.label()}: the device description lacks {index:04X}h:{sub:02X} "
+                                    "for the gripper")
+        self.outputs[(grip.node_id, grip.index, grip.subindex)] = axis.node.sdo[grip.index][grip.subindex].raw
+
+    def _gripper_axis(self) -> Axis | None:
+        grip = self.robot.gripper
+        return next((a for a in self.axes if grip is not None and a.node_id == grip.node_id), None)
 
     def close(self) -> None:
-        """Halt, quick stop and NMT stop the node, then leave the bus (the last robot closes it)."""
-        with self.lock:
-            node, self.node = self.node, None
-            for run in self.motions.values():
+        """Quick-stop every axis (the drives stay in quick stop active), then leave the bus."""
+        with self.changed:
+            for run in self.runs.values():
                 if run.state is MotionState.RUNNING:
+                    run.cancel.set()
                     run.state = MotionState.CANCELLED
-            if node is not None:
+            axes, self.axes = self.axes, []
+            for axis in axes:
                 try:
-                    self._control(node, CW_ENABLE | CW_HALT)
-                    self._control(node, CW_QUICK_STOP)
-                    node.nmt.state = "STOPPED"
-                except (can.CanError, OSError, RuntimeError):
+                    if state_name(axis.statusword) == "operation enabled":
+                        axis.control(CW_QUICK_STOP)
+                except (can.CanError, OSError, RuntimeError, KeyError):
                     pass
-                node.remove_network()
-            if not self._closed:
-                self._closed = True
-                shared_network.release(self.settings, self.name)
-            self.shared = None
-            self.last_heartbeat = None
+                axis.node.remove_network()
+            self.changed.notify_all()
+        if self.shared is not None:
+            shared_network.release(self.settings, self.name)
+        self.shared = None
+        self.homed.clear()
 
-    # -- callbacks (notifier thread) -------------------------------------------------------------
-    def _on_heartbeat(self, state: int) -> None:
-        self.last_heartbeat = time.monotonic()
-        self.nmt_state = state
+    # -- callbacks (the network's notifier thread) -------------------------------------------------
+    def _notify(self) -> None:
+        with self.changed:
+            self.changed.notify_all()
 
-    def _on_emcy(self, entry: canopen.emcy.EmcyError) -> None:
-        with self.lock:
-            self.emcy = None if entry.code & 0xFF00 == 0 else _typed(self.name, entry)
+    def _on_heartbeat(self, axis: Axis, state: int) -> None:
+        axis.heartbeat_at = time.monotonic()
+        axis.nmt_state = state
+
+    def _on_emcy(self, axis: Axis, entry: canopen.emcy.EmcyError) -> None:
+        with self.changed:
+            if entry.code & 0xFF00 == 0:
+                self.emcy.pop(axis.node_id, None)
+            else:
+                self.emcy[axis.node_id] = _typed(self.name, axis, entry)
+            self.changed.notify_all()
 
     # -- motions -----------------------------------------------------------------------------------
     def start(self, motion: Motion) -> int:
-        """Write the target (RPDO2-4), then a new set-point edge (RPDO1); returns at once."""
-        with self.lock:
+        """Solve the motion whole, then run it in a worker thread; returns at once."""
+        with self.changed:
             status = self.status()
-            node = self.node
-            if not status.available or node is None:
+            if not status.available:
                 raise status.error or CobotCommandError(self.name, f"not ready ({status.mode.value})")
-            self._next += 1
-            ident = (self._next - 1) % 0xFF + 1  # set-point ids 1..255 (2103h is 8 bits)
-            values = [round(v * 1e6) for v in motion.target.as_list()]
-            for pdo, pair in zip((node.rpdo[2], node.rpdo[3], node.rpdo[4]), (values[0:2], values[2:4], values[4:6]), strict=True):
-                pdo[0].raw, pdo[1].raw = pair
-            control = node.rpdo[1]
-            control[0].raw = ident
-            control[1].raw = GRIP_CODES[motion.grip]
-            control[2].raw = round(motion.approach_m * 1000)
-            control[3].raw = round(float(motion.retreat_m or 0.0) * 1000)
+            if self.current is not None and self.current.state is MotionState.RUNNING:
+                raise CobotCommandError(self.name, "a motion is running; cancel it first")
+            here = [a.position if a.position is not None else 0.0 for a in self.axes]
             try:
-                if self._sent_cw is None or self._sent_cw & CW_NEW_SETPOINT:
-                    self._control(node, CW_ENABLE)  # falling edge of bit 4 first (the ack's
-                    # hand-shake cleared it already, unless the last set-point went unanswered)
-                for pdo in (node.rpdo[2], node.rpdo[3], node.rpdo[4]):
-                    pdo.transmit()
-                self._control(node, CW_ENABLE | CW_NEW_SETPOINT)
-            except (can.CanError, OSError, RuntimeError) as exc:
-                raise CobotLostError(self.name, f"cannot send the set-point: {exc}", 0.0) from None
-            timeout = motion.timeout_s or self.durations.of(motion.kind) * self.timeout_factor
-            self.motions[self._next] = _Motion(motion, ident, time.monotonic(), timeout)
+                segments = segments_of(motion, self.kinematics.solve, here)  # type: ignore[arg-type]
+            except Unreachable as exc:
+                raise CobotCommandError(self.name, str(exc)) from None
+            nominal, at = 0.0, here
+            for seg in segments:
+                if seg.values is not None:
+                    nominal += synchronised(self.axes, at, seg.values, 1.0)[1]
+                    at = seg.values
+            speed = self.speed
+            duration = getattr(motion, "duration_s", None)
+            if duration:  # one time base with its partners: never faster than asked
+                speed = min(speed, nominal / duration) if nominal > 0 else speed
+            timeout = motion.timeout_s or max(self.durations.of(motion.kind), nominal / speed) * self.timeout_factor
+            self._next += 1
+            run = Run(motion, segments, timeout, speed)
+            self.runs[self._next] = self.current = run
+            worker = Worker(self.name, self.axes, self.changed, self._problem,
+                            lambda kind, cancel: self._grip(run, kind, cancel),
+                            lambda: min(self.speed, run.speed), self.settings.sdo_timeout_s * 4)
+            threading.Thread(target=self._work, args=(worker, run), name=f"canopen-{self.name}",
+                             daemon=True).start()
             return self._next
 
-    def poll(self, handle: int) -> MotionStatus:
-        """Acknowledged? finished with this set-point's id? stopped? timed out? (never blocks)."""
-        with self.lock:
-            run = self.motions.get(handle)
-            if run is None:
-                return MotionStatus(MotionState.FAILED, f"unknown motion handle {handle}")
-            if run.state is MotionState.RUNNING:
-                self._advance(run)
-            return MotionStatus(run.state, run.error.message if run.error else "", run.error)
+    def _work(self, worker: Worker, run: Run) -> None:
+        worker.run(run)
+        if run.state is MotionState.FAILED:
+            self._stop_axes(CW_ENABLE | CW_HALT)
 
-    def _advance(self, run: _Motion) -> None:
-        node = self.node
+    def _problem(self) -> CobotError | None:
         status = self.status()
-        if node is None or not status.available:
-            run.state, run.error = MotionState.FAILED, status.error
-            return
-        now = time.monotonic()
-        sw = node.tpdo_values.get(0x6041, 0)
-        if run.acked is None:
-            if node.tpdo_values.get(0x2110) == run.ident and sw & SETPOINT_ACK:
-                run.acked = now
-                self._control(node, CW_ENABLE)  # hand-shake: clear bit 4
-            elif now - run.sent > self.settings.sdo_timeout_s * 4:
-                self._fail(run, CobotTimeoutError(self.name, f"set-point {run.ident} not acknowledged",
-                                                  "ack", self.settings.sdo_timeout_s * 4))
-                return
-        if node.tpdo_values.get(0x2111) == run.ident and sw & TARGET_REACHED:
-            run.state = MotionState.SUCCEEDED
-        elif run.acked is not None and now - run.acked > run.timeout_s:
-            self._fail(run, CobotTimeoutError(
-                self.name, f"{run.motion.kind} not finished {run.timeout_s:g} s after acknowledgement",
-                "motion", run.timeout_s))
+        return None if status.available else status.error or CobotFaultError(self.name, status.why)
 
-    def _fail(self, run: _Motion, error: CobotError) -> None:
-        run.state, run.error = MotionState.FAILED, error
-        self.halt()
+    def _grip(self, run: Run, kind: str, cancel: threading.Event) -> None:
+        grip, axis = self.robot.gripper, self._gripper_axis()
+        if grip is None or axis is None:
+            return
+        key = (grip.node_id, grip.index, grip.subindex)
+        value = self.outputs.get(key, 0)
+        value = value | (1 << grip.bit) if kind == "close" else value & ~(1 << grip.bit)
+        try:
+            axis.node.sdo[grip.index][grip.subindex].raw = value
+        except (SdoCommunicationError, SdoAbortedError) as exc:
+            raise CobotCommandError(self.name, f"gripper output {grip.index:04X}h not written: {exc}") from None
+        self.outputs[key] = value
+        if cancel.wait(grip.grip_s):  # the valve's time; a cancel cuts it short
+            return
+        if grip.closed_input is not None:
+            index, sub, bit = grip.closed_input
+            closed = bool(axis.node.sdo[index][sub].raw >> bit & 1) if sub else bool(
+                axis.node.sdo[index].raw >> bit & 1)
+            if closed != (kind == "close"):
+                raise CobotFaultError(self.name, f"gripper did not {kind} (input {index:04X}h bit {bit})")
+        self.holding = run.motion.component_id if kind == "close" else None
+
+    def poll(self, handle: int) -> MotionStatus:
+        """The worker's state (never blocks)."""
+        run = self.runs.get(handle)
+        if run is None:
+            return MotionStatus(MotionState.FAILED, f"unknown motion handle {handle}")
+        if run.state is MotionState.RUNNING:
+            problem = self._problem()  # a silent robot wakes no worker: see it here
+            if problem is not None:
+                with self.changed:
+                    if run.state is MotionState.RUNNING:
+                        run.state, run.error = MotionState.FAILED, problem
+                        run.cancel.set()
+                        self._stop_axes(CW_ENABLE | CW_HALT)
+        return MotionStatus(run.state, run.error.message if run.error else "", run.error)
 
     def cancel(self, handle: int) -> None:
-        """Halt (controlword bit 8) if this motion is the one running."""
-        with self.lock:
-            run = self.motions.get(handle)
-            if run is None or run.state is not MotionState.RUNNING:
-                return
-            self._advance(run)
-            if run.state is MotionState.RUNNING:
-                run.state = MotionState.CANCELLED
-                self.halt()
+        """Halt (controlword bit 8) if this motion is running."""
+        run = self.runs.get(handle)
+        if run is not None and run.state is MotionState.RUNNING:
+            self._cancel_all(CW_ENABLE | CW_HALT)
 
     def halt(self) -> None:
-        """Halt bit: the arm stops and stays in operation enabled."""
-        with self.lock:
-            for run in self.motions.values():
-                if run.state is MotionState.RUNNING:
-                    run.state = MotionState.CANCELLED
-            if self.node is not None:
-                try:
-                    self._control(self.node, CW_ENABLE | CW_HALT)
-                except (can.CanError, OSError, RuntimeError):
-                    pass
+        """Halt bit on every axis: the robot stops on its deceleration ramp and stays enabled."""
+        self._cancel_all(CW_ENABLE | CW_HALT)
 
-    def _control(self, node: BaseNode402, word: int) -> None:
-        node.rpdo[1][4].raw = word
-        node.rpdo[1].transmit()
-        self._sent_cw = word
+    def hold(self) -> None:
+        """Quick stop (605Ah ramp, stay in quick stop active) until the crew says resume; grip kept."""
+        self.box_stopped = True
+        self._cancel_all(CW_QUICK_STOP)
+
+    def _cancel_all(self, word: int) -> None:
+        with self.changed:
+            for run in self.runs.values():
+                if run.state is MotionState.RUNNING:
+                    run.cancel.set()
+                    run.state = MotionState.CANCELLED
+            self._stop_axes(word)
+            self.changed.notify_all()
+
+    def _stop_axes(self, word: int) -> None:
+        for axis in list(self.axes):
+            try:
+                if state_name(axis.statusword) == "operation enabled":
+                    axis.control(word)
+            except (can.CanError, OSError, RuntimeError):
+                pass
+
+    def set_speed(self, fraction: float) -> None:
+        """Scale later set-points, and re-send a slower running one at once (bit 5, change now)."""
+        if not 0 < float(fraction) <= 1:
+            raise ValueError(f"speed fraction must be within (0, 1], got {fraction}")
+        old, self.speed_fraction = self.speed, float(fraction)
+        run = self.current
+        if run is None or run.state is not MotionState.RUNNING or self.speed >= old:
+            return
+        seg = run.segments[run.segment] if run.segment < len(run.segments) else None
+        if seg is None or seg.values is None:
+            return
+        here = [a.position or 0.0 for a in self.axes]
+        profiles, _ = synchronised(self.axes, here, seg.values, min(self.speed, run.speed))
+        for axis, profile in zip(self.axes, profiles, strict=True):
+            axis.send_profile(profile)
+            axis.set_point(profile.target, immediately=True)
+
+    @property
+    def speed(self) -> float:
+        """The speed fraction in force."""
+        return self.speed_fraction
+
+    # -- the crew's acknowledgements ---------------------------------------------------------------
+    def acknowledge(self, action: str, by: str) -> None:
+        """The crew's acknowledgement: fault reset and enable, or homing (6060h = 6), or resume."""
+        if action == "home":
+            self._home()
+        elif action in RECOVER or (action == "resume" and self.box_stopped):
+            self._enable(action)
+        status = self.status()
+        if not status.available:
+            raise status.error or CobotCommandError(self.name, status.why)
+
+    def reset(self) -> None:
+        """Fault reset and enable every axis (only the crew's acknowledgement calls it)."""
+        self.acknowledge("reset_fault", "reset")
+
+    def _enable(self, action: str) -> None:
+        if not self.axes:
+            raise CobotConnectionError(self.name, "not connected")
+        lost = self.status()
+        if lost.mode in (RobotMode.LOST, RobotMode.DISCONNECTED):
+            raise lost.error or CobotConnectionError(self.name, "not connected")
+        try:
+            for axis in self.axes:
+                node, name = axis.node, state_name(axis.node.sdo[0x6041].raw)
+                node.tpdo_values[0x6041] = axis.values[0x6041] = node.sdo[0x6041].raw
+                if name == "operation enabled":
+                    continue
+                if name == "quick stop active" and action == "resume":
+                    axis.control(CW_ENABLE)  # transition 16 (605Ah = 5..8)
+                elif name in ("fault", "fault reaction active"):
+                    node.reset_from_fault()
+                else:
+                    node.state = "OPERATION ENABLED"
+                axis.cw = CW_ENABLE
+                self.emcy.pop(axis.node_id, None)
+        except (SdoCommunicationError, RuntimeError, ValueError) as exc:
+            raise CobotTimeoutError(self.name, f"{action} failed: {exc}", "connect", 1.0) from None
+        self.box_stopped = False
+        self.emcy.clear()
+        self.latched = None
+
+    def _home(self) -> None:
+        """Home every axis that has a homing method, one at a time, then back to profile position."""
+        for axis in self.axes:
+            h = axis.settings.homing
+            if h is None:
+                continue
+            if state_name(axis.statusword) != "operation enabled":
+                raise CobotCommandError(self.name, f"axis {axis.name} is not enabled: acknowledge 'enable' first")
+            node = axis.node
+            try:
+                node.sdo[0x6060].raw = HOMING
+                axis.control(CW_ENABLE)
+                axis.control(CW_ENABLE | CW_NEW_SETPOINT)  # homing operation start (bit 4)
+                with self.changed:
+                    end = time.monotonic() + h.timeout_s
+                    while not (axis.statusword & SW_ACK and axis.statusword & 0x0400):
+                        if axis.statusword & SW_FOLLOWING or state_name(axis.statusword) == "fault":
+                            raise CobotFaultError(self.name, f"axis {axis.name} homing error")
+                        if time.monotonic() > end:
+                            raise CobotTimeoutError(self.name, f"axis {axis.name} not homed in {h.timeout_s:g} s",
+                                                    "motion", h.timeout_s)
+                        self.changed.wait(0.05)
+                axis.control(CW_ENABLE)
+                node.sdo[0x6060].raw = PP
+            except (SdoCommunicationError, SdoAbortedError) as exc:
+                raise CobotCommandError(self.name, f"axis {axis.name} homing: {exc}") from None
+            self.homed.add(axis.node_id)
 
     # -- liveness ------------------------------------------------------------------------------------
     def status(self) -> RobotStatus:
-        """From the heartbeat age, the bus, the statusword and the last EMCY (never blocks)."""
-        node = self.node
-        if node is None or self.shared is None:
-            return RobotStatus(RobotMode.DISCONNECTED)
-        holding = "member" if node.tpdo_values.get(0x2112) == GRIP_HOLDING else None
-        holding = self._held() if holding else None
-        silent = time.monotonic() - self.last_heartbeat if self.last_heartbeat else 0.0
-        limit = 2 * self.settings.heartbeat_ms / 1000
+        """The drives' status, with a stop latched: a drive that left its stop by itself (or by a
+        stale halt word, transition 16) stays stopped for the box until the crew acknowledges."""
+        now = self._status()
+        if now.mode in LATCHING and not isinstance(now.error, CobotNotReadyError):
+            if self.latched is None:
+                self.latched = now
+            return now
+        if self.latched is not None and now.mode is not RobotMode.DISCONNECTED:
+            return self._st(self.latched.mode, self.latched.error, now.silent_s)
+        return now
+
+    def _status(self) -> RobotStatus:
+        """From heartbeats, status PDO ages, the bus, every statusword and the EMCYs (never blocks)."""
+        axes = self.axes
+        if not axes or self.shared is None:
+            return RobotStatus(RobotMode.DISCONNECTED, holding=self.holding)
+        now = time.monotonic()
+        hb_limit = 2 * self.settings.heartbeat_ms / 1000
+        pdo_limit = 3 * self.settings.status_period_ms / 1000
+        silent = max(now - (a.heartbeat_at or now) for a in axes)
         if self.shared.failed:
-            return RobotStatus(RobotMode.LOST, CobotLostError(self.name, f"CAN bus down: {self.shared.failed}",
-                                                              silent), holding, silent)
-        if silent > limit:
-            return RobotStatus(RobotMode.LOST, CobotLostError(
-                self.name, f"node {self.node_id} heartbeat missed for {silent:.2f} s", silent), holding, silent)
-        sw = node.tpdo_values.get(0x6041, 0)
-        state = sw & STATE_MASK if sw & STATE_MASK in (OE, QSA) else sw & 0x4F
-        if sw & ESTOP:
-            return RobotStatus(RobotMode.EMERGENCY_STOP, self.emcy if isinstance(
-                self.emcy, CobotEmergencyStopError) else CobotEmergencyStopError(self.name, "emergency stop"),
-                holding, silent)
-        if state == QSA and sw & PROTECTIVE:
-            return RobotStatus(RobotMode.PROTECTIVE_STOP, self.emcy if isinstance(
-                self.emcy, CobotProtectiveStopError) else CobotProtectiveStopError(self.name, "protective stop"),
-                holding, silent)
-        if state == FAULT:
-            return RobotStatus(RobotMode.FAULT, self.emcy or CobotFaultError(self.name, "drive fault"),
-                               holding, silent)
-        if state != OE:
-            why = STATE_NAMES.get(state, f"statusword {sw:#06x}")
-            return RobotStatus(RobotMode.FAULT, CobotFaultError(self.name, f"not enabled ({why})"), holding, silent)
-        return RobotStatus(RobotMode.READY, None, holding, silent)
+            return self._st(RobotMode.LOST, CobotLostError(self.name, f"CAN bus down: {self.shared.failed}", silent),
+                            silent)
+        for a in axes:
+            hb_age = now - a.heartbeat_at if a.heartbeat_at else 0.0
+            pdo_age = now - a.status_at if a.status_at else 0.0
+            if hb_age > hb_limit or pdo_age > max(pdo_limit, hb_limit):
+                what = "heartbeat" if hb_age > hb_limit else "status PDO"
+                return self._st(RobotMode.LOST, CobotLostError(
+                    self.name, f"axis {a.name} (node {a.node_id}) {what} missed for {max(hb_age, pdo_age):.2f} s",
+                    max(hb_age, pdo_age)), silent)
+        names = [(a, state_name(a.statusword)) for a in axes]
+        for a, name in names:
+            if name in ("fault", "fault reaction active"):
+                error = self.emcy.get(a.node_id) or CobotFaultError(self.name, f"axis {a.name} (node {a.node_id}) fault")
+                return self._st(RobotMode.FAULT, error, silent)
+        for a, name in names:
+            error = self.emcy.get(a.node_id)
+            if isinstance(error, CobotEmergencyStopError) and name != "operation enabled":
+                return self._st(RobotMode.EMERGENCY_STOP, error, silent)
+        for a, name in names:
+            if name == "quick stop active":
+                why = "held by the box" if self.box_stopped else "quick stop"
+                return self._st(RobotMode.PROTECTIVE_STOP, CobotProtectiveStopError(
+                    self.name, f"axis {a.name} (node {a.node_id}) {why}: the crew acknowledges"), silent)
+        for a, name in names:
+            if name != "operation enabled":
+                return self._st(RobotMode.FAULT, CobotNotReadyError(
+                    self.name, f"axis {a.name} (node {a.node_id}) {name}: the crew acknowledges 'enable'"), silent)
+        for a in axes:
+            if a.settings.homing is not None and a.settings.homing.required and a.node_id not in self.homed:
+                return self._st(RobotMode.FAULT, CobotNotReadyError(
+                    self.name, f"axis {a.name} (node {a.node_id}) not homed: the crew acknowledges 'home'"), silent)
+        return self._st(RobotMode.READY, None, silent)
 
-    def _held(self) -> str:
-        picks = [r.motion.component_id for r in self.motions.values()
-                 if r.state is MotionState.SUCCEEDED and r.motion.grip == "close"]
-        return picks[-1] if picks else "member"
+    def _st(self, mode: RobotMode, error: CobotError | None, silent: float) -> RobotStatus:
+        return RobotStatus(mode, error, self.holding, silent)
 
-    def reset(self) -> None:
-        """Fault reset / leave quick stop and re-enable (blocks up to a second)."""
-        status = self.status()
-        if status.available:
-            return
-        node = self.node
-        if node is None or status.mode in (RobotMode.LOST, RobotMode.DISCONNECTED, RobotMode.EMERGENCY_STOP):
-            raise status.error or CobotConnectionError(self.name, "not connected")
-        try:
-            if status.mode is RobotMode.PROTECTIVE_STOP:  # unlatch: fault-reset edge, then enable
-                self._control(node, CW_ENABLE | CW_FAULT_RESET)
-                self._control(node, CW_ENABLE)
-            node.tpdo_values[0x6041] = node.sdo[0x6041].raw
-            if node.is_faulted():
-                node.reset_from_fault()
-            node.state = "OPERATION ENABLED"
-            self._sent_cw = None
-        except (SdoCommunicationError, RuntimeError) as exc:
-            raise CobotTimeoutError(self.name, f"reset failed: {exc}", "connect", 1.0) from None
-        self.emcy = None
+    def positions(self) -> list[float | None]:
+        """Each axis's position actual (6064h) in its units, as last reported."""
+        return [a.position for a in self.axes]
 
     def info(self) -> dict[str, Any]:
-        """Identity read at connect (1008h, 100Ah, 1018h)."""
-        return {"driver": "canopen", "node_id": self.node_id, **self.identity}
+        """Identity read at connect (1018h), per axis, and what each drive could not take."""
+        return {"driver": "canopen", "kind": self.robot.kind, "axes": self.identity}
 
     def health(self) -> dict[str, Any]:
-        """Health plus driver and node id."""
+        """Health plus driver, robot kind and node ids."""
         out = super().health()
-        out.update(driver="canopen", node_id=self.node_id)
+        out.update(driver="canopen", kind=self.robot.kind, nodes=[a.node_id for a in self.kinematics.axes])
         return out
 
 
+def robot_of(robot: RobotSettings, settings: CanopenSettings) -> GantrySettings | ArmSettings:
+    """The robot's description from `execution.canopen.robots`, else the default gantry of its node id."""
+    described = settings.robots.get(robot.name)
+    if described is not None:
+        return described
+    node_id = node_id_of(robot, settings)
+    if node_id * 10 + 4 > 126:
+        raise ConfigError(None, f"team.robots.{robot.name}.can_node_id: {node_id} leaves no room for the "
+                          "default gantry's nodes 10n+1..10n+4; describe it in execution.canopen.robots")
+    return default_gantry(node_id * 10)
+
+
 def node_id_of(robot: RobotSettings, settings: CanopenSettings) -> int:
-    """The robot's node id: `can_node_id`, else the number its name ends with (cobot_2 -> 2)."""
+    """The robot's number: `can_node_id`, else the number its name ends with (cobot_2 -> 2)."""
     node_id = robot.can_node_id
     if node_id is None:
         digits = re.search(r"(\d+)$", robot.name)
@@ -432,15 +546,13 @@ def node_id_of(robot: RobotSettings, settings: CanopenSettings) -> int:
     return node_id
 
 
-def _typed(robot: str, entry: canopen.emcy.EmcyError) -> CobotError:
+def _typed(robot: str, axis: Axis, entry: canopen.emcy.EmcyError) -> CobotError:
     """An EMCY frame as the error the executor acts on."""
     text = entry.data.rstrip(b"\0").decode("ascii", "replace")
-    detail = f"EMCY {entry.code:#06x} {entry.get_desc() or 'device specific'}" + (f" ({text})" if text else "")
-    if entry.code == EMCY_PROTECTIVE:
-        return CobotProtectiveStopError(robot, detail)
-    if entry.code == EMCY_ESTOP:
+    detail = (f"axis {axis.name} (node {axis.node_id}) EMCY {entry.code:#06x} "
+              f"{entry.get_desc() or 'device specific'}" + (f" ({text})" if text else ""))
+    if entry.code == EMCY_VOLTAGE:
         return CobotEmergencyStopError(robot, detail)
     if entry.code == EMCY_HEARTBEAT:
-        return CobotLinkFaultError(robot, f"{detail}: the robot lost the box's heartbeat", entry.code,
-                                   entry.register)
+        return CobotLinkFaultError(robot, f"{detail}: the drive lost the box's heartbeat", entry.code, entry.register)
     return CobotFaultError(robot, detail, entry.code, entry.register)

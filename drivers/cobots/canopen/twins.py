@@ -1,7 +1,7 @@
-"""Start the CAN bridge and one CiA 402 twin process per robot (`execution.canopen.twins: true`).
+"""Start the CAN bridge and one CiA 402 drive twin process per robot (`execution.canopen.twins: true`).
 
 For running the whole appliance without hardware: the bridge (socketcand protocol on
-127.0.0.1) is the bus, each twin a separate process answering as a robot. They outlive the
+127.0.0.1) is the bus, each robot's drive twin a separate process answering for all its axes. They outlive the
 service on purpose (robots do not die with the box): a killed service leaves them running,
 and they stop their motion when its heartbeat goes. Pid files under the runtime directory
 keep a second start from doubling a node.
@@ -17,6 +17,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from appliance.execution.canopen_robots import ArmSettings, GantrySettings
 from appliance.execution.settings import CanopenSettings
 
 ROOT = Path(__file__).resolve().parents[3]
@@ -70,19 +71,23 @@ def ensure_bridge(settings: CanopenSettings, timeout_s: float = 5.0) -> None:
         time.sleep(0.05)
 
 
-def ensure_twin(settings: CanopenSettings, node_id: int, speed_mps: float = 0.5,
-                reach_m: float = 0.0) -> Path:
-    """Start the twin for one node id unless it runs already; returns its event log."""
+def twin_nodes(robot: GantrySettings | ArmSettings, default_eds: str) -> str:
+    """The drive twin's --nodes argument for a described robot: ID=EDS per axis."""
+    axes = list(robot.axes.values()) if isinstance(robot, GantrySettings) else list(robot.joints)
+    return ",".join(f"{a.node_id}={a.eds or default_eds}" for a in axes)
+
+
+def ensure_drive_twin(settings: CanopenSettings, name: str, robot: GantrySettings | ArmSettings) -> Path:
+    """Start the drive twin of one robot (all its axes, one process) unless it runs; returns its event log."""
     ensure_bridge(settings)
     run = runtime_dir(settings)
-    events = run / f"node-{node_id}.events"
-    pid_file = run / f"node-{node_id}.pid"
+    events = run / f"{name}.events"
+    pid_file = run / f"{name}.pid"
     if not _alive(pid_file):
-        _spawn(["drivers.cobots.canopen.twin", "--node-id", str(node_id), "--host", settings.host,
-                "--port", str(settings.port), "--channel", settings.channel, "--eds", settings.eds,
-                "--speed", str(speed_mps), "--box-node-id", str(settings.box_node_id),
-                "--events", str(events), "--reach-m", str(reach_m)], pid_file,
-               run / f"node-{node_id}.log")
+        _spawn(["drivers.cobots.canopen.drive_twin", "--nodes", twin_nodes(robot, settings.eds),
+                "--host", settings.host, "--port", str(settings.port), "--channel", settings.channel,
+                "--box-node-id", str(settings.box_node_id), "--events", str(events)], pid_file,
+               run / f"{name}.log")
     return events
 
 
