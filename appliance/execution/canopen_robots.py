@@ -175,7 +175,7 @@ def default_gantry(base_node: int) -> GantrySettings:
                             following_error=20.0)
 
     return GantrySettings(
-        axes={"x": axis(1, -3000.0, 3000.0), "y": axis(2, -3000.0, 3000.0), "z": axis(3, -1000.0, 1500.0),
+        axes={"x": axis(1, -8000.0, 8000.0), "y": axis(2, -8000.0, 8000.0), "z": axis(3, -1500.0, 1500.0),
               "c": axis(4, -360.0, 360.0, "rotary")},
         gripper=GripperSettings(node_id=base_node + 3, grip_s=0.2))
 

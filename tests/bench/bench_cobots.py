@@ -1,10 +1,11 @@
-"""Cobot benchmarks: CANopen command round trip on loopback (p50, p99); executor tick cost.
+"""Cobot benchmarks: CANopen set-point to target reached on the drive twin, arm IK per target; executor tick.
 
-The round trip: the box writes a set-point (RPDO2-4 target, RPDO1 controlword edge) and
-waits, polling like the executor does, until the robot's statusword acknowledges that
-set-point id (TPDO1). The CAN bus is the socketcand bridge on 127.0.0.1 in its own process,
-the robot a CiA 402 twin in another (not pinned: they stand for the bus and the arm).
-Also an SDO read of the statusword (request, answer). Executor tick: three virtual
+Set-point to target reached: the box sends each axis of a gantry its profile and target (607Ah,
+controlword bit 4), waits for every set-point acknowledge (statusword bit 12), clears bit 4 and
+waits for target reached (bit 10) on all four, for a 1 mm move. The bus is the socketcand bridge on
+127.0.0.1 in its own process, the drives a twin process (not pinned: they stand for the bus and the
+drives); figures on the twin are upper bounds for a site. IK: ikpy on a six-joint arm per target,
+seeded from the last solution, as the driver plans a motion. Executor tick: three virtual
 cobots working through a generated job of 1,000 members, the plan updated as they finish;
 only `Executor.tick()` is timed.
 """
@@ -24,55 +25,83 @@ def _pct(samples: list[float]) -> tuple[float, float]:
     return float(np.percentile(a, 50)), float(np.percentile(a, 99))
 
 
-def canopen_round_trip(n: int = 300) -> None:
-    """Set-point -> acknowledge, and an SDO read, through processes on the loopback bridge."""
+def canopen_setpoint_to_reached(n: int = 200) -> None:
+    """Set-point -> target reached on every axis of a gantry, its drive twin another process."""
     import os
     import socket
 
+    from appliance.execution.canopen_robots import default_gantry
     from appliance.execution.settings import CanopenSettings
     from drivers.cobots.canopen.driver import CanopenCobot
-    from drivers.cobots.canopen.twins import ensure_twin, stop_twins
+    from drivers.cobots.canopen.twins import ensure_drive_twin, stop_twins
 
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
     settings = CanopenSettings(interface="socketcand", port=port)  # the site defaults
+    gantry = default_gantry(10)
     affinity = os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else None
-    if affinity is not None:  # the bus and the robot are other machines: not on our core
+    if affinity is not None:  # the bus and the drives are other machines: not on our core
         os.sched_setaffinity(0, set(range(os.cpu_count() or 1)))
-    ensure_twin(settings, 1, speed_mps=50.0)
+    ensure_drive_twin(settings, "bench", gantry)
     if affinity is not None:
         os.sched_setaffinity(0, affinity)
-    driver = CanopenCobot("bench", 1, settings)
+    driver = CanopenCobot("bench", gantry, settings)
     try:
-        driver.connect(10.0)
-        acks, targets = [], [Pose(0.5, 0.0, 0.3, TOOL_DOWN, frame="bench"),
-                             Pose(0.5, 0.01, 0.3, TOOL_DOWN, frame="bench")]
+        driver.connect(20.0)
+        driver.acknowledge("enable", "bench")
+        targets = [Pose(0.5, 0.0, 0.3, TOOL_DOWN, frame="bench"), Pose(0.5, 0.001, 0.3, TOOL_DOWN, frame="bench")]
+        latencies, moves = [], []
         for i in range(n):
             t = time.perf_counter()
             handle = driver.start(Motion("move", "bench", targets[i % 2]))
-            run = driver.motions[handle]
-            while run.acked is None and run.state is MotionState.RUNNING:
-                driver.poll(handle)
-                time.sleep(0.0001)  # poll as a loop does; a spin would starve the receiver
-            acks.append(time.perf_counter() - t)
             while driver.poll(handle).state is MotionState.RUNNING:
-                time.sleep(0.0005)
-        node = driver.node
-        assert node is not None
-        sdo = []
-        for _ in range(n):
-            t = time.perf_counter()
-            _ = node.sdo[0x6041].raw
-            sdo.append(time.perf_counter() - t)
+                time.sleep(0.0005)  # poll as a loop does; a spin would starve the receiver
+            assert driver.poll(handle).state is MotionState.SUCCEEDED, driver.poll(handle)
+            moves.append(time.perf_counter() - t)
+            latencies += driver.runs[handle].latencies
     finally:
         driver.close()
         stop_twins(settings)
-    p50, p99 = _pct(acks)
-    print(f"canopen_setpoint_ack_round_trip_p50: {p50:.2f} ms (target p99 <= 10 ms)")
-    print(f"canopen_setpoint_ack_round_trip_p99: {p99:.2f} ms (target <= 10 ms)")
-    p50, p99 = _pct(sdo)
-    print(f"canopen_sdo_read_round_trip_p50: {p50:.2f} ms (p99 {p99:.2f} ms)")
+    p50, p99 = _pct(latencies)
+    print(f"canopen_setpoint_to_target_reached_1mm_p50: {p50:.1f} ms, p99 {p99:.1f} ms (4 axes, PP handshake "
+          f"bit 4 -> bit 12 -> bit 10 on all, includes the 1 mm profile's own ~{1000 * _move_s(gantry):.0f} ms; "
+          "twin on loopback, an upper bound for a site)")
+    p50, p99 = _pct(moves)
+    print(f"canopen_start_to_succeeded_p50: {p50:.1f} ms, p99 {p99:.1f} ms (start() -> poll() SUCCEEDED)")
+
+
+def _move_s(gantry: object) -> float:
+    from drivers.cobots.canopen.axis import profile_time
+
+    y = gantry.axes["y"]  # type: ignore[attr-defined]
+    return profile_time(1.0, y.velocity, y.acceleration, y.deceleration or y.acceleration)
+
+
+def arm_ik_planning(n: int = 200) -> None:
+    """IK (ikpy) per target for a six-joint arm: planning time before any set-point goes out."""
+    import math
+    import random
+
+    from drivers.cobots.canopen.kinematics import ArmKinematics
+    from tests.drivers.canopen_rig import ur5e_arm
+
+    kin = ArmKinematics(ur5e_arm())
+    rng = random.Random(0)
+    seed = kin.solve(Pose(0.45, -0.12, 0.30, TOOL_DOWN, 0.0, 0.0))
+    times, refused = [], 0
+    for _ in range(n):
+        target = Pose(rng.uniform(0.3, 0.6), rng.uniform(-0.3, 0.3), rng.uniform(0.15, 0.45), TOOL_DOWN, 0.0,
+                      math.radians(rng.uniform(-90, 90)))
+        t = time.perf_counter()
+        try:
+            seed = kin.solve(target, seed)
+        except ValueError:
+            refused += 1
+        times.append(time.perf_counter() - t)
+    p50, p99 = _pct(times)
+    print(f"arm_ik_planning_per_target_p50: {p50:.1f} ms, p99 {p99:.1f} ms (ikpy, UR5e-sized DH arm, {n} "
+          f"targets tool-down, {refused} refused as unreachable within 1 mm / 0.5 deg)")
 
 
 def executor_tick(components: int = 1000, robots: int = 3) -> None:
@@ -115,7 +144,8 @@ def executor_tick(components: int = 1000, robots: int = 3) -> None:
 
 def main() -> None:
     """Print the cobot figures."""
-    canopen_round_trip()
+    canopen_setpoint_to_reached()
+    arm_ik_planning()
     executor_tick()
 
 

@@ -39,6 +39,15 @@ def ur5e_arm(base_node: int = 40, velocity: float = 180.0) -> ArmSettings:
                        gripper={"node_id": base_node + 6, "grip_s": 0.1})
 
 
+def fast_gantry(base_node: int, factor: float = 6.0) -> GantrySettings:
+    """The default gantry with `factor` times its speed and acceleration (quick loop tests)."""
+    gantry = default_gantry(base_node)
+    axes = {n: a.model_copy(update={"velocity": a.velocity * factor, "acceleration": a.acceleration * factor,
+                                    "following_error": a.following_error * factor})
+            for n, a in gantry.axes.items()}
+    return gantry.model_copy(update={"axes": axes})
+
+
 def wait_for(predicate: Callable[[], bool], timeout_s: float) -> bool:
     """Check predicate every 5 ms until it holds or the time is up."""
     end = time.monotonic() + timeout_s
@@ -59,6 +68,8 @@ class DriveProcess:
         self.events: list[dict[str, Any]] = []
         self.moving: dict[int, bool] = {}
         self.targets: dict[int, int] = {}
+        self.positions: dict[int, int] = {}  # each node's position actual at its last event
+        self.output_changes: list[tuple[float, int, int, dict[int, int]]] = []  # (t, node, outputs, positions)
         self.cond = threading.Condition()
         self._pings = 0
         self._reader = threading.Thread(target=self._read, daemon=True)
@@ -77,6 +88,10 @@ class DriveProcess:
             with self.cond:
                 self.events.append(event)
                 node, kind = event.get("node"), event["kind"]
+                if node is not None and "position" in event:
+                    self.positions[node] = event["position"]
+                if kind == "outputs":
+                    self.output_changes.append((event["t"], node, event["outputs"], dict(self.positions)))
                 if kind in ("setpoint", "homing"):
                     self.moving[node] = True
                     if kind == "setpoint":
@@ -170,6 +185,21 @@ class CanopenRig:
             return None
         return [twin.targets[a.node_id] / float(a.increments_per_unit) * a.direction + a.offset  # type: ignore[arg-type]
                 for a in kin.axes]
+
+    def values_of(self, name: str, increments: dict[int, int]) -> list[float]:
+        """Drive positions (increments by node) as axis values (mm, degrees)."""
+        axes = kinematics_of(self.robots[name]).axes
+        return [increments.get(a.node_id, 0) / float(a.increments_per_unit) * a.direction + a.offset  # type: ignore[arg-type]
+                for a in axes]
+
+    def grips(self, name: str) -> list[tuple[float, bool, list[float]]]:
+        """The gripper output switching on the robot's own side: (time, closed, tool pose there)."""
+        robot = self.robots[name]
+        grip, kin = robot.gripper, kinematics_of(robot)
+        if grip is None:
+            return []
+        return [(t, bool(out >> grip.bit & 1), kin.forward(self.values_of(name, at)).as_list())
+                for t, node, out, at in list(self.twins[name].output_changes) if node == grip.node_id]
 
     def peer_target(self, name: str | None = None) -> list[float] | None:
         values = self.peer_values(name)

@@ -1,7 +1,7 @@
 """Three robots of one kind for the live loop, and what their own side (the peer) saw.
 
-`canopen`: CiA 402 twins (LocalNode, shipped EDS) each on its own canopen Network of an
-in-process python-can virtual bus. `ur`: ur-rtde against three emulator processes on their
+`canopen`: gantries of CiA 402 drives, each robot's drive twin (LocalNodes, shipped EDS) in its
+own process on the loopback CAN bridge. `ur`: ur-rtde against three emulator processes on their
 own loopback addresses. The loop drives them through `execution` settings, as a site would.
 """
 
@@ -45,39 +45,43 @@ class Cell(Protocol):
 
 
 class CanopenCell:
-    """CiA 402 twins on their own Networks (the robots' cables), the box on the same virtual bus."""
+    """Gantries of CiA 402 drives, each robot's drive twin in its own process, on the loopback bus."""
 
     kind = "canopen"
 
     def __init__(self, robots: tuple[str, ...] = ROBOTS) -> None:
-        from tests.drivers.canopen_rig import CanopenRig
+        from tests.drivers.canopen_rig import CanopenRig, fast_gantry
 
-        self.rig = CanopenRig(robots, heartbeat_ms=200, speed_mps=6.0, connect=False,
-                              box_timeout_ms=1000)  # the site defaults
+        self.rig = CanopenRig(robots={r: fast_gantry(10 * (i + 1)) for i, r in enumerate(robots)},
+                              heartbeat_ms=200, connect=False, box_timeout_ms=1000)  # the site defaults
         self.lost_within_s = 2 * self.rig.heartbeat_s + 0.2  # two periods, plus scheduling slack
         self.execution = ExecutionSettings(
             driver="canopen", canopen=self.rig.settings, liveness=LIVENESS,
             durations_s=ActionDurations(move=1.0, pick=1.0, install=1.0, co_pick=1.0,
                                         co_install=1.0, release=1.0, put_back=1.0, retreat=1.0))
 
+    def attend(self, drivers: dict[str, Any]) -> None:
+        """The crew enables drives the box found switched off (connect itself enables nothing)."""
+        from drivers.cobots.canopen.driver import CobotNotReadyError
+
+        for driver in drivers.values():
+            if isinstance(driver.status().error, CobotNotReadyError) and "'enable'" in driver.status().why:
+                driver.acknowledge("enable", "crew:test")
+
     def inject(self, robot: str, fault: str) -> None:
-        """heartbeat: the node goes silent; stop: a drive fault (EMCY 5530h); drop: cable pulled."""
-        if fault == "drop":
-            self.rig.unplug(robot)
-        else:
-            self.rig.twins[robot].inject({"heartbeat": "lost", "stop": "fault"}[fault])
+        """heartbeat / drop: the drives go silent (cable cut); stop: a drive fault (EMCY 5530h)."""
+        self.rig.inject({"heartbeat": "lost", "stop": "fault", "drop": "lost"}[fault], robot)
 
     def moving(self, robot: str) -> bool:
-        return self.rig.twins[robot].moving
+        return self.rig.peer_moving(robot)
 
     def grips(self, robot: str) -> list[Grip]:
-        """Set-points that close (1) or open (2) the gripper at their target."""
-        return [Grip(e["t"], e["grip"] == 1, tuple(e["target"][:3])) for e in self.rig.twins[robot].events
-                if e["kind"] == "motion" and e["grip"] in (1, 2)]
+        """The gripper output switching, at the drives' own positions then."""
+        return [Grip(t, closed, tuple(pose[:3])) for t, closed, pose in self.rig.grips(robot)]
 
     def stopped_why(self, robot: str) -> str:
-        """The twin's own record of stopping (a motion halted, or its fault's EMCY)."""
-        stops = [e["text"] for e in self.rig.twins[robot].events if e["kind"] in ("stopped", "emcy")]
+        """The drives' own record of stopping (a stop ramp, or a fault)."""
+        stops = [e.get("why", "") for e in list(self.rig.twins[robot].events) if e["kind"] in ("stopped", "fault")]
         return stops[-1] if stops else ""
 
     def close(self) -> None:

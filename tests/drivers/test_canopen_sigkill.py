@@ -1,4 +1,4 @@
-"""The box SIGKILLed mid-motion: the robot (a twin over the loopback CAN bridge) stops by itself."""
+"""The box SIGKILLed mid-motion: the drives (a twin process on the loopback CAN bridge) stop by themselves."""
 
 from __future__ import annotations
 
@@ -7,38 +7,34 @@ import subprocess
 import sys
 import time
 
-import canopen
-
 from drivers.cobots.canopen.bridge import Bridge
-from drivers.cobots.canopen.network import BridgeBus, eds_path
-from drivers.cobots.canopen.twin import EMCY_HEARTBEAT, ArmTwin
 from tests.conftest import REPO
-from tests.drivers.canopen_rig import wait_for
+from tests.drivers.canopen_rig import DriveProcess
+
+EMCY_HEARTBEAT = 0x8130  # CiA 301: heartbeat consumer time-out (the twin's own table, read here)
 
 
-def test_sigkill_of_the_box_mid_motion_stops_the_robot_within_its_heartbeat_timeout() -> None:
+def test_sigkill_of_the_box_mid_motion_stops_every_drive_within_its_heartbeat_timeout() -> None:
     bridge = Bridge().start()
-    net = canopen.Network(BridgeBus(channel="can0", host="127.0.0.1", port=bridge.port))
-    net.NOTIFIER_CYCLE = 0.05
-    net.connect()
-    twin = ArmTwin(1, eds_path("framewright-arm"), net, speed_mps=0.05, reach_m=0.0)
-    box = subprocess.Popen([sys.executable, "-m", "tests.drivers.box_process", "--port",
-                            str(bridge.port)], cwd=REPO, stdout=subprocess.PIPE, text=True)
+    twin = DriveProcess(bridge.port, "11,12,13,14")
+    box = subprocess.Popen([sys.executable, "-m", "tests.drivers.box_process", "--port", str(bridge.port)],
+                           cwd=REPO, stdout=subprocess.PIPE, text=True)
     try:
         assert box.stdout is not None and box.stdout.readline().strip() == "moving"
-        assert wait_for(lambda: twin.moving, 2.0)
+        assert twin.wait(lambda: any(twin.moving.values()), 5.0)
         box.send_signal(signal.SIGKILL)
         t0 = time.monotonic()
-        assert wait_for(lambda: not twin.moving, 2.0)
+        assert twin.wait(lambda: not any(twin.moving.values()), 3.0)
         stopped_after = time.monotonic() - t0
-        assert stopped_after < 0.3 + 0.4  # the robot's own 1016h timeout, plus scheduling slack
-        kinds = [e["kind"] for e in twin.events]
-        assert "reached" not in kinds and "stopped" in kinds
-        assert any(e["kind"] == "emcy" and e["code"] == EMCY_HEARTBEAT for e in twin.events)
-        assert twin.state == 0x0008  # FAULT: it stays stopped until the box resets it
+        assert stopped_after < 0.3 + 0.4  # the drives' own 1016h time-out, plus scheduling slack
+        for node in (11, 12):  # the axes that were moving
+            kinds = twin.kinds(node)
+            assert "reached" not in kinds[kinds.index("setpoint"):]
+        faults = lambda: [e for e in twin.events if e["kind"] == "fault"]  # noqa: E731
+        assert twin.wait(lambda: {e["node"] for e in faults()} == {11, 12, 13, 14}, 1.0)
+        assert all(e["code"] == EMCY_HEARTBEAT for e in faults())  # they stay faulted until the crew resets
     finally:
         box.kill()
         box.wait(timeout=10)
         twin.close()
-        net.disconnect()
         bridge.close()

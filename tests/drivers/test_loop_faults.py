@@ -56,6 +56,7 @@ class Run:
     """The loop under test and, per cycle, what it reported and planned."""
 
     loop: ServiceLoop
+    cell: Cell
     cycles: list[dict[str, Any]] = field(default_factory=list)
 
     @property
@@ -63,6 +64,9 @@ class Run:
         return self.loop.services.executor.executor
 
     def cycle(self) -> None:
+        attend = getattr(self.cell, "attend", None)  # the crew's start-up acknowledgements
+        if attend is not None:
+            attend(self.executor.drivers)
         self.loop.cycle()
         plan = self.loop.plan
         self.cycles.append({"failures": list(self.loop.services.executor.failures),
@@ -83,7 +87,7 @@ def _run(tmp_path: Any, cell: Cell) -> Run:
     store = Store(config.service.store)
     version = store.add_design(design.model_dump(mode="json"), "test")
     return Run(ServiceLoop(config.service, store, build_test_services(config, design), version,
-                           VirtualLed()))
+                           VirtualLed()), cell)
 
 
 @pytest.mark.parametrize("fault", FAULTS)

@@ -336,9 +336,7 @@ class DriveTwin:
     # -- time -------------------------------------------------------------------------------------------
     def step(self, now: float) -> None:
         """Advance the motion, supervise, send what is due (the process's tick, every few ms)."""
-        with self.lock:
-            if self.silent:
-                return
+        with self.lock:  # a silent drive goes on: it moves, and misses the box's heartbeat
             self._supervise(now)
             if self.profile is not None:
                 self.demand = self.profile.at(now)[0]
@@ -427,9 +425,9 @@ class DriveTwin:
                 self._event("power_off")
             elif kind == "power_on":
                 self.voltage = True
-            elif kind == "lost":
+            elif kind == "lost":  # its cable cut: it neither hears nor answers (SDO included)
                 self.silent = True
-                self.node.nmt.stop_heartbeat()
+                self._leave()
                 self._event("silent")
             elif kind == "nmt_stop":
                 self.node.nmt.state = "PRE-OPERATIONAL"
@@ -442,12 +440,17 @@ class DriveTwin:
         self.emit({"t": time.time(), "node": self.id, "kind": kind, "position": round(self.position),
                    "outputs": self._u(0x60FE, 1) if self._has(0x60FE, 1) else 0, **data})
 
-    def close(self) -> None:
+    def _leave(self) -> None:
+        if self.node.network is not self.network:
+            return
         self.node.nmt.stop_heartbeat()
         self.network.unsubscribe(0, self._on_nmt)
         self.network.unsubscribe(0x700 + self.box_node_id, self._on_box)
         self.network.unsubscribe(0x80, self._on_sync)
         self.node.remove_network()
+
+    def close(self) -> None:
+        self._leave()
 
 
 class DriveRack:
@@ -517,6 +520,7 @@ def main(argv: list[str] | None = None) -> int:
                                position=args.position))
     rack = DriveRack(twins)
     print(json.dumps({"kind": "ready", "nodes": sorted(rack.twins)}), flush=True)
+    quit_asked = False
     for line in sys.stdin:
         words = line.split()
         if len(words) == 3 and words[0] == "inject" and int(words[1]) in rack.twins:
@@ -524,7 +528,10 @@ def main(argv: list[str] | None = None) -> int:
         elif len(words) == 2 and words[0] == "ping":  # every event before this line is out
             emit({"kind": "pong", "n": words[1]})
         elif words == ["quit"]:
+            quit_asked = True
             break
+    if not quit_asked:  # no stdin (a service's twin): serve until terminated
+        threading.Event().wait()
     rack.close()
     network.disconnect()
     return 0
