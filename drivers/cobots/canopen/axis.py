@@ -110,6 +110,7 @@ class Axis:
         self.acked_once = False
         self.pdo_lock = threading.Lock()
         self.rx: dict[tuple[int, int], Any] = {}
+        self.timed = False  # the status PDO has an event timer (so its age tells the drive is alive)
         self.sdo_profile: list[tuple[int, int]] = []  # profile objects without a PDO
         self.on_change: Callable[[], None] = lambda: None
 
@@ -243,6 +244,7 @@ class Axis:
             pdo.trans_type = 1 if synced else 255
             if has(od, 0x1800 + n, 5):
                 pdo.event_timer = self.status_period_ms
+                self.timed = self.timed or n == 0
             elif n == 0:
                 self.notes.append("no event timer: the status PDO comes only on change")
             pdo.add_callback(self._on_tpdo)

@@ -33,6 +33,7 @@ NRTSO, SOD, RTSO, SO, OE, QSA, FRA, FAULT = "NRTSO", "SOD", "RTSO", "SO", "OE", 
 STATE_BITS = {NRTSO: 0x0000, SOD: 0x0040, RTSO: 0x0021, SO: 0x0023, OE: 0x0027, QSA: 0x0007,
               FRA: 0x000F, FAULT: 0x0008}
 VOLTAGE, QUICK_STOP_OFF, REMOTE, REACHED, LIMIT, BIT12, BIT13 = 0x10, 0x20, 0x200, 0x400, 0x800, 0x1000, 0x2000
+DEVICE_TYPE_SERVO = 0x00020192  # CiA 402, servo drive
 EMCY_FOLLOWING, EMCY_HEARTBEAT, EMCY_DRIVE, EMCY_VOLTAGE = 0x8611, 0x8130, 0x5530, 0x3220
 
 
@@ -166,7 +167,12 @@ class DriveTwin:
             0x6062: lambda: round(self.demand), 0x60F4: lambda: round(self.demand - self.position),
             0x603F: lambda: self.error_code, 0x1001: lambda: 0x01 if self.state == FAULT else 0}
         value = live.get(index)
-        return None if value is None else value()
+        if value is not None:
+            return value()
+        if subindex in self.node.data_store.get(index, {}) or od.value is not None or od.default is not None:
+            return None  # as written, or the file's value
+        # a vendor file may give no value: answer as a real drive would, not with an abort
+        return DEVICE_TYPE_SERVO if index == 0x1000 else 0
 
     def _on_write(self, index: int, subindex: int, od: Any, data: bytes) -> None:
         if index == 0x6040 and not self.silent:
@@ -486,6 +492,7 @@ def main(argv: list[str] | None = None) -> int:
     import argparse
 
     from appliance.execution.settings import CanopenSettings
+    from drivers.cobots.canopen.descriptions import readable
     from drivers.cobots.canopen.network import eds_path, open_bus
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -496,6 +503,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--eds", default="framewright-axis")
     parser.add_argument("--box-node-id", type=int, default=127)
     parser.add_argument("--events", default=None, help="also append events here (JSON lines)")
+    parser.add_argument("--serve", action="store_true", help="keep serving when stdin closes (services)")
     parser.add_argument("--position", type=int, default=0, help="increments at power-up (unhomed)")
     args = parser.parse_args(argv)
     network = canopen.Network(open_bus(CanopenSettings(interface="socketcand", host=args.host, port=args.port,
@@ -516,7 +524,7 @@ def main(argv: list[str] | None = None) -> int:
     twins = []
     for item in args.nodes.split(","):
         node, _, eds = item.partition("=")
-        twins.append(DriveTwin(int(node), eds_path(eds or args.eds), network, args.box_node_id, emit,
+        twins.append(DriveTwin(int(node), readable(eds_path(eds or args.eds))[0], network, args.box_node_id, emit,
                                position=args.position))
     rack = DriveRack(twins)
     print(json.dumps({"kind": "ready", "nodes": sorted(rack.twins)}), flush=True)
@@ -530,7 +538,7 @@ def main(argv: list[str] | None = None) -> int:
         elif words == ["quit"]:
             quit_asked = True
             break
-    if not quit_asked:  # no stdin (a service's twin): serve until terminated
+    if args.serve and not quit_asked:  # a service's twin (stdin closed): serve until terminated
         threading.Event().wait()
     rack.close()
     network.disconnect()

@@ -58,6 +58,7 @@ from drivers.cobots.canopen.axis import (
     has,
     state_name,
 )
+from drivers.cobots.canopen.descriptions import DescriptionError, readable
 from drivers.cobots.canopen.kinematics import Unreachable, kinematics_of
 from drivers.cobots.canopen.motion import Run, Worker, segments_of, synchronised
 
@@ -123,12 +124,13 @@ class CanopenCobot(CobotDriver):
         timeout_s = max(timeout_s, self.settings.connect_timeout_s)
         self.close()
         try:
-            axes = [Axis(n, a, shared_network.eds_path(a.eds or self.settings.eds), self.settings.status_period_ms)
-                    for n, a in zip(self.axis_names, self.kinematics.axes, strict=True)]
-        except MissingObject as exc:
+            axes = []
+            for name, settings in zip(self.axis_names, self.kinematics.axes, strict=True):
+                path, repairs = readable(shared_network.eds_path(settings.eds or self.settings.eds))
+                axes.append(Axis(name, settings, path, self.settings.status_period_ms))
+                axes[-1].notes += repairs
+        except (MissingObject, DescriptionError) as exc:
             raise CobotConnectionError(self.name, str(exc)) from None
-        except (OSError, ValueError, KeyError) as exc:  # the file is missing or does not parse
-            raise CobotConnectionError(self.name, f"device description does not load: {exc}") from None
         try:
             self.shared = shared_network.acquire(self.settings, self.name, timeout_s)
         except (OSError, can.CanError, ValueError, ImportError) as exc:
@@ -474,7 +476,7 @@ class CanopenCobot(CobotDriver):
                             silent)
         for a in axes:
             hb_age = now - a.heartbeat_at if a.heartbeat_at else 0.0
-            pdo_age = now - a.status_at if a.status_at else 0.0
+            pdo_age = now - a.status_at if a.status_at and a.timed else 0.0
             if hb_age > hb_limit or pdo_age > max(pdo_limit, hb_limit):
                 what = "heartbeat" if hb_age > hb_limit else "status PDO"
                 return self._st(RobotMode.LOST, CobotLostError(
