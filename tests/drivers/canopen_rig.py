@@ -20,7 +20,7 @@ from appliance.execution.canopen_robots import (
 )
 from appliance.execution.settings import ActionDurations, CanopenSettings
 from drivers.cobots.canopen.bridge import Bridge
-from drivers.cobots.canopen.driver import CanopenCobot
+from drivers.cobots.canopen.driver import CanopenCobot, CobotNotReadyError
 from drivers.cobots.canopen.kinematics import kinematics_of
 from drivers.cobots.canopen.twins import twin_nodes
 from tests.conftest import REPO
@@ -129,10 +129,11 @@ class DriveProcess:
 
 
 class CanopenRig:
-    """Robots (default: the default gantry per name) with their drive twins on one loopback bus."""
+    """Robots (default: the default gantry per name) with their drive twins on one loopback bus,
+    at the site's heartbeat defaults (200 ms, the drives stop 1 s after the box's last)."""
 
     def __init__(self, names: tuple[str, ...] = ("r",), robots: dict[str, GantrySettings | ArmSettings] | None = None,
-                 heartbeat_ms: int = 100, connect: bool = True, enable: bool = True, box_timeout_ms: int = 500,
+                 heartbeat_ms: int = 200, connect: bool = True, enable: bool = True, box_timeout_ms: int = 1000,
                  durations: float = 2.0) -> None:
         robots = robots or {n: default_gantry(10 * (i + 1)) for i, n in enumerate(names)}
         self.robots = robots
@@ -156,8 +157,12 @@ class CanopenRig:
         if connect:
             for driver in self.drivers.values():
                 driver.connect(5.0)
-                if enable:
-                    driver.acknowledge("enable", "rig")
+                if enable:  # the crew's start-up acknowledgement (homing, when needed, is the test's)
+                    try:
+                        driver.acknowledge("enable", "rig")
+                    except CobotNotReadyError as exc:
+                        if "not homed" not in exc.message:
+                            raise
 
     def nodes(self, name: str | None = None) -> list[int]:
         return [a.node_id for a in kinematics_of(self.robots[name or self.name]).axes]
