@@ -5,7 +5,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.stamp-installed
 APT_PACKAGES := libusb-1.0-0 libsystemd-dev pkg-config chromium chromium-driver mosquitto libnss3-tools
-EXTRAS := realsense,llm,systemd,onnx,ur,ifc,optimal,dev
+EXTRAS := realsense,llm,systemd,onnx,ur,ifc,optimal,arm,dev
 ARCH := $(shell uname -m)
 ifeq ($(ARCH),x86_64)
 # The native llama.cpp build picks AMX kernels that crash on some x86 CPUs.

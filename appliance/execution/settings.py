@@ -6,10 +6,11 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from appliance.execution.canopen_robots import CanopenRobot
+
 # the one action model lives in planning (simulator, executor timing, `plan optimal`)
 from appliance.execution.safety.settings import SafetySettings
 from appliance.planning.actions import ActionDurations as ActionDurations
-from appliance.execution.canopen_robots import CanopenRobot
 
 
 class CanopenSettings(BaseModel):

@@ -60,13 +60,15 @@ class CanopenCell:
             durations_s=ActionDurations(move=1.0, pick=1.0, install=1.0, co_pick=1.0,
                                         co_install=1.0, release=1.0, put_back=1.0, retreat=1.0))
 
-    def attend(self, drivers: dict[str, Any]) -> None:
-        """The crew enables drives the box found switched off (connect itself enables nothing)."""
+    def attend(self, loop: Any) -> None:
+        """The crew enables drives the box found switched off (connect enables nothing), through
+        the loop as the status page does."""
         from drivers.cobots.canopen.driver import CobotNotReadyError
 
-        for driver in drivers.values():
-            if isinstance(driver.status().error, CobotNotReadyError) and "'enable'" in driver.status().why:
-                driver.acknowledge("enable", "crew:test")
+        for name, driver in loop.services.executor.executor.drivers.items():
+            status = driver.status()
+            if isinstance(status.error, CobotNotReadyError) and "'enable'" in status.why:
+                loop.acknowledge(name, "enable", "crew:test")
 
     def inject(self, robot: str, fault: str) -> None:
         """heartbeat / drop: the drives go silent (cable cut); stop: a drive fault (EMCY 5530h)."""

@@ -66,7 +66,7 @@ class Run:
     def cycle(self) -> None:
         attend = getattr(self.cell, "attend", None)  # the crew's start-up acknowledgements
         if attend is not None:
-            attend(self.executor.drivers)
+            attend(self.loop)
         self.loop.cycle()
         plan = self.loop.plan
         self.cycles.append({"failures": list(self.loop.services.executor.failures),
@@ -131,7 +131,7 @@ def test_a_fault_during_a_co_lift_holds_the_partner_gripping_and_nothing_moves_u
         assert wait_until(run.cycle, stopped, 3)
         # the crew sees why, and the way out is refused while cobot_2 has not cleared
         stops = {s["robot"]: s for s in run.loop.robots["stops"]}
-        assert stops["cobot_1"]["component"] == TASK and "cobot_2" in stops["cobot_1"]["reason"]
+        assert stops["cobot_1"]["component"] == TASK and "cobot_2" in stops["cobot_1"]["reason"], stops
         assert [h["component_id"] for h in run.loop.robots["held_members"]] == [TASK]
         with pytest.raises(AcknowledgeRefused, match="not cleared"):
             run.loop.acknowledge(TASK, "lower_together", "crew:test")

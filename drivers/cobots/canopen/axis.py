@@ -217,31 +217,17 @@ class Axis:
         tx_groups = [[(0x6041, 0), (0x6061, 0)], [(0x6064, 0), (0x60F4, 0)]]
         self.rx = {}
         self.sdo_profile = []
-        rpdos = [self.node.rpdo[n] for n in sorted(self.node.rpdo.map) if has(od, 0x1400 + n - 1, 1)]
+        rpdos = [self.node.rpdo[n] for n in sorted(self.node.rpdo.map or {}) if has(od, 0x1400 + n - 1, 1)]
         for n, pdo in enumerate(rpdos):
-            pdo.read(from_od=True)
-            pdo.clear()
-            group = rx_groups[n] if n < len(rx_groups) else []
-            for index, sub in group:
-                if has(od, index, sub):
-                    self.rx[(index, sub)] = pdo.add_variable(index, sub)
-            pdo.enabled = bool(group and len(pdo))
-            pdo.trans_type = 255
+            self.rx.update(self._fill(pdo, rx_groups[n] if n < len(rx_groups) else [], 255))
             pdo.save()
         for group in rx_groups[len(rpdos):]:
             self.sdo_profile += [(i, s) for i, s in group if has(od, i, s)]
         if (0x6040, 0) not in self.rx:
             raise MissingObject(f"{self.label()}: no receive PDO can carry the controlword 6040h")
-        tpdos = [self.node.tpdo[n] for n in sorted(self.node.tpdo.map) if has(od, 0x1800 + n - 1, 1)]
+        tpdos = [self.node.tpdo[n] for n in sorted(self.node.tpdo.map or {}) if has(od, 0x1800 + n - 1, 1)]
         for n, pdo in enumerate(tpdos):
-            pdo.read(from_od=True)
-            pdo.clear()
-            group = tx_groups[n] if n < len(tx_groups) else []
-            for index, sub in group:
-                if has(od, index, sub):
-                    pdo.add_variable(index, sub)
-            pdo.enabled = bool(group and len(pdo))
-            pdo.trans_type = 1 if synced else 255
+            self._fill(pdo, tx_groups[n] if n < len(tx_groups) else [], 1 if synced else 255)
             if has(od, 0x1800 + n, 5):
                 pdo.event_timer = self.status_period_ms
                 self.timed = self.timed or n == 0
@@ -251,6 +237,16 @@ class Axis:
             pdo.save()
         if len(tpdos) < 2:
             raise MissingObject(f"{self.label()}: two transmit PDOs are needed (status, position)")
+
+    def _fill(self, pdo: Any, group: list[tuple[int, int]], trans_type: int) -> dict[tuple[int, int], Any]:
+        """Map `group`'s objects the description has into `pdo` (cleared first); enabled if any."""
+        od = self.node.object_dictionary
+        pdo.read(from_od=True)
+        pdo.clear()
+        mapped = {(i, s): pdo.add_variable(i, s) for i, s in group if has(od, i, s)}
+        pdo.enabled = bool(mapped)
+        pdo.trans_type = trans_type
+        return mapped
 
     def _on_tpdo(self, pdo: Any) -> None:
         for var in pdo:

@@ -146,7 +146,10 @@ class DriveTwin:
 
     def _has(self, index: int, sub: int = 0) -> bool:
         od = self.node.object_dictionary
-        return index in od and (sub == 0 or sub in od[index])
+        if index not in od:
+            return False
+        obj = od[index]
+        return sub == 0 if isinstance(obj, canopen.objectdictionary.ODVariable) else sub in obj
 
     @property
     def mode(self) -> int:
@@ -385,7 +388,7 @@ class DriveTwin:
         if self.silent or self.node.nmt.state != "OPERATIONAL":
             return
         now = time.monotonic()
-        for n, pdo in self.node.tpdo.map.items():
+        for n, pdo in (self.node.tpdo.map or {}).items():
             if not pdo.enabled or not len(pdo):
                 continue
             with self.lock:

@@ -11,6 +11,7 @@ whole (kinematics.py) and run as synchronised profile-position set-points (motio
 
 from __future__ import annotations
 
+import functools
 import logging
 import re
 import threading
@@ -31,6 +32,7 @@ from appliance.execution.driver import (
     CobotEmergencyStopError,
     CobotError,
     CobotFaultError,
+    CobotFollowingError,
     CobotLinkFaultError,
     CobotLostError,
     CobotProtectiveStopError,
@@ -41,6 +43,7 @@ from appliance.execution.driver import (
     RobotMode,
     RobotStatus,
 )
+from appliance.execution.poses import Pose
 from appliance.execution.settings import ActionDurations, CanopenSettings, ExecutionSettings
 from appliance.planning.settings import RobotSettings
 from drivers.cobots.canopen import network as shared_network
@@ -100,6 +103,9 @@ class CanopenCobot(CobotDriver):
         self.homed: set[int] = set()
         self.box_stopped = False  # the box quick-stopped the axes (hold/close), not the drives
         self.holding: str | None = None
+        self._last_error: CobotError | None = None
+        self._frozen: RobotStatus | None = None  # status during an acknowledgement
+        self._tcp_cache: tuple[tuple[float | None, ...], Pose] | None = None
         self.latched: RobotStatus | None = None  # the stop the crew has not acknowledged yet
         self.outputs: dict[tuple[int, int, int], int] = {}
         self.identity: dict[str, Any] = {}
@@ -144,8 +150,8 @@ class CanopenCobot(CobotDriver):
             node.TIMEOUT_SWITCH_STATE_FINAL = node.TIMEOUT_SWITCH_STATE_SINGLE = 1.0
             node.TIMEOUT_RESET_FAULT = node.TIMEOUT_CHECK_TPDO = 1.0
             self.shared.network.add_node(node)
-            node.nmt.add_heartbeat_callback(lambda state, a=axis: self._on_heartbeat(a, state))
-            node.emcy.add_callback(lambda entry, a=axis: self._on_emcy(a, entry))
+            node.nmt.add_heartbeat_callback(functools.partial(self._on_heartbeat, axis))
+            node.emcy.add_callback(functools.partial(self._on_emcy, axis))
             axis.on_change = self._notify
         try:
             self._configure(timeout_s)
@@ -158,7 +164,7 @@ class CanopenCobot(CobotDriver):
         except MissingObject as exc:
             self.close()
             raise CobotConnectionError(self.name, str(exc)) from None
-        except RuntimeError as exc:
+        except (RuntimeError, canopen.nmt.NmtError) as exc:
             self.close()
             raise CobotTimeoutError(self.name, f"set-up failed: {exc}", "connect", timeout_s) from None
 
@@ -169,7 +175,7 @@ class CanopenCobot(CobotDriver):
             while True:  # a drive still booting answers a little later
                 axis.node.nmt.state = "PRE-OPERATIONAL"
                 try:
-                    axis.node.sdo[0x1000].raw
+                    _ = axis.node.sdo[0x1000].raw
                     break
                 except SdoCommunicationError:
                     if time.monotonic() > deadline:
@@ -184,7 +190,7 @@ class CanopenCobot(CobotDriver):
         for axis in self.axes:
             axis.node.nmt.state = "OPERATIONAL"
         for axis in self.axes:
-            axis.node.nmt.wait_for_heartbeat(max(0.1, deadline - time.monotonic()))
+            axis.node.nmt.wait_for_heartbeat(max(4 * self.settings.heartbeat_ms / 1000, deadline - time.monotonic()))
             axis.values.setdefault(0x6041, axis.node.sdo[0x6041].raw)
             axis.values.setdefault(0x6064, axis.node.sdo[0x6064].raw)
             axis.status_at = axis.status_at or time.monotonic()
@@ -220,6 +226,7 @@ class CanopenCobot(CobotDriver):
                 try:
                     if state_name(axis.statusword) == "operation enabled":
                         axis.control(CW_QUICK_STOP)
+                        self.box_stopped = True
                 except (can.CanError, OSError, RuntimeError, KeyError):
                     pass
                 axis.node.remove_network()
@@ -266,24 +273,18 @@ class CanopenCobot(CobotDriver):
                     nominal += synchronised(self.axes, at, seg.values, 1.0)[1]
                     at = seg.values
             speed = self.speed
-            duration = getattr(motion, "duration_s", None)
-            if duration:  # one time base with its partners: never faster than asked
-                speed = min(speed, nominal / duration) if nominal > 0 else speed
+            if motion.duration_s:  # one time base with its partners: never faster than asked
+                speed = min(speed, nominal / motion.duration_s) if nominal > 0 else speed
             timeout = motion.timeout_s or max(self.durations.of(motion.kind), nominal / speed) * self.timeout_factor
             self._next += 1
             run = Run(motion, segments, timeout, speed)
             self.runs[self._next] = self.current = run
             worker = Worker(self.name, self.axes, self.changed, self._problem,
                             lambda kind, cancel: self._grip(run, kind, cancel),
-                            lambda: min(self.speed, run.speed), self.settings.sdo_timeout_s * 4)
-            threading.Thread(target=self._work, args=(worker, run), name=f"canopen-{self.name}",
-                             daemon=True).start()
+                            lambda: min(self.speed, run.speed), self.settings.sdo_timeout_s * 4,
+                            lambda: self._stop_axes(CW_ENABLE | CW_HALT))
+            threading.Thread(target=worker.run, args=(run,), name=f"canopen-{self.name}", daemon=True).start()
             return self._next
-
-    def _work(self, worker: Worker, run: Run) -> None:
-        worker.run(run)
-        if run.state is MotionState.FAILED:
-            self._stop_axes(CW_ENABLE | CW_HALT)
 
     def _problem(self) -> CobotError | None:
         status = self.status()
@@ -337,9 +338,8 @@ class CanopenCobot(CobotDriver):
         self._cancel_all(CW_ENABLE | CW_HALT)
 
     def hold(self) -> None:
-        """Quick stop (605Ah ramp, stay in quick stop active) until the crew says resume; grip kept."""
-        self.box_stopped = True
-        self._cancel_all(CW_QUICK_STOP)
+        """Halt every axis on its ramp, grip kept; the base class refuses motions until resume."""
+        self._cancel_all(CW_ENABLE | CW_HALT)
 
     def _cancel_all(self, word: int) -> None:
         with self.changed:
@@ -360,9 +360,8 @@ class CanopenCobot(CobotDriver):
 
     def set_speed(self, fraction: float) -> None:
         """Scale later set-points, and re-send a slower running one at once (bit 5, change now)."""
-        if not 0 < float(fraction) <= 1:
-            raise ValueError(f"speed fraction must be within (0, 1], got {fraction}")
-        old, self.speed_fraction = self.speed, float(fraction)
+        old = self.speed
+        super().set_speed(fraction)
         run = self.current
         if run is None or run.state is not MotionState.RUNNING or self.speed >= old:
             return
@@ -375,18 +374,20 @@ class CanopenCobot(CobotDriver):
             axis.send_profile(profile)
             axis.set_point(profile.target, immediately=True)
 
-    @property
-    def speed(self) -> float:
-        """The speed fraction in force."""
-        return self.speed_fraction
-
     # -- the crew's acknowledgements ---------------------------------------------------------------
     def acknowledge(self, action: str, by: str) -> None:
-        """The crew's acknowledgement: fault reset and enable, or homing (6060h = 6), or resume."""
-        if action == "home":
-            self._home()
-        elif action in RECOVER or (action == "resume" and self.box_stopped):
-            self._enable(action)
+        """The crew's acknowledgement: fault reset and enable, or homing (6060h = 6), or resume.
+
+        While it runs, status() keeps showing the stop it started from: the drives' passing
+        states (ready to switch on, switched on) are no new stops for subscribers."""
+        self._frozen = self.status()
+        try:
+            if action == "home":
+                self._home()
+            elif action in RECOVER or (action == "resume" and self.box_stopped):
+                self._enable(action)
+        finally:
+            self._frozen = None
         status = self.status()
         if not status.available:
             raise status.error or CobotCommandError(self.name, status.why)
@@ -398,7 +399,7 @@ class CanopenCobot(CobotDriver):
     def _enable(self, action: str) -> None:
         if not self.axes:
             raise CobotConnectionError(self.name, "not connected")
-        lost = self.status()
+        lost = self._frozen or self.status()
         if lost.mode in (RobotMode.LOST, RobotMode.DISCONNECTED):
             raise lost.error or CobotConnectionError(self.name, "not connected")
         try:
@@ -453,6 +454,9 @@ class CanopenCobot(CobotDriver):
     def status(self) -> RobotStatus:
         """The drives' status, with a stop latched: a drive that left its stop by itself (or by a
         stale halt word, transition 16) stays stopped for the box until the crew acknowledges."""
+        frozen = self._frozen
+        if frozen is not None:
+            return frozen
         now = self._status()
         if now.mode in LATCHING and not isinstance(now.error, CobotNotReadyError):
             if self.latched is None:
@@ -488,9 +492,9 @@ class CanopenCobot(CobotDriver):
                 error = self.emcy.get(a.node_id) or CobotFaultError(self.name, f"axis {a.name} (node {a.node_id}) fault")
                 return self._st(RobotMode.FAULT, error, silent)
         for a, name in names:
-            error = self.emcy.get(a.node_id)
-            if isinstance(error, CobotEmergencyStopError) and name != "operation enabled":
-                return self._st(RobotMode.EMERGENCY_STOP, error, silent)
+            estop = self.emcy.get(a.node_id)
+            if isinstance(estop, CobotEmergencyStopError) and name != "operation enabled":
+                return self._st(RobotMode.EMERGENCY_STOP, estop, silent)
         for a, name in names:
             if name == "quick stop active":
                 why = "held by the box" if self.box_stopped else "quick stop"
@@ -507,7 +511,22 @@ class CanopenCobot(CobotDriver):
         return self._st(RobotMode.READY, None, silent)
 
     def _st(self, mode: RobotMode, error: CobotError | None, silent: float) -> RobotStatus:
-        return RobotStatus(mode, error, self.holding, silent)
+        last = self._last_error  # the same stop keeps one error object (subscribers see changes only)
+        if error is not None and last is not None and type(error) is type(last) and error.message == last.message:
+            error = last
+        self._last_error = error
+        return RobotStatus(mode, error, self.holding, silent, tcp=self._tcp())
+
+    def _tcp(self) -> Pose | None:
+        """The tool where the drives last reported (forward kinematics, recomputed on a change)."""
+        values = [a.position for a in self.axes]
+        if not values or any(v is None for v in values):
+            return None
+        key = tuple(values)
+        if self._tcp_cache is None or self._tcp_cache[0] != key:
+            pose = self.kinematics.forward(list(values))  # type: ignore[arg-type]
+            self._tcp_cache = (key, Pose(pose.x, pose.y, pose.z, pose.roll, pose.pitch, pose.yaw, frame=self.name))
+        return self._tcp_cache[1]
 
     def positions(self) -> list[float | None]:
         """Each axis's position actual (6064h) in its units, as last reported."""
@@ -555,6 +574,8 @@ def _typed(robot: str, axis: Axis, entry: canopen.emcy.EmcyError) -> CobotError:
               f"{entry.get_desc() or 'device specific'}" + (f" ({text})" if text else ""))
     if entry.code == EMCY_VOLTAGE:
         return CobotEmergencyStopError(robot, detail)
+    if entry.code == EMCY_FOLLOWING:
+        return CobotFollowingError(robot, detail, entry.code, entry.register)
     if entry.code == EMCY_HEARTBEAT:
         return CobotLinkFaultError(robot, f"{detail}: the drive lost the box's heartbeat", entry.code, entry.register)
     return CobotFaultError(robot, detail, entry.code, entry.register)

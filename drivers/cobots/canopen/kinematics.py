@@ -16,7 +16,12 @@ from typing import Protocol
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from appliance.execution.canopen_robots import GANTRY_AXES, ArmSettings, AxisSettings, GantrySettings
+from appliance.execution.canopen_robots import (
+    GANTRY_AXES,
+    ArmSettings,
+    AxisSettings,
+    GantrySettings,
+)
 from appliance.execution.poses import Pose
 
 CONFIGS = Path(__file__).resolve().parents[3] / "configs"
@@ -90,8 +95,11 @@ class ArmKinematics:
     """An ikpy chain from the URDF or DH model; each solution is checked by forward kinematics."""
 
     def __init__(self, settings: ArmSettings) -> None:
-        from ikpy.chain import Chain
-        from ikpy.link import DHLink, OriginLink, URDFLink
+        try:
+            from ikpy.chain import Chain
+            from ikpy.link import DHLink, OriginLink, URDFLink
+        except ImportError:
+            raise Unreachable("an arm's inverse kinematics needs ikpy: pip install 'framewright[arm]'") from None
 
         self.settings = settings
         self.axes = list(settings.joints)

@@ -33,7 +33,7 @@ def segments_of(motion: Motion, solve: Callable[[object, list[float] | None], li
     """The motion as segments: approach, target, grip, retreat (raises what the kinematics refuse)."""
     out: list[Segment] = []
     here = seed
-    in_place = getattr(motion, "in_place", False)  # issue 22 adds it to Motion
+    in_place = motion.in_place
     if not in_place:
         if motion.approach_m > 0:
             here = solve(motion.target.raised(motion.approach_m), here)
@@ -90,8 +90,9 @@ class Worker:
 
     def __init__(self, robot: str, axes: list[Axis], changed: threading.Condition,
                  problem: Callable[[], CobotError | None], grip: Callable[[str, threading.Event], None],
-                 speed: Callable[[], float], ack_timeout_s: float) -> None:
+                 speed: Callable[[], float], ack_timeout_s: float, on_fail: Callable[[], None]) -> None:
         self.robot = robot
+        self.on_fail = on_fail
         self.axes = axes
         self.changed = changed
         self.problem = problem
@@ -115,6 +116,8 @@ class Worker:
                 if run.state is MotionState.RUNNING:
                     run.state = MotionState.CANCELLED if run.cancel.is_set() else MotionState.SUCCEEDED
         except CobotError as exc:
+            if not run.cancel.is_set():
+                self.on_fail()  # stop every axis before the failure shows
             with self.changed:
                 if run.state is MotionState.RUNNING:
                     run.state, run.error = (MotionState.CANCELLED, None) if run.cancel.is_set() else (
