@@ -60,7 +60,7 @@ class CanopenSettings(BaseModel):
         "not listed is the default gantry at node ids 10n+1..10n+4 (n: its can_node_id)",
     )
     status_period_ms: int = Field(
-        50, ge=5, le=1000, description="each drive sends its status PDO at least this often (event timer); "
+        100, ge=5, le=1000, description="each drive sends its status PDO at least this often (event timer); "
         "three periods without one and the robot is lost"
     )
 

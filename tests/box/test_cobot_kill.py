@@ -55,10 +55,11 @@ def _procs(module: str, *words: str) -> list[int]:
 
 
 class CanopenPeers:
-    """The twins' own event logs (one JSON line per event, wall-clock times)."""
+    """The drive twins' own event logs (one JSON line per event, wall-clock times), one file a robot."""
 
     kind = "canopen"
-    same_pose = 1e-5  # the set-point targets themselves
+    same_pose = 1e-5  # the drives' positions (1 um increments)
+    waits_for_crew = True  # drives faulted by the box's heartbeat loss: only the crew resets them
 
     def __init__(self) -> None:
         with socket.socket() as s:
@@ -69,39 +70,49 @@ class CanopenPeers:
         self.stops_within_s = self.settings.box_timeout_ms / 1000 + SLACK_S
 
     def _events(self, robot: str) -> list[dict[str, Any]]:
-        path = runtime_dir(self.settings) / f"node-{robot[-1]}.events"
+        path = runtime_dir(self.settings) / f"{robot}.events"
         if not path.exists():
             return []
         return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
 
     def moving(self, robot: str) -> bool:
-        kinds = [e["kind"] for e in self._events(robot) if e["kind"] in ("motion", "reached", "stopped")]
-        return bool(kinds) and kinds[-1] == "motion"
+        last: dict[int, str] = {}
+        for e in self._events(robot):
+            if e["kind"] in ("setpoint", "reached", "stopped", "fault"):
+                last[e["node"]] = e["kind"]
+        return any(k == "setpoint" for k in last.values())
 
     def stopped(self, robot: str, since: float) -> tuple[float, str] | None:
-        """(seconds after `since`, why) of its first stop after `since`."""
+        """(seconds after `since`, why) of its first stop after `since` (a stop ramp or a fault)."""
         for e in self._events(robot):
-            if e["kind"] == "stopped" and e["t"] >= since:
-                return e["t"] - since, e["text"]
+            if e["kind"] in ("stopped", "fault") and e["t"] >= since:
+                return e["t"] - since, e.get("why", "")
         return None
 
     def moved_after(self, robot: str, t: float) -> bool:
-        return any(e["kind"] == "motion" and e["t"] > t for e in self._events(robot))
+        return any(e["kind"] == "setpoint" and e["t"] > t for e in self._events(robot))
 
     def gripping(self, robot: str) -> bool:
-        """Whether the gripper is closed: the last set-point that reached its end and moved it."""
-        grips, closed = {}, False
-        for e in self._events(robot):
-            if e["kind"] == "motion":
-                grips[e["text"]] = e["grip"]
-            elif e["kind"] == "reached" and grips.get(e["text"]) in (1, 2):
-                closed = grips[e["text"]] == 1
-        return closed
+        """Whether the gripper output (bit 16 of the Z drive's 60FEh) is on."""
+        grips = self.grips(robot)
+        return bool(grips) and grips[-1][1]
 
     def grips(self, robot: str) -> list[tuple[float, bool, list[float]]]:
-        """(time, closes, target) of every set-point that moves the gripper."""
-        return [(e["t"], e["grip"] == 1, e["target"]) for e in self._events(robot)
-                if e["kind"] == "motion" and e["grip"] in (1, 2)]
+        """(time, closes, tool position) of every gripper output change, from the drives' positions."""
+        from appliance.execution.canopen_robots import default_gantry
+        from drivers.cobots.canopen.kinematics import GantryKinematics
+
+        gantry = default_gantry(10 * int(robot[-1]))
+        kin, grip = GantryKinematics(gantry), gantry.gripper
+        assert grip is not None
+        positions: dict[int, int] = {}
+        out = []
+        for e in self._events(robot):
+            positions[e["node"]] = e["position"]
+            if e["kind"] == "outputs" and e["node"] == grip.node_id:
+                values = [positions.get(a.node_id, 0) / float(a.increments_per_unit) for a in kin.axes]  # type: ignore[arg-type]
+                out.append((e["t"], bool(e["outputs"] >> grip.bit & 1), kin.forward(values).as_list()[:3]))
+        return out
 
     def close(self) -> None:
         stop_twins(self.settings)
@@ -234,12 +245,41 @@ def test_sigkill_of_the_service_mid_motion_and_every_robot_stops_by_itself(tmp_p
         assert not any(peers.moved_after(r, settle) for r in ROBOTS)
         assert {r: peers.gripping(r) for r in ROBOTS} == held
         assert not _procs("drivers.cobots.ur.linkproc", str(boot.proc.pid))
-        if peers.kind != "ur":  # these robots outlive the box, like real arms
+        if getattr(peers, "waits_for_crew", False):
+            _restart_leaves_faulted_drives_to_the_crew(tmp_path, peers, moving)
+        elif peers.kind != "ur":  # these robots outlive the box, like real arms
             _restart_puts_the_member_back(tmp_path, peers, [r for r in ROBOTS if held[r]])
     finally:
         if boot.proc.poll() is None:
             boot.proc.kill()
         boot.proc.wait(timeout=30)
+
+
+def _restart_leaves_faulted_drives_to_the_crew(tmp_path: Path, peers: Any, faulted: list[str]) -> None:
+    """The service started again: drives the heartbeat loss faulted stay still (connect resets
+    nothing), and the box says they wait for the crew."""
+    import httpx
+
+    again = Boot(tmp_path, {"extra": peers.line, "top": True, "part": "cobots"})
+    try:
+        url = again.url()
+        restarted = time.time()
+        end = time.monotonic() + 30
+        with httpx.Client(base_url=url, timeout=5, trust_env=False) as client:
+            while True:
+                health = client.get("/health").json()
+                text = json.dumps(health)
+                if all(r in text for r in faulted) and "8130" in text:
+                    break
+                assert time.monotonic() < end, text[-2000:]
+                time.sleep(0.2)
+        time.sleep(1.0)
+        assert not any(peers.moved_after(r, restarted) for r in ROBOTS)
+        again.stop()
+    finally:
+        if again.proc.poll() is None:
+            again.proc.kill()
+        again.proc.wait(timeout=30)
 
 
 def _restart_puts_the_member_back(tmp_path: Path, peers: Any, holding: list[str]) -> None:

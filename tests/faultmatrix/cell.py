@@ -20,7 +20,6 @@ from __future__ import annotations
 import json
 import os
 import signal
-import subprocess
 import sys
 import tempfile
 import time
@@ -43,90 +42,64 @@ DURATION_S = 3.0
 
 
 class CanopenRobots:
-    """Two CiA 402 twins, each its own process, on this process's CAN bridge (loopback)."""
+    """Two gantries of CiA 402 drives, each robot's drive twin its own process, on this process's
+    CAN bridge (loopback); the crew has enabled them (connect enables nothing)."""
 
     kind = "canopen"
 
     def __init__(self, tmp: Path) -> None:
-        from appliance.execution.settings import ActionDurations, CanopenSettings
-        from drivers.cobots.canopen.bridge import Bridge
-        from drivers.cobots.canopen.driver import CanopenCobot
+        from appliance.execution.canopen_robots import default_gantry
+        from tests.drivers.canopen_rig import CanopenRig
 
-        self.bridge = Bridge().start()
         self.tmp = tmp
-        self.procs: dict[str, subprocess.Popen[str]] = {}
-        for i, name in enumerate(ROBOTS):
-            proc = subprocess.Popen(
-                [sys.executable, "-m", "tests.faultmatrix.twin_host", "--node-id", str(i + 1),
-                 "--port", str(self.bridge.port), "--events", str(tmp / f"{name}.jsonl"),
-                 "--speed", "0.5", "--reach-m", "0"],
-                cwd=REPO, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
-                env={**os.environ, "PYTHONPATH": str(REPO)})
-            assert proc.stdout is not None
-            proc.stdout.readline()
-            self.procs[name] = proc
-        settings = CanopenSettings(interface="socketcand", host="127.0.0.1", port=self.bridge.port,
-                                   heartbeat_ms=100, box_timeout_ms=500, sdo_timeout_s=1.0)
-        d = DURATION_S
-        durations = ActionDurations(move=d, pick=d, install=d, co_pick=d, co_install=d,
-                                    release=d, put_back=d, retreat=d)
-        self.drivers = {n: CanopenCobot(n, i + 1, settings, durations, 3.0)
-                        for i, n in enumerate(ROBOTS)}
+        self.rig = CanopenRig(robots={n: default_gantry(10 * (i + 1)) for i, n in enumerate(ROBOTS)},
+                              heartbeat_ms=100, box_timeout_ms=500, connect=False, durations=DURATION_S)
+        self.drivers = self.rig.drivers
         self.bases_m = 0.0
+        self._connect = {n: d.connect for n, d in self.drivers.items()}
+        for name, driver in self.drivers.items():  # the crew enables the drives once connected
+            driver.connect = self._connect_and_enable(name)  # type: ignore[method-assign]
 
-    def _say(self, robot: str, line: str) -> None:
-        proc = self.procs[robot]
-        assert proc.stdin is not None and proc.stdout is not None
-        proc.stdin.write(line + "\n")
-        proc.stdin.flush()
-        proc.stdout.readline()
+    def _connect_and_enable(self, name: str) -> Any:
+        def connect(timeout_s: float = 2.0) -> None:
+            self._connect[name](timeout_s)
+            self.drivers[name].acknowledge("enable", "matrix crew")
+        return connect
 
     def inject(self, robot: str, fault: str) -> None:
         if fault == "sigkill":
-            self.procs[robot].send_signal(signal.SIGKILL)
+            self.rig.twins[robot].proc.send_signal(signal.SIGKILL)
         elif fault == "link":
-            self._say(robot, "unplug")
+            self.rig.inject("lost", robot)
         else:
             kind = {"heartbeat": "lost", "fault": "fault", "protective_stop": "protective_stop",
                     "emergency_stop": "emergency_stop"}[fault]
-            self._say(robot, f"inject {kind}")
+            self.rig.inject(kind, robot)
 
     def alive(self, robot: str) -> bool:
-        return self.procs[robot].poll() is None
-
-    def _events(self, robot: str) -> list[dict[str, Any]]:
-        path = self.tmp / f"{robot}.jsonl"
-        if not path.exists():
-            return []
-        return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+        return self.rig.twins[robot].proc.poll() is None
 
     def record(self, robot: str) -> list[str]:
         """What the robot itself did, in order: move / grip_open / grip_close / stop."""
+        grip = self.rig.robots[robot].gripper
         out = []
-        for e in self._events(robot):
-            if e["kind"] == "motion":
+        for e in list(self.rig.twins[robot].events):
+            if e["kind"] == "setpoint":
                 out.append("move")
-                if e.get("grip") == 2:
-                    out.append("grip_open")
-            elif e["kind"] in ("reached", "stopped"):
+            elif e["kind"] == "outputs" and grip is not None and e.get("node") == grip.node_id:
+                out.append("grip_close" if e["outputs"] >> grip.bit & 1 else "grip_open")
+            elif e["kind"] in ("reached", "stopped", "fault"):
                 out.append("stop")
         return out
 
     def moving(self, robot: str) -> bool:
-        kinds = [e["kind"] for e in self._events(robot)]
-        last_motion = max((i for i, k in enumerate(kinds) if k == "motion"), default=-1)
-        last_end = max((i for i, k in enumerate(kinds) if k in ("reached", "stopped", "emcy")),
-                       default=-1)
-        return last_motion > last_end
+        twin = self.rig.twins[robot]
+        if self.alive(robot):
+            twin.sync()
+        return any(twin.moving.values())
 
     def close(self) -> None:
-        for driver in self.drivers.values():
-            driver.close()
-        for proc in self.procs.values():
-            proc.kill()
-            proc.wait(timeout=5)
-        self.bridge.close()
-
+        self.rig.close()
 
 class URRobots:
     """Two UR controller emulators, each its own process on its own loopback address."""

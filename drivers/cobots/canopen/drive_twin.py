@@ -114,6 +114,7 @@ class DriveTwin:
         self.homed = False
         self.jammed = False
         self.silent = False
+        self.enable_on_start = False  # stands for a person enabling the drive at its own panel
         self.error_code = 0
         self.following_since: float | None = None
         self.box_seen: float | None = None
@@ -196,6 +197,12 @@ class DriveTwin:
             self.node.rpdo.read()
             self.node.tpdo.read()
             self.sent.clear()
+            if self.enable_on_start and self.state == SOD and self.voltage:
+                self.enable_on_start = False  # once, at the first start after power-up
+                with self.lock:
+                    self.state = OE
+                    self.cw = 0x000F
+                    self._event("state", state=self.state, why="enabled at the drive (--enable-on-start)")
         elif data[0] in (0x02, 0x80, 0x81, 0x82):  # left operational: 6007h abort -> quick stop
             with self.lock:
                 if self.state == OE:
@@ -507,6 +514,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--box-node-id", type=int, default=127)
     parser.add_argument("--events", default=None, help="also append events here (JSON lines)")
     parser.add_argument("--serve", action="store_true", help="keep serving when stdin closes (services)")
+    parser.add_argument("--enable-on-start", action="store_true",
+                        help="each drive enables itself at its first NMT start (a person enabled it at the drive)")
     parser.add_argument("--position", type=int, default=0, help="increments at power-up (unhomed)")
     args = parser.parse_args(argv)
     network = canopen.Network(open_bus(CanopenSettings(interface="socketcand", host=args.host, port=args.port,
@@ -529,6 +538,8 @@ def main(argv: list[str] | None = None) -> int:
         node, _, eds = item.partition("=")
         twins.append(DriveTwin(int(node), readable(eds_path(eds or args.eds))[0], network, args.box_node_id, emit,
                                position=args.position))
+    for twin in twins:
+        twin.enable_on_start = args.enable_on_start
     rack = DriveRack(twins)
     print(json.dumps({"kind": "ready", "nodes": sorted(rack.twins)}), flush=True)
     quit_asked = False

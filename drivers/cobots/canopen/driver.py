@@ -69,7 +69,9 @@ from drivers.cobots.canopen.motion import Run, Worker, segments_of, synchronised
 logging.getLogger("canopen.profiles.p402").setLevel(logging.ERROR)
 
 EMCY_HEARTBEAT, EMCY_VOLTAGE, EMCY_FOLLOWING = 0x8130, 0x3220, 0x8611
-LATCHING = (RobotMode.LOST, RobotMode.FAULT, RobotMode.PROTECTIVE_STOP, RobotMode.EMERGENCY_STOP)
+#: stops the drives report latch until the crew; LOST does not: a box starved for a moment
+#: must not strand its robots, and a drive that really lost the box faults itself (1016h)
+LATCHING = (RobotMode.FAULT, RobotMode.PROTECTIVE_STOP, RobotMode.EMERGENCY_STOP)
 RECOVER = ("reset_fault", "enable", "power_on", "release_brakes", "unlock_protective_stop")
 
 

@@ -86,7 +86,8 @@ def ensure_drive_twin(settings: CanopenSettings, name: str, robot: GantrySetting
     if not _alive(pid_file):
         _spawn(["drivers.cobots.canopen.drive_twin", "--nodes", twin_nodes(robot, settings.eds),
                 "--host", settings.host, "--port", str(settings.port), "--channel", settings.channel,
-                "--box-node-id", str(settings.box_node_id), "--events", str(events), "--serve"], pid_file,
+                "--box-node-id", str(settings.box_node_id), "--events", str(events), "--serve",
+                "--enable-on-start"], pid_file,
                run / f"{name}.log")
     return events
 
