@@ -10,10 +10,11 @@ ROOT = Path(__file__).resolve().parents[2]
 DOCS = ROOT / "docs"
 SUBSYSTEM_DOCS = ("design-import", "camera-and-simulator", "perception", "state-and-agents",
                   "planning-and-execution", "service-and-crew-access", "updates-and-the-box",
-                  "fleet", "safety", "benchmarks")
+                  "fleet", "safety", "benchmarks", "canopen")
 LINK = re.compile(r"!?\[[^\]]*\]\(([^)\s]+)\)")
 FENCE = re.compile(r"^```.*?^```", re.M | re.S)
 INLINE_CODE = re.compile(r"`[^`\n]*`")
+HTML_ANCHOR = re.compile(r"<a\s+(?:id|name)=\"([^\"]+)\"")
 
 
 def markdown_files() -> list[Path]:
@@ -29,7 +30,7 @@ def slug(heading: str) -> str:
 
 def anchors(path: Path) -> set[str]:
     text = FENCE.sub("", path.read_text(encoding="utf-8"))
-    found: set[str] = set()
+    found: set[str] = set(HTML_ANCHOR.findall(text))  # <a id="load"></a> before a paragraph
     for line in text.splitlines():
         match = re.match(r"#{1,6}\s+(.*)", line)
         if match:
