@@ -65,8 +65,11 @@ class CanopenPeers:
         with socket.socket() as s:
             s.bind(("127.0.0.1", 0))
             port = s.getsockname()[1]
-        self.settings = CanopenSettings(port=port)
-        self.line = f"execution: {{driver: canopen, canopen: {{twins: true, port: {port}}}}}"
+        # the drives tolerate a 2 s silent box: a service loaded by its first perception stalls
+        # its socketcand heartbeat thread for about a second on a shared 2-core machine
+        self.settings = CanopenSettings(port=port, box_timeout_ms=2000)
+        self.line = (f"execution: {{driver: canopen, canopen: {{twins: true, port: {port}, "
+                     "box_timeout_ms: 2000}}")
         self.stops_within_s = self.settings.box_timeout_ms / 1000 + SLACK_S
 
     def _events(self, robot: str) -> list[dict[str, Any]]:
@@ -269,7 +272,8 @@ def _restart_leaves_faulted_drives_to_the_crew(tmp_path: Path, peers: Any, fault
             while True:
                 health = client.get("/health").json()
                 text = json.dumps(health)
-                if all(r in text for r in faulted) and "8130" in text:
+                detail = health.get("parts", {}).get("cobots", {}).get("detail", "")
+                if all(f"{r}: fault" in detail for r in faulted):  # the drives' own fault state
                     break
                 assert time.monotonic() < end, text[-2000:]
                 time.sleep(0.2)
