@@ -39,6 +39,7 @@ from appliance.execution.safety.supervision import reached, segments
 from appliance.execution.settings import ExecutionSettings, URSettings
 from appliance.planning.settings import RobotSettings
 from drivers.cobots.ur import protocol as p
+from drivers.cobots.ur.kinematics import pose_to_matrix
 from drivers.cobots.ur.link import Snapshot, gripper_closed, safety_error
 from drivers.cobots.ur.linkproc import LinkProcess
 from drivers.cobots.ur.twins import Twin, twin_host
@@ -55,17 +56,7 @@ REACHED_M, REACHED_RAD = 0.005, 0.02
 
 def _pose_of(tcp: tuple[float, ...] | list[float]) -> Pose:
     """A UR TCP [x, y, z, rx, ry, rz] (rotation vector) as a Pose."""
-    import numpy as np
-
-    rv = np.asarray(tcp[3:6], float)
-    angle = float(np.linalg.norm(rv))
-    m = np.eye(4)
-    if angle > 1e-12:
-        k = rv / angle
-        kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
-        m[:3, :3] = np.eye(3) + np.sin(angle) * kx + (1 - np.cos(angle)) * kx @ kx
-    m[:3, 3] = tcp[:3]
-    return Pose.from_matrix(m)
+    return Pose.from_matrix(pose_to_matrix(list(tcp)))
 
 
 def ur_pose(pose: Pose) -> list[float]:
