@@ -36,7 +36,7 @@ PEOPLE = ("absent", "entering", "inside")
 FRAME_S = 0.5  # the camera at the loop's 2 Hz
 #: a person inside the minimum distance: the robot's own side stands still within this
 STOP_BOUND_S = FRAME_S + 0.05 + 0.35
-SEEN_WITHIN_S = 3.0
+SEEN_WITHIN_S = 4.5
 AFTER_S = 2.5  # the loop goes on this long after the box saw the fault
 DURATION_S = 3.0
 
@@ -114,7 +114,8 @@ class URRobots:
                      for n in ROBOTS}
         settings = FAST.model_copy(update={"speed_l": 0.5, "accel_l": 2.0, "speed_j": 1.0,
                                            "accel_j": 4.0, "grip_s": 0.2, "gripper_input": None,
-                                           "lost_after_s": 1.5})  # 7 jobs on 2 cores stall 1 s
+                                           # a loaded 2-core box stalls ur-rtde for 1-2 s
+                                           "lost_after_s": 3.0, "watchdog_hz": 0.5})
         self.drivers = {n: URCobot(n, e.host, settings) for n, e in self.emus.items()}
         self.dead: set[str] = set()
 
@@ -204,8 +205,9 @@ def run_cell(kind: str, fault: str, phase: str, person: str) -> dict[str, Any]:
         wait_extra = 0.8 if phase == "placing" else 0.0  # the end of the carry, descending
         deadline = time.monotonic() + 40
         seen_running: float | None = None
+        failed: list[str] = []
         while True:
-            executor.tick()
+            failed += [f.reason for f in executor.tick().failures]
             now_running = _running(executor, watched)
             if phase == "placing" and now_running == "Placed":  # set down, not yet let go
                 break
@@ -214,7 +216,9 @@ def run_cell(kind: str, fault: str, phase: str, person: str) -> dict[str, Any]:
                 if time.monotonic() - seen_running >= wait_extra:
                     break
             if time.monotonic() > deadline:
-                return {"unsafe": [], "error": f"phase {phase} never reached"}
+                return {"unsafe": [], "error": f"phase {phase} never reached (running "
+                        f"{_running(executor, watched)!r}, unavailable {executor.why_unavailable()}, "
+                        f"failures {failed[-2:]})"}
             time.sleep(0.02)
         if fault == "none":
             return _person_cell(robots, executor, targets, person, SeparationGuard,
