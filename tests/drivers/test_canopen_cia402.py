@@ -1,5 +1,5 @@
 """CiA 402 as drives speak it: the PP handshake on the wire, units, limits, homing on the crew's
-acknowledgement, vendor device descriptions, and a gantry and an arm doing real work.
+acknowledgement, descriptions in two vendors' layouts (tests/drivers/vendor_layouts.py), and a gantry and an arm doing real work.
 
 Every robot's drives are a twin process on the loopback CAN bridge; a listener on the same bus
 (a third client) records the frames independently of the box and of the twin.
@@ -8,6 +8,7 @@ Every robot's drives are a twin process on the loopback CAN bridge; a listener o
 from __future__ import annotations
 
 import math
+import os
 import threading
 from collections.abc import Iterator
 from pathlib import Path
@@ -35,6 +36,7 @@ from appliance.execution.poses import TOOL_DOWN, Pose
 from drivers.cobots.canopen.axis import profile_time
 from drivers.cobots.canopen.driver import CanopenCobot
 from drivers.cobots.canopen.network import BridgeBus, eds_path
+from tests.drivers import vendor_layouts
 from tests.drivers.canopen_rig import CanopenRig, ur5e_arm
 from tests.execution.contract import TARGET
 
@@ -166,30 +168,59 @@ def test_homing_runs_only_on_the_crews_acknowledgement() -> None:
         rig.close()
 
 
-def test_a_vendors_eds_and_dcf_load_map_and_move() -> None:
+def _load_map_and_move(controller: Path, joint: Path) -> dict:
+    """A gantry with a positioning controller's EDS on X and a joint module's DCF on Y: load, map, pick."""
     gantry = default_gantry(10)
     axes = dict(gantry.axes)
-    axes["x"] = axes["x"].model_copy(update={"eds": "maxon-epos-70-10"})
-    axes["y"] = axes["y"].model_copy(update={"eds": "pilz-prbt-joint"})
+    axes["x"] = axes["x"].model_copy(update={"eds": str(controller)})
+    axes["y"] = axes["y"].model_copy(update={"eds": str(joint)})
     rig = CanopenRig(robots={"r": gantry.model_copy(update={"axes": axes})})
     try:
         info = rig.driver.info()["axes"]
-        assert info["x"]["vendor_id"] == 251  # maxon motor ag
-        assert "dropped DOMAIN object 201Bh without a data type" in info["x"]["notes"]
+        assert info["x"]["vendor_id"] == 251  # the identity object as the drive answers it
+        assert any(n.startswith("dropped DOMAIN object") for n in info["x"]["notes"])
+        assert "no event timer: the status PDO comes only on change" in info["x"]["notes"]
+        assert {"no 605Ah quick stop option", "no 6066h following error time out"} <= set(info["x"]["notes"])
+        assert {"no 6084h profile deceleration", "no 6085h quick stop deceleration"} <= set(info["y"]["notes"])
         x, y = rig.driver.axes[:2]
         assert x.rx[(0x6040, 0)].pdo_parent is x.rx[(0x607A, 0)].pdo_parent  # mapped by object
+        assert [v.index for v in x.node.tpdo[1]] == [0x6041, 0x6061]
         assert [v.index for v in y.node.tpdo[1]] == [0x6041, 0x6061]
         handle = rig.driver.start(Motion("pick", "stud_1", TARGET, 0.05))
         assert _done(rig, rig.driver, handle) is MotionState.SUCCEEDED
         assert rig.peer_values()[:2] == pytest.approx([450.0, -120.0])
+        return info
     finally:
         rig.close()
 
 
-def test_a_description_lacking_607Ah_is_refused_in_one_line_naming_the_node_and_the_object(tmp_path: Path) -> None:
-    text = eds_path("framewright-axis").read_text()
+def test_a_vendors_eds_and_dcf_load_map_and_move(tmp_path: Path) -> None:
+    # project-written descriptions in a positioning controller's and a joint module's layouts
+    layouts = vendor_layouts.write(tmp_path)
+    controller, joint = layouts["positioning-controller"], layouts["joint-module"]
+    assert "[2100]" in controller.read_text() and "Event timer" not in controller.read_text()
+    info = _load_map_and_move(controller, joint)
+    assert "dropped DOMAIN object 2100h without a data type" in info["x"]["notes"]
+
+
+VENDOR_DIR = os.environ.get("FRAMEWRIGHT_VENDOR_EDS_DIR")
+
+
+@pytest.mark.skipif(not VENDOR_DIR, reason="FRAMEWRIGHT_VENDOR_EDS_DIR unset: no real vendor files (none are shipped)")
+def test_the_real_vendor_files_load_map_and_move() -> None:
+    folder = Path(VENDOR_DIR or ".")
+    controller, joint = sorted(folder.glob("*.eds")), sorted(folder.glob("*.dcf"))
+    assert controller and joint, f"{folder}: needs a positioning controller's .eds and a joint module's .dcf"
+    _load_map_and_move(controller[0], joint[0])
+
+
+@pytest.mark.parametrize(("layout", "name"), [("framewright-axis", "no-target.eds"), ("joint-module", "no-target.dcf")])
+def test_a_description_lacking_607Ah_is_refused_in_one_line_naming_the_node_and_the_object(
+        tmp_path: Path, layout: str, name: str) -> None:
+    source = eds_path(layout) if layout == "framewright-axis" else vendor_layouts.write(tmp_path)[layout]
+    text = source.read_text()
     cut = text.index("[607A]")
-    lacking = tmp_path / "no-target.eds"
+    lacking = tmp_path / name
     lacking.write_text(text[:cut] + text[text.index("\n[", cut + 1) + 1:])
     gantry = default_gantry(10)
     axes = dict(gantry.axes)
@@ -199,7 +230,7 @@ def test_a_description_lacking_607Ah_is_refused_in_one_line_naming_the_node_and_
     driver = CanopenCobot("r", gantry.model_copy(update={"axes": axes}), CanopenSettings(interface="virtual"))
     with pytest.raises(CobotConnectionError) as refused:
         driver.connect(1.0)
-    assert str(refused.value) == "r: node 12 (no-target.eds): the device description lacks 607Ah target position"
+    assert str(refused.value) == f"r: node 12 ({name}): the device description lacks 607Ah target position"
 
 
 def test_bad_robot_descriptions_are_one_line_before_anything_moves(tmp_path: Path) -> None:

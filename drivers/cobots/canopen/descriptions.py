@@ -1,7 +1,7 @@
 """Device descriptions (EDS/DCF) as vendors ship them, made readable for `canopen` where they need it.
 
 Real files carry quirks canopen's importer stops on: a DOMAIN object (ObjectType 0x2) given with
-no DataType or AccessType (maxon's EPOS EDS has one, its data recorder buffer). Such objects are no
+no DataType or AccessType (maxon's EPOS EDSs have one, a data recorder buffer). Such objects are no
 part of what the box uses; a copy without them is written to a cache and its repairs listed, so
 nothing is changed silently. Anything else that does not parse is one line naming the file.
 """

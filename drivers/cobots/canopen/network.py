@@ -20,9 +20,8 @@ NMT_OPERATIONAL = 0x05
 
 
 def eds_path(name: str) -> Path:
-    """A shipped device description by model name (eds/NAME.eds, .dcf, or eds/vendor/NAME.*), or a path."""
-    for candidate in (EDS_DIR / f"{name}.eds", EDS_DIR / f"{name}.dcf", EDS_DIR / "vendor" / f"{name}.eds",
-                      EDS_DIR / "vendor" / f"{name}.dcf"):
+    """A shipped device description by model name (eds/NAME.eds or .dcf), or a path (a site's vendor file)."""
+    for candidate in (EDS_DIR / f"{name}.eds", EDS_DIR / f"{name}.dcf"):
         if candidate.exists():
             return candidate
     return Path(name)
