@@ -85,7 +85,10 @@ def test_dataset_folders_are_frames_with_truth(design, tmp_path):
         assert frame.truth["pose_source"] in ("nominal", "stale", "bumped")
         assert np.abs(frame.camera.T() - np.asarray(frame.truth["T_camera_design"])).max() > 1e-4
         assert set(frame.truth["placement"]) == set(item["installed"])
-        assert frame.truth["misplaced"] == []
+        # the crew's error sometimes lays a board past the site's tolerance: truth says which
+        placement = frame.truth["placement"]
+        assert frame.truth["misplaced"] == [c for c in frame.truth["installed"] if placement[c]["misplaced"]]
+        assert all(frame.truth["status"][c] == "misplaced" for c in frame.truth["misplaced"])
     index = json.loads((tmp_path / "dataset.json").read_text())
     assert len(index["frames"]) == 3
 
