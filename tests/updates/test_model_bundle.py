@@ -44,10 +44,9 @@ def model_key(office, tmp_path_factory):
     return key
 
 
-def _bundle(key, pair, version="1", files=None) -> bytes:
+def _bundle(key, pair, version="1", files=None, note="tiny random VLM") -> bytes:
     files = files or [(p.name, "model", p.read_bytes()) for p in pair]
-    return pack(load_private(key), "model", version, Target(site=SITE), files,
-                note="tiny random VLM")
+    return pack(load_private(key), "model", version, Target(site=SITE), files, note=note)
 
 
 def test_a_model_bundle_is_staged_accepted_listed_and_loaded(box, model_key, pair, capsys):
@@ -79,7 +78,7 @@ def test_a_model_bundle_is_staged_accepted_listed_and_loaded(box, model_key, pai
     assert json.loads(raw).keys() == {"filtered_rectangles"}
     # an older or equal version is refused (anti-rollback, as for designs)
     with pytest.raises(BundleRefused, match="not newer"):
-        box.updates.receive(_bundle(model_key, pair, "1"), "usb:again-other.fwb")
+        box.updates.receive(_bundle(model_key, pair, "1", note="another"), "usb:other.fwb")
 
 
 def test_a_model_changed_after_staging_is_never_put_in_place(box, model_key, pair):
