@@ -28,6 +28,7 @@ from appliance.execution.driver import (
     CobotCommandError,
     CobotConnectionError,
     CobotError,
+    CobotProtectiveStopError,
     Motion,
     MotionState,
     RobotMode,
@@ -42,6 +43,7 @@ from tests.execution.contract import TARGET
 
 # CiA 402 bits, from the standard's tables (not imported from the driver)
 CW_NEW_SETPOINT, SW_TARGET_REACHED, SW_LIMIT, SW_ACK = 0x0010, 0x0400, 0x0800, 0x1000
+CW_ENABLE_OPERATION = 0x000F  # in quick stop active with 605Ah = 5..8 it is transition 16: the stop ends
 
 
 def _done(rig: CanopenRig, driver: CanopenCobot, handle: int, timeout_s: float = 10.0) -> MotionState:
@@ -95,6 +97,42 @@ def test_a_set_point_is_the_pp_handshake_bit_4_then_bit_12_then_bit_4_low_then_b
     assert rise < ack < low < reached
     assert frames[rise][1] & 0x000F == 0x000F  # enable operation held while the set-point goes
     assert not any(k == "sw" and v & SW_TARGET_REACHED for k, v in frames[ack:low])  # not reached before
+
+
+def test_a_drives_quick_stop_stays_a_stop_until_the_crew_acknowledges(gantry: CanopenRig) -> None:
+    """A quick stop's end sets bit 10 (halted): no arrival; no word the box sends ends the stop
+    (the set-point handshake's enable-operation word would, transition 16); a drive enabled again
+    from elsewhere is sent back into it; the crew's acknowledgement ends it."""
+    driver, nodes = gantry.driver, gantry.nodes()
+    handle = driver.start(Motion("move", "stud_1", TARGET))
+    assert gantry.wait_for(gantry.peer_moving, 3.0)
+    gantry.inject("protective_stop")
+    assert gantry.wait_for(lambda: not gantry.peer_moving(), 3.0)  # every drive ramped down and halted
+    assert _done(gantry, driver, handle, 3.0) is MotionState.FAILED
+    assert isinstance(driver.poll(handle).error, CobotProtectiveStopError)
+    assert gantry.wait_for(lambda: all(a.statusword & SW_TARGET_REACHED for a in driver.axes), 1.0)
+    assert not any(a.reached() or a.acknowledged() for a in driver.axes)
+    stops = len(gantry.twin.events)
+    for axis in driver.axes:  # what a worker that missed the stop would send next
+        axis.control(CW_ENABLE_OPERATION)
+        axis.set_point(axis.to_drive(0.1))
+    driver.halt()
+    driver.set_speed(0.5)
+    with pytest.raises(CobotProtectiveStopError):
+        driver.start(Motion("move", "stud_1", TARGET))
+    gantry.twin.sync()
+    assert not [e for e in gantry.twin.events[stops:] if e["kind"] in ("state", "setpoint")]
+    assert driver.status().mode is RobotMode.PROTECTIVE_STOP
+
+    driver.axes[0].node.sdo[0x6040].raw = CW_ENABLE_OPERATION  # enabled from elsewhere (not the crew)
+    assert gantry.wait_for(lambda: [e.get("state") for e in gantry.twin.events[stops:]
+                                    if e["kind"] == "state" and e["node"] == nodes[0]] == ["OE", "QSA"], 2.0)
+    assert driver.status().mode is RobotMode.PROTECTIVE_STOP and not gantry.peer_moving()
+
+    driver.acknowledge("unlock_protective_stop", "test")
+    assert driver.status().available
+    again = driver.start(Motion("move", "stud_1", TARGET))
+    assert _done(gantry, driver, again) is MotionState.SUCCEEDED
 
 
 def test_targets_and_speeds_go_in_drive_increments_and_the_axes_arrive_together(gantry: CanopenRig) -> None:

@@ -107,6 +107,10 @@ class Axis:
         self.nmt_state: int | None = None
         self.notes: list[str] = []  # what this drive could not take (shown in info())
         self.cw = 0  # the controlword last sent
+        #: the drive reported quick stop active: until the crew acknowledges (release), the box
+        #: sends it no enable-operation word (with 605Ah = 5..8 that is transition 16, which
+        #: would end the drive's stop), and a drive seen enabled again is sent back into it
+        self.quick_stopped = False
         self.acked_once = False
         self.pdo_lock = threading.Lock()
         self.rx: dict[tuple[int, int], Any] = {}
@@ -254,11 +258,19 @@ class Axis:
                 self.values[var.index] = var.raw
         if any(var.index == 0x6041 for var in pdo):
             self.status_at = time.monotonic()
+            name = state_name(self.statusword)
+            if name == "quick stop active":
+                self.quick_stopped = True
+            elif self.quick_stopped and name == "operation enabled":
+                self.control(CW_QUICK_STOP)  # left its stop without the crew (a word sent before it showed)
         self.on_change()
 
     # -- commands (PDO; any thread) ---------------------------------------------------------------
     def control(self, word: int) -> None:
-        """Send the controlword (with the target last set, as they share a PDO)."""
+        """Send the controlword (with the target last set, as they share a PDO); an enable-operation
+        word is not sent to a drive that reported a quick stop the crew has not acknowledged."""
+        if self.quick_stopped and word & CW_ENABLE == CW_ENABLE:
+            return
         with self.pdo_lock:
             var = self.rx[(0x6040, 0)]
             var.raw = word
@@ -289,10 +301,19 @@ class Axis:
             self.control(self.cw & ~(CW_NEW_SETPOINT | CW_HALT))
         self.control(CW_ENABLE | CW_NEW_SETPOINT | (CW_IMMEDIATELY if immediately else 0))
 
+    def release(self) -> None:
+        """The crew acknowledged the drive's quick stop: enable-operation words go out again."""
+        self.quick_stopped = False
+
+    def enabled(self) -> bool:
+        return not self.quick_stopped and state_name(self.statusword) == "operation enabled"
+
     def acknowledged(self) -> bool:
-        return bool(self.statusword & SW_ACK)
+        """Set-point acknowledged (bit 12), in operation enabled: bits a stopped drive keeps do not count."""
+        return self.enabled() and bool(self.statusword & SW_ACK)
 
     def reached(self) -> bool:
-        """Target reached, with the set-point handshake finished (bit 12 low again)."""
+        """Target reached, with the set-point handshake finished (bit 12 low again), in operation
+        enabled: a quick stop's end also sets bit 10 (the drive halted), which is no arrival."""
         sw = self.statusword
-        return bool(sw & SW_TARGET_REACHED) and not sw & SW_ACK
+        return self.enabled() and bool(sw & SW_TARGET_REACHED) and not sw & SW_ACK

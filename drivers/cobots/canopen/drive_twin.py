@@ -259,6 +259,8 @@ class DriveTwin:
             self._event("state", state=self.state)
         if self.state == OE:
             self._operate(cw, prev)
+        if self.state != before:
+            self._send_tpdos()  # an event-driven TPDO goes on the change, not at the next tick
 
     def _operate(self, cw: int, prev: int) -> None:
         rising = bool(cw & 0x10 and not prev & 0x10)
@@ -421,36 +423,40 @@ class DriveTwin:
     def inject(self, kind: str) -> None:
         """fault, jam (following error), quick_stop (its own quick-stop input), power_off / power_on
         (power stage voltage: an emergency stop cutting it), lost (silent), nmt_stop (goes pre-operational)."""
-        with self.lock:
-            if kind == "fault":
-                self._fault(EMCY_DRIVE, "drive hardware fault (simulated)")
-            elif kind == "jam":
-                self.jammed = True
-                self._event("jammed")
-            elif kind == "unjam":
-                self.jammed = False
-            elif kind == "quick_stop":
-                if self.state == OE:
-                    self._stop("quick stop input", self._u(0x6085) or 1, QSA)
-            elif kind == "power_off":
-                self.voltage = False
-                if self.state in (OE, SO, RTSO, QSA):
-                    self._halt_now()
-                    self.state = SOD
-                self.node.emcy.send(EMCY_VOLTAGE, 0x04, b"estop")
-                self._event("power_off")
-            elif kind == "power_on":
-                self.voltage = True
-            elif kind == "lost":  # its cable cut: it neither hears nor answers (SDO included)
-                self.silent = True
-                self._leave()
-                self._event("silent")
-            elif kind == "nmt_stop":
-                self.node.nmt.state = "PRE-OPERATIONAL"
-                if self.state == OE:
-                    self._stop("NMT left operational", self._u(0x6085) or 1, QSA)
-            else:
-                raise ValueError(f"unknown fault {kind!r}")
+        with self.lock:  # the new state on the bus at once, before a word the box sent can undo it
+            self._inject(kind)
+            self._send_tpdos()
+
+    def _inject(self, kind: str) -> None:
+        if kind == "fault":
+            self._fault(EMCY_DRIVE, "drive hardware fault (simulated)")
+        elif kind == "jam":
+            self.jammed = True
+            self._event("jammed")
+        elif kind == "unjam":
+            self.jammed = False
+        elif kind == "quick_stop":
+            if self.state == OE:
+                self._stop("quick stop input", self._u(0x6085) or 1, QSA)
+        elif kind == "power_off":
+            self.voltage = False
+            if self.state in (OE, SO, RTSO, QSA):
+                self._halt_now()
+                self.state = SOD
+            self.node.emcy.send(EMCY_VOLTAGE, 0x04, b"estop")
+            self._event("power_off")
+        elif kind == "power_on":
+            self.voltage = True
+        elif kind == "lost":  # its cable cut: it neither hears nor answers (SDO included)
+            self.silent = True
+            self._leave()
+            self._event("silent")
+        elif kind == "nmt_stop":
+            self.node.nmt.state = "PRE-OPERATIONAL"
+            if self.state == OE:
+                self._stop("NMT left operational", self._u(0x6085) or 1, QSA)
+        else:
+            raise ValueError(f"unknown fault {kind!r}")
 
     def _event(self, kind: str, **data: Any) -> None:
         self.emit({"t": time.time(), "node": self.id, "kind": kind, "position": round(self.position),

@@ -406,6 +406,7 @@ class CanopenCobot(CobotDriver):
             raise lost.error or CobotConnectionError(self.name, "not connected")
         try:
             for axis in self.axes:
+                axis.release()
                 node, name = axis.node, state_name(axis.node.sdo[0x6041].raw)
                 node.tpdo_values[0x6041] = axis.values[0x6041] = node.sdo[0x6041].raw
                 if name == "operation enabled":
@@ -498,7 +499,7 @@ class CanopenCobot(CobotDriver):
             if isinstance(estop, CobotEmergencyStopError) and name != "operation enabled":
                 return self._st(RobotMode.EMERGENCY_STOP, estop, silent)
         for a, name in names:
-            if name == "quick stop active":
+            if name == "quick stop active" or a.quick_stopped:  # seen by the callback, never missed
                 why = "held by the box" if self.box_stopped else "quick stop"
                 return self._st(RobotMode.PROTECTIVE_STOP, CobotProtectiveStopError(
                     self.name, f"axis {a.name} (node {a.node_id}) {why}: the crew acknowledges"), silent)

@@ -125,6 +125,9 @@ class Worker:
 
     def _move(self, run: Run, goal: list[float]) -> bool:
         """One synchronised set-point on every axis; False when cancelled on the way."""
+        problem = self.problem()  # no set-point to a stopped robot (after a grip, say)
+        if problem is not None:
+            raise problem
         here = [a.position if a.position is not None else g for a, g in zip(self.axes, goal, strict=True)]
         profiles, _ = synchronised(self.axes, here, goal, self.speed())
         for axis, profile in zip(self.axes, profiles, strict=True):
@@ -150,12 +153,14 @@ class Worker:
     def _wait(self, run: Run, done: Callable[[], bool], deadline: float, what: str, phase: str,
               timeout_s: float) -> bool:
         with self.changed:
-            while not done():
+            while True:  # the robot's problem first: a stopped drive's bits are no arrival
                 if run.cancel.is_set():
                     return False
                 problem = self.problem()
                 if problem is not None:
                     raise problem
+                if done():
+                    break
                 left = deadline - time.monotonic()
                 if left <= 0:
                     raise CobotTimeoutError(self.robot, what, phase, timeout_s)
