@@ -19,6 +19,7 @@ ROBOTS = ("cobot_1", "cobot_2", "cobot_3")
 #: the faults of issue 12, per kind: what the robot's own side does
 FAULTS = ("heartbeat", "stop", "drop")
 LIVENESS = LivenessSettings(sync_timeout=2.0, motion_timeout_factor=3.0)
+BOX_TIMEOUT_MS = 3000  # the CANopen drives' consumer heartbeat time for the box (1016h)
 
 
 @dataclass(frozen=True)
@@ -36,6 +37,7 @@ class Cell(Protocol):
     kind: str
     execution: ExecutionSettings
     lost_within_s: float  # how soon the box must see a silent robot as lost
+    stops_within_s: float  # how soon a robot that lost the box stops by itself (its own watchdog), + slack
 
     def inject(self, robot: str, fault: str) -> None: ...
     def moving(self, robot: str) -> bool: ...
@@ -52,9 +54,13 @@ class CanopenCell:
     def __init__(self, robots: tuple[str, ...] = ROBOTS) -> None:
         from tests.drivers.canopen_rig import CanopenRig, fast_gantry
 
+        # the box's heartbeat every 200 ms (the site default); the drives' 1016h consumer time is
+        # 3 s, not the site's 1 s: a loaded 2-core CI box stalls this process's heartbeat thread
+        # for over a second, and a drive faulting 8130h then is no fault the test made
         self.rig = CanopenRig(robots={r: fast_gantry(10 * (i + 1)) for i, r in enumerate(robots)},
-                              heartbeat_ms=200, connect=False, box_timeout_ms=1000)  # the site defaults
+                              heartbeat_ms=200, connect=False, box_timeout_ms=BOX_TIMEOUT_MS)
         self.lost_within_s = 2 * self.rig.heartbeat_s + 0.2  # two periods, plus scheduling slack
+        self.stops_within_s = BOX_TIMEOUT_MS / 1000 + 1.0  # a silent drive faults 8130h by itself
         self.execution = ExecutionSettings(
             driver="canopen", canopen=self.rig.settings, liveness=LIVENESS,
             durations_s=ActionDurations(move=1.0, pick=1.0, install=1.0, co_pick=1.0,
@@ -103,6 +109,7 @@ class URCell:
                                            "accel_j": 15.0, "grip_s": 0.2, "gripper_input": None,
                                            "lost_after_s": 1.0})  # a loaded 2-core box stalls 0.9 s
         self.lost_within_s = settings.lost_after_s + 0.4
+        self.stops_within_s = 3.0  # the emulator's own watchdog
         self.execution = ExecutionSettings.model_validate({
             "driver": "ur", "ur": settings.model_dump(), "liveness": LIVENESS.model_dump(),
             "robots": {r: {"host": e.host} for r, e in emulators.items()}})

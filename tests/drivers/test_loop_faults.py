@@ -128,7 +128,7 @@ def test_a_fault_during_a_co_lift_holds_the_partner_gripping_and_nothing_moves_u
         assert not cell.moving("cobot_1")
         # cobot_2 stopped by itself (its own side says so) and still holds its end
         stopped = lambda: not cell.moving("cobot_2") and bool(cell.stopped_why("cobot_2"))  # noqa: E731
-        assert wait_until(run.cycle, stopped, 3)
+        assert wait_until(run.cycle, stopped, cell.stops_within_s)
         # the crew sees why, and the way out is refused while cobot_2 has not cleared
         stops = {s["robot"]: s for s in run.loop.robots["stops"]}
         assert stops["cobot_1"]["component"] == TASK and "cobot_2" in stops["cobot_1"]["reason"], stops
