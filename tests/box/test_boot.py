@@ -81,10 +81,13 @@ class Boot:
                                 f"  sim_crew: {{enabled: false}}\n{service_extra}\n")
         config = tmp / "site.yaml"
         config.write_text(text)
-        small = (REPO / "configs/workcell.yaml").read_text()  # a quarter-size camera: cheap
-        for key, full, quarter in (("width", 1280, 320), ("height", 720, 180), ("fx", 640.0, 160.0),
-                                   ("fy", 640.0, 160.0), ("cx", 640.0, 160.0), ("cy", 360.0, 90.0)):
-            small = small.replace(f"  {key}: {full}\n", f"  {key}: {quarter}\n")
+        # a half-size camera (640 x 360, a D435 depth mode): cheap. Not a quarter: at 320 x 180
+        # perception finds three small blobs above the empty table in every frame (and members
+        # 1.1 in high); taken for people, they make the separation guard stop the robots
+        small = (REPO / "configs/workcell.yaml").read_text()
+        for key, full, half in (("width", 1280, 640), ("height", 720, 360), ("fx", 640.0, 320.0),
+                                ("fy", 640.0, 320.0), ("cx", 640.0, 320.0), ("cy", 360.0, 180.0)):
+            small = small.replace(f"  {key}: {full}\n", f"  {key}: {half}\n")
         (tmp / "workcell.yaml").write_text(small)
         cmd = [sys.executable, "-m", "appliance.cli", "run", "--config", str(config),
                "--port", "0", "--quiet"]

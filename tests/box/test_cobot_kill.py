@@ -136,9 +136,12 @@ class URPeers:
         self.own: list[subprocess.Popen[str]] = []
         if standalone:  # controllers of their own that outlive the box, as real arms do
             self.kind = "ur-standalone"
+            # as at a site, a person powered each arm on and released its brakes at the teach
+            # pendant before the service started: the box never does that by itself
             for host in self.hosts.values():
                 self.own.append(subprocess.Popen(
-                    [sys.executable, "-m", "drivers.cobots.ur.emulator", "--host", host, "--reach-any"],
+                    [sys.executable, "-m", "drivers.cobots.ur.emulator", "--host", host, "--reach-any",
+                     "--powered"],
                     cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True))
             for proc in self.own:
                 assert proc.stdout is not None and proc.stdout.readline().startswith("ready")
