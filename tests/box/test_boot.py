@@ -94,6 +94,11 @@ class Boot:
         if case.get("drop_dac"):  # root without DAC override: a 0444 file is read-only
             cmd = ["setpriv", "--bounding-set", "-dac_override,-dac_read_search", "--", *cmd]
         env = {k: v for k, v in os.environ.items() if k not in ("NOTIFY_SOCKET", "WATCHDOG_USEC")}
+        if case.get("pin"):  # the crew PIN as systemd hands it over (LoadCredential=)
+            credentials = tmp / "credentials"
+            credentials.mkdir(mode=0o700, exist_ok=True)
+            (credentials / "framewright-pin").write_text(case["pin"])
+            env["CREDENTIALS_DIRECTORY"] = str(credentials)
         self.tmp, self.part = tmp, case["part"]
         self.log = tmp / "service.log"
         self.started = time.monotonic()

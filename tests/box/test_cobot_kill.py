@@ -38,6 +38,7 @@ pytestmark = pytest.mark.skipif(not os.environ.get("FRAMEWRIGHT_BOX_TESTS"),
                                 reason="whole-service SIGKILL tests run in make test-box")
 
 ROBOTS = ("cobot_1", "cobot_2")
+PIN = "583920"  # the crew PIN of these tests' site (a systemd credential)
 SLACK_S = 0.6  # scheduling on a shared 2-core machine
 
 
@@ -128,7 +129,7 @@ class URPeers:
     same_pose = 0.005  # the TCP the controller had when the tool output changed, m
     GRIP = re.compile(r"tool_digital_output mask (0x[0-9a-f]+) value (0x[0-9a-f]+) at \[(.*)\]")
 
-    def __init__(self, standalone: bool = False) -> None:
+    def __init__(self, standalone: bool = False, powered: bool = True) -> None:
         from drivers.cobots.ur.twins import twin_host
 
         self.hosts = {r: twin_host(r) for r in ROBOTS}
@@ -141,7 +142,7 @@ class URPeers:
             for host in self.hosts.values():
                 self.own.append(subprocess.Popen(
                     [sys.executable, "-m", "drivers.cobots.ur.emulator", "--host", host, "--reach-any",
-                     "--powered"],
+                     *(["--powered"] if powered else [])],
                     cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True))
             for proc in self.own:
                 assert proc.stdout is not None and proc.stdout.readline().startswith("ready")
@@ -331,3 +332,48 @@ def _restart_puts_the_member_back(tmp_path: Path, peers: Any, holding: list[str]
     planned = {a["component_id"]: a["robots"] for a in json.loads(row[0])["assignments"]}
     for robot in holding:  # the first plan after the restart gives the interrupted task out
         assert all(cid in planned for cid in tasks[robot]), (tasks, planned)
+
+
+def test_an_arm_left_powered_off_waits_for_the_crews_acknowledgement(tmp_path: Path) -> None:
+    """The other kind of start: nobody powered the arms on at the pendant. The service never
+    powers them on or releases their brakes by itself, /health says why, a request without
+    the crew's PIN changes nothing, and the crew's `power_on` (PIN) is what lets them work."""
+    pytest.importorskip("rtde_control")
+    import httpx
+
+    peers = URPeers(standalone=True, powered=False)
+    boot = Boot(tmp_path, {"extra": peers.line, "top": True, "part": "cobots", "pin": PIN})
+    try:
+        url = boot.url()
+        with httpx.Client(base_url=url, timeout=10, trust_env=False) as client:
+            end = time.monotonic() + 30
+            while "POWER_OFF" not in json.dumps(client.get("/health").json()):
+                assert time.monotonic() < end, client.get("/health").text[-2000:]
+                time.sleep(0.2)
+            time.sleep(2.0)  # the service's retries in between change nothing
+            states = {r: peers._state(r) or {} for r in ROBOTS}
+            assert all(s.get("robot_mode") == "POWER_OFF" and not s.get("moving") for s in states.values()), states
+            ack = {"target": "cobot_1", "action": "power_on"}
+            assert client.post("/v1/acknowledge", json=ack).status_code == 401
+            assert client.post("/v1/acknowledge", json=ack, headers={"X-Crew-PIN": "000000"}).status_code == 401
+            assert (peers._state("cobot_1") or {}).get("robot_mode") == "POWER_OFF"
+            for robot in ROBOTS:  # the crew, standing at the cell, acknowledges each arm
+                done = client.post("/v1/acknowledge", json={"target": robot, "action": "power_on"},
+                                   headers={"X-Crew-PIN": PIN})
+                assert done.status_code == 200, done.text
+            assert all((peers._state(r) or {}).get("robot_mode") == "RUNNING" for r in ROBOTS)
+            end = time.monotonic() + 60
+            while not any(peers.moving(r) for r in ROBOTS):  # now the plan runs
+                assert time.monotonic() < end and boot.proc.poll() is None, boot.log.read_text()[-2000:]
+                time.sleep(0.05)
+        boot.stop()
+    finally:
+        if boot.proc.poll() is None:
+            boot.proc.kill()
+        boot.proc.wait(timeout=30)
+        peers.close()
+    import sqlite3
+
+    with sqlite3.connect(tmp_path / "fw.db") as db:  # each acknowledgement stored, with who
+        acks = [json.loads(row[0]) for row in db.execute("SELECT data_json FROM events WHERE kind = 'acknowledge'")]
+    assert sorted(a.get("target") for a in acks) == list(ROBOTS) and all(a.get("ok") and a.get("who") for a in acks), acks
