@@ -89,8 +89,7 @@ class ExecutionAdapter:
             health = driver.health()
             robots[name] = {"component": busy.get(name), "busy": busy.get(name) is not None,
                             "action": _action(self.executor, name) if busy.get(name) else "idle",
-                            "fault": None if health.get("ok", True) else
-                            str(health.get("error") or "not answering"),
+                            "fault": None if health.get("ok", True) else _fault(health),
                             "driver": health.get("driver"), "held": health.get("held"),
                             "waiting": [{"region": [g.x0, g.y0, g.x1, g.y1], "components": list(c)}
                                         for r, g, c in self.waiting if r == name]}
@@ -186,3 +185,12 @@ class SimWorld:
         log.info("simulated crew installed %s", cid)
         if self.confirm is not None and self.rng.random() < self.crew.confirm_share:
             self.confirm(cid, "installed", f"crew-{uuid.uuid4().hex[:16]}", "sim-crew")
+
+
+def _fault(health: dict[str, Any]) -> str:
+    """Why a robot is not ok, in the crew's words: its error, or the hold it waits in."""
+    if health.get("error"):
+        return str(health["error"])
+    if health.get("held"):
+        return f"held ({health['held']}): waiting for the crew"
+    return "not answering"

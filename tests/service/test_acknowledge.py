@@ -49,3 +49,12 @@ def test_bad_acknowledgements_are_one_line_errors_that_change_nothing(svc):
     assert "no held co-lift" in _ack(svc, "stud_1", "lower_together").json()["error"]
     bad = svc.client.post("/v1/acknowledge", json={"target": "cobot_1"}, headers=bearer())
     assert bad.status_code == 422 and "action" in bad.json()["error"]
+
+
+def test_a_held_robot_is_shown_held_with_its_reason_not_as_not_answering(svc):
+    cobot = svc.loop.services.executor.drivers["cobot_2"]
+    cobot.hold_for("person 1.2 m from cobot_2")
+    svc.cycle()
+    robot = svc.client.get("/status").json()["robots"]["robots"]["cobot_2"]
+    assert robot["fault"] == "held (person 1.2 m from cobot_2): waiting for the crew"
+    assert "not answering" not in str(svc.client.get("/health").json())
