@@ -145,7 +145,9 @@ class CobotContract:
         assert rig.driver.health()["ok"] is False
         with pytest.raises(CobotError):
             rig.driver.start(Motion("move", "stud_1", TARGET))
-        assert not rig.peer_moving()
+        # a drive's fault reaction decelerates on its quick-stop ramp (CiA 402 6085h): the robot
+        # comes to rest by itself, and nothing the box refused set it going again
+        assert rig.wait_for(lambda: not rig.peer_moving(), self.motion_s)
         rig.driver.acknowledge("reset_fault", "contract test")
         assert rig.wait_for(lambda: rig.driver.status().available, self.motion_s)
 
