@@ -115,6 +115,9 @@ class URCobot(CobotDriver):
         self.identity: dict[str, Any] = {}
         self._handle = 0
         self._crew_power = False  # set only while the crew's acknowledgement reconnects
+        # one connect at a time: the reconnector and the crew's acknowledgement may both connect,
+        # and two RTDE sessions to one controller collide on its input registers
+        self._connecting = threading.Lock()
 
     @classmethod
     def from_settings(cls, robot: RobotSettings, settings: ExecutionSettings,
@@ -132,6 +135,10 @@ class URCobot(CobotDriver):
     def connect(self, timeout_s: float | None = None) -> None:
         """Reach the controller, start the control script and the worker. Never powers the
         arm on or releases its brakes (a powered-off arm: CobotFaultError saying so)."""
+        with self._connecting:
+            self._connect(timeout_s)
+
+    def _connect(self, timeout_s: float | None) -> None:
         if self.worker is not None and self.worker.is_alive():
             return
         if self.twin is not None:

@@ -126,10 +126,7 @@ class URLink:
                     raise CobotCommandError(self.robot, "the controller is in local control: "
                                             "switch it to remote control on the teach pendant")
             self.power_up(deadline, allowed=power)
-            self.recv = rtde_receive.RTDEReceiveInterface(self.host, self.s.frequency_hz, VARIABLES)
-            self.ctrl = rtde_control.RTDEControlInterface(
-                self.host, self.s.frequency_hz, rtde_control.RTDEControlInterface.FLAG_UPLOAD_SCRIPT)
-            self.io = rtde_io.RTDEIOInterface(self.host)
+            self._open_rtde(rtde_control, rtde_receive, rtde_io, deadline)
             self.configure()
         except RuntimeError as exc:
             self.close()
@@ -137,6 +134,26 @@ class URLink:
         except CobotError:
             self.close()
             raise
+
+    def _open_rtde(self, rtde_control: Any, rtde_receive: Any, rtde_io: Any, deadline: float) -> None:
+        """The RTDE receive, control and IO links. The controller frees an earlier session's
+        input registers only when that session's sockets close (ur-rtde disconnects in the
+        background, about 0.5 s), so "registers are already in use" is retried for up to 3 s."""
+        recv = ctrl = None
+        deadline = min(deadline, time.monotonic() + 3.0)
+        while True:
+            try:
+                recv = recv or rtde_receive.RTDEReceiveInterface(self.host, self.s.frequency_hz, VARIABLES)
+                self.recv = recv
+                ctrl = ctrl or rtde_control.RTDEControlInterface(
+                    self.host, self.s.frequency_hz, rtde_control.RTDEControlInterface.FLAG_UPLOAD_SCRIPT)
+                self.ctrl = ctrl
+                self.io = rtde_io.RTDEIOInterface(self.host)
+                return
+            except RuntimeError as exc:
+                if "already in use" not in str(exc) or time.monotonic() + 0.2 > deadline:
+                    raise
+                time.sleep(0.2)  # waiting for the controller to free the earlier session's registers
 
     def configure(self) -> None:
         """TCP offset and the RTDE watchdog (the controller stops the program when not kicked)."""
