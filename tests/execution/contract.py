@@ -187,8 +187,9 @@ class CobotContract:
     # --- the safety extension: subscribe, hold, set_speed, acknowledge, a passive connect ---
 
     def _needs_acknowledge(self, rig: Rig) -> None:
-        if type(rig.driver).acknowledge is CobotDriver.acknowledge:
-            pytest.skip(f"{type(rig.driver).__name__} does not implement acknowledge yet")
+        # every driver carries the crew's acknowledgement (the only path that clears a stop)
+        assert type(rig.driver).acknowledge is not CobotDriver.acknowledge, \
+            f"{type(rig.driver).__name__} does not implement acknowledge"
 
     def test_subscribers_hear_a_fault_from_the_drivers_own_thread(self, rig: Rig) -> None:
         heard: list[RobotStatus] = []
